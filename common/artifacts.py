@@ -1,0 +1,125 @@
+"""Artifact I/O shared by every stage: atomic writes, input checks, saved configs, seeding.
+
+Every file a stage writes goes through `atomic_write`: it is written to a temporary file in the same
+folder and renamed into place, so an interrupted stage never leaves a half-written file that a later
+stage (or `make`) would take for a finished one.
+"""
+import io
+import os
+import random
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from common.config import dump
+
+# Which stage makes which artifact folder (for the "missing input" message).
+MADE_BY = {
+    "demos": "01_collect_demos.py (make demos)",
+    "skills": "02_train_vae_priors.py (make skills)",
+    "discriminator": "03_train_discriminator.py (make discriminator)",
+    "rl": "04_train_mprrl.py (make rl)",
+}
+
+
+class MissingArtifact(SystemExit):
+    pass
+
+
+def stage_dir(cfg, *parts):
+    """artifacts_dir/<parts...>, created if needed."""
+    path = Path(cfg.artifacts_dir).joinpath(*parts)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def require(path, stage=None):
+    """Return `path` if it exists, else exit with a message naming the artifact and its maker."""
+    path = Path(path)
+    if path.exists():
+        return path
+    if stage is None:  # guess the maker from the folder under artifacts_dir
+        stage = next((v for k, v in MADE_BY.items() if k in path.parts), "an earlier stage")
+    raise MissingArtifact(f"missing input artifact: {path}\n  it is made by {stage}; run that first "
+                          f"(with the same --profile and artifacts_dir).")
+
+
+def atomic_write(path, write):
+    """Call write(tmp_path) and rename the result onto `path` only if it succeeded."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_bytes(path, data: bytes):
+    def _w(tmp):
+        with open(tmp, "wb") as f:
+            f.write(data)
+    return atomic_write(path, _w)
+
+
+def write_text(path, text: str):
+    return write_bytes(path, text.encode())
+
+
+def save_npz(path, **arrays):
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return write_bytes(path, buf.getvalue())
+
+
+def load_npz(path, stage=None):
+    with np.load(require(path, stage), allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+def save_torch(path, obj):
+    import torch
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return write_bytes(path, buf.getvalue())
+
+
+def load_torch(path, stage=None):
+    import torch
+    return torch.load(require(path, stage), map_location="cpu", weights_only=False)
+
+
+def save_csv(path, df):
+    return write_text(path, df.to_csv(index=False))
+
+
+def save_figure(path, fig, dpi=120):
+    buf = io.BytesIO()
+    fig.savefig(buf, format=Path(path).suffix.lstrip(".") or "png", dpi=dpi, bbox_inches="tight")
+    return write_bytes(path, buf.getvalue())
+
+
+def save_config(cfg, folder):
+    """Write the resolved config beside a stage's artifacts as config.yaml."""
+    return write_text(Path(folder) / "config.yaml", dump(cfg))
+
+
+def seed_everything(seed):
+    """Seed Python, numpy and torch (the simulator is seeded through the env's reset(seed=...))."""
+    import torch
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def fail(message):
+    """Exit with a clear message (exit code 1) from a stage."""
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(1)

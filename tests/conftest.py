@@ -1,0 +1,47 @@
+"""Shared test helpers: run a stage script as a user would, and a lazily built smoke chain."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+STAGES = {1: "01_collect_demos.py", 2: "02_train_vae_priors.py", 3: "03_train_discriminator.py",
+          4: "04_train_mprrl.py", 5: "05_eval_plots.py"}
+
+
+def run_stage(script, *args, check=True, timeout=900):
+    """Run `python <script> args...` from the repo root; on failure show its output."""
+    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONHASHSEED="0")
+    proc = subprocess.run([sys.executable, str(ROOT / script), *map(str, args)], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{script} {' '.join(map(str, args))} exited {proc.returncode}\n"
+                             f"--- stdout ---\n{proc.stdout[-4000:]}\n--- stderr ---\n{proc.stderr[-4000:]}")
+    return proc
+
+
+class SmokeChain:
+    """Stages run once per test session on the smoke profile into one temporary artifacts dir."""
+
+    def __init__(self, root):
+        self.dir = Path(root)
+        self.done = set()
+
+    def args(self):
+        return ["--profile", "smoke", f"artifacts_dir={self.dir}", f"results_dir={self.dir / 'results'}"]
+
+    def upto(self, last):
+        for n in range(1, last + 1):
+            if n not in self.done:
+                run_stage(STAGES[n], *self.args())
+                self.done.add(n)
+        return self.dir
+
+
+@pytest.fixture(scope="session")
+def smoke_chain(tmp_path_factory):
+    return SmokeChain(tmp_path_factory.mktemp("smoke_artifacts"))
