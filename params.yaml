@@ -12,20 +12,131 @@ cases:
   hexagon: [circle, square, triangle]
   square: [circle, hexagon, triangle]
 
-env: {}
+env:
+  # ---- physics and control step (common/sim.py) ----
+  physics_hz: 240              # physics steps per second (PyBullet time step 1/240 s; SPEC: the damping law is validated here)
+  action_repeat: 10            # physics steps per action (one control step = 1/24 s)
+  solver_iterations: 50        # PyBullet constraint-solver iterations per physics step (its default)
+  episode_steps: 100           # T: actions per episode (open: the expert needs 25-70, search included; random actions almost never succeed)
+  # ---- action scaling: the equilibrium pose moves at most this much per action (this is the setpoint rate limit) ----
+  max_step_xyz: 0.004          # m per action at |a| = 1 (0.1 m/s; keeps joint speeds far below the Panda's limits)
+  max_step_yaw: 0.04           # rad per action at |a| = 1 (~1 rad/s)
+  # ---- impedance: stiffness from the action mapped affinely into these ranges; constants otherwise ----
+  stiffness_trans: [300.0, 1500.0]  # N/m, k_x k_y k_z (open: inside the measured stable 300-2000 at zeta 0.7)
+  stiffness_yaw: [5.0, 30.0]   # Nm/rad, k_thz (open: SPEC's example range; both ends are tested for stability)
+  stiffness_rot_xy: 30.0       # Nm/rad, constant k_rx = k_ry that keeps the peg vertical
+  stiffness_null: 10.0         # Nm/rad, joint-space spring to the rest posture in the null space
+  damping_ratio: 0.7           # zeta of D_i = 2 zeta sqrt(K_i Lambda_ii) (SPEC: 1.0 excites a joint-6 limit cycle at 240 Hz)
+  friction: 0.3                # Coulomb friction peg-hole (open: dry metal/plastic order)
+  # ---- workspace box around the hole (clamps the equilibrium pose), relative to the hole's rim centre ----
+  workspace_xy: 0.04           # m, |x|, |y| of the setpoint from the hole axis
+  workspace_z: [-0.05, 0.10]   # m, setpoint height range (5 mm below the hole floor .. 10 cm above the rim)
+  workspace_yaw: 1.2           # rad, |yaw| of the setpoint from the hole's frame (room for 60 deg misalignment tests)
+  # ---- peg and hole geometry (common/shapes.py) ----
+  peg_size: 0.025              # m, circumscribed diameter of every peg (circle: its diameter)
+  peg_length: 0.12             # m, peg length
+  peg_protrusion: 0.065        # m, peg tip below the fingertips (SPEC: at ~40 mm the fingers touch the rim)
+  clearance: 0.001             # m per side between peg flats and hole walls (measured in tests/test_sim.py)
+  hole_depth: 0.045            # m
+  hole_wall: 0.05              # m, wall thickness (the block's top face reaches this far past the hole)
+  hole_floor: 0.02             # m, thickness of the floor box
+  circle_sides: 32             # polygon sides of the round hole (the round peg is an exact cylinder)
+  hole_x: 0.5                  # m, hole rim centre in the robot base frame
+  hole_y: 0.0                  # m
+  hole_top_z: 0.1              # m, rim height
+  # ---- task ----
+  success_depth: 0.025         # m, insertion depth of success (episode terminates)
+  init_height: 0.03            # m, initial peg-tip height above the rim
+  init_xy_radius: 0.012        # m, initial xy offset uniform in a disc of this radius (open: expert fine, blind search ~10x T)
+  init_yaw_range: 0.3          # rad, initial yaw offset uniform in [-this, this] (open: > the ~4 deg the clearance allows)
+  reward_dist_scale: 10.0      # reward per step = -scale * |tip - goal| (m); goal = hole axis at success_depth
+  success_bonus: 10.0          # reward added on the success step
 
-demos: {}
+demos:
+  per_shape: 100               # successful demos kept per shape
+  max_attempts: 300            # attempts per shape before stage 01 gives up (fails loudly)
+  action_noise: 0.1            # std of Gaussian noise added to the expert's motion actions (then clipped to [-1, 1])
+  stiffness_noise: 0.1         # std of Gaussian noise added to the expert's stiffness actions
+  # ---- the scripted expert (common/expert.py) ----
+  estimate_error: 0.005        # m, radius of the expert's per-episode error in the hole position (beyond the ~3 mm capture range: it must search)
+  approach_height: 0.004       # m, tip height above the rim while moving over the hole and aligning yaw
+  xy_tolerance: 0.0015         # m, approach done when within this of the estimated hole centre
+  yaw_tolerance: 0.03          # rad, and the yaw within this of the nearest symmetric angle
+  descend_force: 8.0           # N, how hard the expert presses down (setpoint below the tip by force / k_z)
+  stuck_depth: 0.003           # m, still above this depth after stuck_steps of pressing -> search
+  stuck_steps: 3               # actions
+  spiral_pitch: 0.002          # m, radius growth per turn of the search spiral (below the ~3 mm capture range)
+  spiral_step: 0.002           # m, arc length per action along the spiral
+  stiff_trans: 1200.0          # N/m, stiffness while approaching (stiff)
+  compliant_trans: 350.0       # N/m, lateral stiffness while searching and inserting (compliant)
+  insert_trans_z: 800.0        # N/m, vertical stiffness while descending and inserting
+  stiff_yaw: 25.0              # Nm/rad, yaw stiffness while aligning
+  compliant_yaw: 8.0           # Nm/rad, yaw stiffness while searching and inserting
 
-skills: {}
+skills:                      # stage 02: skill VAE, skill priors, oracle, BC policy (SPEC section 4)
+  horizon: 10                # H, actions per skill (SPEC, firm)
+  latent_dim: 10             # nz, size of the skill latent z (SPEC, firm)
+  beta: 5.0e-4               # KL weight of the VAE; as in SPiRL's code both terms are means (MSE per action entry, KL per latent dim)
+  vae_hidden: [256, 256]     # encoder and decoder MLP hidden sizes (open: MLP on the flattened H x 8 sequence, not SPiRL's LSTM; faster on CPU, H fixed)
+  prior_hidden: [256, 256]   # skill prior p_i(z|s) MLP hidden sizes (raw obs in, scaled by OBS_SCALE inside)
+  bc_hidden: [256, 256]      # BC policy hidden sizes: MUST equal the flat SAC actor's (rl section) so bc_sac loads it unchanged
+  vae_steps: 3000            # VAE gradient steps per skill model (open: held-out rec. MSE 0.0133 at 3000 vs 0.0127 at 6000 on default demos)
+  prior_steps: 3000          # gradient steps, all priors of one model together (on the frozen VAE's encodings; held-out NLL flat from ~3000)
+  bc_steps: 3000             # BC policy gradient steps (held-out NLL nearly flat from ~3000)
+  batch_size: 256            # sequences (VAE, priors) or transitions (BC) per gradient step
+  lr: 1.0e-3                 # Adam learning rate for the VAE, priors and BC policy
+  held_out_fraction: 0.2     # fraction of each shape's demo episodes held out for the metrics (split by episode, per shape)
+  bc_action_clip: 0.999      # BC fits atanh(a); demo actions at exactly +-1 (clipped noise) are pulled in to this first
 
-discriminator: {}
+discriminator:               # stage 03: task discriminator D(s, a, s') over a case's prior shapes (SPEC section 5)
+  hidden: [256, 256]         # MLP hidden sizes; input is s / OBS_SCALE, a, (s' - s) / std(s' - s)
+  steps: 1500                # gradient steps per case, class-balanced batches (open: held-out CE is lowest near 1000-1500, then rises as D memorises episodes)
+  batch_size: 256            # transitions per gradient step (an equal share from each prior shape)
+  lr: 1.0e-3                 # Adam learning rate
+  held_out_fraction: 0.2     # fraction of each shape's demo episodes held out (same seed-derived split as stage 02 when equal)
+  contact_threshold: 1.0     # N; a transition counts as "in contact" for the accuracy split when |f_z| of s or s' exceeds this (open: above sensor noise, below any real touch)
 
-rl: {}
+rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and flat SAC (common/sac.py)
+  seeds: 3                   # seeds per (case, method): runs seed0..seed{seeds-1}
+  episodes: 300              # training episodes per run (budget; ~30k env steps at T=100); sized so the 42-run grid fits ~2 h on 2 cores (README)
+  methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac]  # methods run by default (a profile may drop some)
+  gamma: 0.99                # discount per decision: per skill (H actions) for skill-space methods, per action for flat SAC (open: SPiRL's high-level setting)
+  tau: 0.005                 # Polyak rate of the target critics per update
+  critic_lr: 3.0e-4          # Adam learning rate of the twin critic
+  actor_lr: 3.0e-4           # Adam learning rate of pi(z|s) / the flat actor
+  alpha_lr: 3.0e-4           # Adam learning rate of log alpha
+  batch_size: 256            # transitions per update
+  buffer_size: 100000        # replay capacity (transitions); holds every transition of a default run
+  critic_hidden: [256, 256]  # hidden sizes of each of the two Q networks (input: obs / OBS_SCALE and z or a)
+  actor_hidden: [256, 256]   # flat SAC actor hidden sizes; MUST equal skills.bc_hidden (bc_sac loads the BC policy into it)
+  policy_init: prior         # prior | random: pi(z|s) starts as a copy of a skill prior (SPiRL does; mprrl: the case's pooled prior, spirl: pooled, oracle: its own) or fresh weights of the same architecture
+  init_alpha: 0.1            # initial alpha of both learners (open: KL and -log pi are O(1-10), per-skill reward O(1))
+  target_divergence: 5.0     # delta: alpha is tuned so that sum_i w_i KL(pi || p_i) approaches this (nats; SPiRL's value)
+  target_entropy: -8.0       # flat SAC target entropy (-|A|)
+  warmup_episodes: 5         # episodes before the first update; actions meanwhile from the (prior-initialised) policy, uniform random for sac (open)
+  skill_updates_per_step: 5  # updates per high-level (skill) transition (open: only T/H = 10 decisions per episode, so > 1 to learn in the budget)
+  flat_updates_per_step: 1   # updates per env step for flat SAC (standard UTD 1; flat SAC is learner-bound)
+  eval_period: 10            # evaluate the deterministic policy after every this many training episodes (and after the last)
+  eval_episodes: 5           # evaluation episodes, on a fixed set of reset seeds shared by every run
+  checkpoint_period: 10      # save checkpoint.pt (networks, optimiser, replay, RNG, rows) every this many episodes
 
-plots: {}
+plots:
+  smooth_episodes: 20        # trailing moving-average window (episodes) applied per seed before mean/std over seeds
+  final_episodes: 20         # "final success rate" = mean success over each run's last N training episodes
+  success_threshold: 0.8     # episodes to reach this smoothed mean success rate (issue 5: 80%)
+  waypoint_seed: 1           # reset seed of the target env giving the one state of the 10-waypoint figure (open: any fixed seed; this one starts the peg 8.5 mm off the hole axis and 0.21 rad off in yaw on the default env, near the mean offset of 8 mm of the 12 mm disc)
+  dpi: 120                   # resolution of the saved PNGs (small files, committed under results/)
 
 profiles:
   # CI smoke test: the whole chain in a few minutes on 2 cores. Numbers shrink, code paths do not.
   smoke:
     artifacts_dir: artifacts_smoke
     results_dir: artifacts_smoke/results
+    env:
+      episode_steps: 80        # shorter episodes; the expert still finishes in time
+    demos:
+      per_shape: 4             # a few demos per shape: stage 01 in seconds
+      max_attempts: 20
+    skills: {vae_steps: 60, prior_steps: 40, bc_steps: 40}
+    discriminator: {steps: 60}
+    rl: {seeds: 1, episodes: 3, warmup_episodes: 1, skill_updates_per_step: 2, batch_size: 32, eval_period: 2, eval_episodes: 1, checkpoint_period: 1, critic_hidden: [32, 32]}  # every method in seconds

@@ -143,21 +143,118 @@ SCHEMA = {
 }
 # --- env: simulation, controller, shapes, task (common/sim.py, common/shapes.py, common/env.py) ---
 ENV_SCHEMA = {
+    "physics_hz": Int(60, 2000),
+    "action_repeat": Int(1, 100),
+    "solver_iterations": Int(1, 1000),
+    "episode_steps": Int(1, 10000),
+    "max_step_xyz": Float(1e-5, 0.05),
+    "max_step_yaw": Float(1e-5, 0.5),
+    "stiffness_trans": Range(10.0, 5000.0),
+    "stiffness_yaw": Range(0.5, 200.0),
+    "stiffness_rot_xy": Float(0.5, 500.0),
+    "stiffness_null": Float(0.0, 500.0),
+    "damping_ratio": Float(0.05, 2.0),
+    "friction": Float(0.0, 2.0),
+    "workspace_xy": Float(0.001, 0.2),
+    "workspace_z": Range(-0.2, 0.5),
+    "workspace_yaw": Float(0.0, 2.5),
+    "peg_size": Float(0.005, 0.08),
+    "peg_length": Float(0.03, 0.3),
+    "peg_protrusion": Float(0.0, 0.2),
+    "clearance": Float(0.0001, 0.01),
+    "hole_depth": Float(0.005, 0.15),
+    "hole_wall": Float(0.005, 0.2),
+    "hole_floor": Float(0.002, 0.1),
+    "circle_sides": Int(8, 128),
+    "hole_x": Float(0.2, 0.8),
+    "hole_y": Float(-0.5, 0.5),
+    "hole_top_z": Float(0.0, 0.6),
+    "success_depth": Float(0.001, 0.15),
+    "init_height": Float(0.0, 0.2),
+    "init_xy_radius": Float(0.0, 0.1),
+    "init_yaw_range": Float(0.0, 1.5),
+    "reward_dist_scale": Float(0.0, 1000.0),
+    "success_bonus": Float(0.0, 1000.0),
 }
 # --- demos: scripted expert and stage 01 (common/expert.py, 01_collect_demos.py) ---
 DEMOS_SCHEMA = {
+    "per_shape": Int(1, 100000),
+    "max_attempts": Int(1, 1000000),
+    "action_noise": Float(0.0, 2.0),
+    "stiffness_noise": Float(0.0, 2.0),
+    "estimate_error": Float(0.0, 0.05),
+    "approach_height": Float(0.0, 0.1),
+    "xy_tolerance": Float(1e-5, 0.05),
+    "yaw_tolerance": Float(1e-4, 1.0),
+    "descend_force": Float(0.0, 100.0),
+    "stuck_depth": Float(0.0, 0.05),
+    "stuck_steps": Int(1, 1000),
+    "spiral_pitch": Float(1e-5, 0.01),
+    "spiral_step": Float(1e-5, 0.02),
+    "stiff_trans": Float(10.0, 5000.0),
+    "compliant_trans": Float(10.0, 5000.0),
+    "insert_trans_z": Float(10.0, 5000.0),
+    "stiff_yaw": Float(0.5, 200.0),
+    "compliant_yaw": Float(0.5, 200.0),
 }
 # --- skills: stage 02 (02_train_vae_priors.py, common/nets.py) ---
 SKILLS_SCHEMA = {
+    "horizon": Int(1, 100),
+    "latent_dim": Int(1, 64),
+    "beta": Float(0.0, 10.0),
+    "vae_hidden": List(Int(1, 4096), 1, 6),
+    "prior_hidden": List(Int(1, 4096), 1, 6),
+    "bc_hidden": List(Int(1, 4096), 1, 6),
+    "vae_steps": Int(1, 10**7),
+    "prior_steps": Int(1, 10**7),
+    "bc_steps": Int(1, 10**7),
+    "batch_size": Int(1, 65536),
+    "lr": Float(1e-7, 1.0),
+    "held_out_fraction": Float(0.01, 0.9),
+    "bc_action_clip": Float(0.5, 1.0),
 }
 # --- discriminator: stage 03 (03_train_discriminator.py) and task weights (common/weights.py) ---
 DISCRIMINATOR_SCHEMA = {
+    "hidden": List(Int(1, 4096), 1, 6),
+    "steps": Int(1, 10**7),
+    "batch_size": Int(1, 65536),
+    "lr": Float(1e-7, 1.0),
+    "held_out_fraction": Float(0.01, 0.9),
+    "contact_threshold": Float(0.0, 1000.0),
 }
 # --- rl: stage 04 (04_train_mprrl.py, common/sac.py) ---
+RL_METHODS = ("mprrl_adaptive", "mprrl_hardmax", "mprrl_uniform", "spirl", "spirl_oracle", "sac", "bc_sac")
 RL_SCHEMA = {
+    "seeds": Int(1, 100),
+    "episodes": Int(1, 10**6),
+    "methods": List(Choice(*RL_METHODS), 1, 7, unique=True),
+    "gamma": Float(0.0, 1.0),
+    "tau": Float(0.0, 1.0),
+    "critic_lr": Float(1e-7, 1.0),
+    "actor_lr": Float(1e-7, 1.0),
+    "alpha_lr": Float(1e-7, 1.0),
+    "batch_size": Int(1, 65536),
+    "buffer_size": Int(1, 10**8),
+    "critic_hidden": List(Int(1, 4096), 1, 8),
+    "actor_hidden": List(Int(1, 4096), 1, 8),
+    "policy_init": Choice("prior", "random"),
+    "init_alpha": Float(1e-8, 1e4),
+    "target_divergence": Float(0.0, 1e4),
+    "target_entropy": Float(-1e3, 1e3),
+    "warmup_episodes": Int(0, 10**6),
+    "skill_updates_per_step": Int(0, 1000),
+    "flat_updates_per_step": Int(0, 1000),
+    "eval_period": Int(1, 10**6),
+    "eval_episodes": Int(1, 1000),
+    "checkpoint_period": Int(1, 10**6),
 }
 # --- plots: stage 05 (05_eval_plots.py) ---
 PLOTS_SCHEMA = {
+    "smooth_episodes": Int(1, 10_000),
+    "final_episodes": Int(1, 10_000),
+    "success_threshold": Float(0.0, 1.0),
+    "waypoint_seed": Int(0, 2**31 - 1),
+    "dpi": Int(50, 600),
 }
 for _section, _schema in [("env", ENV_SCHEMA), ("demos", DEMOS_SCHEMA), ("skills", SKILLS_SCHEMA),
                           ("discriminator", DISCRIMINATOR_SCHEMA), ("rl", RL_SCHEMA),
@@ -242,6 +339,10 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
     else:
         items = [parse_override(o) for o in overrides]
     for key, value in items:
+        head, _, rest = key.partition(".")
+        if head in _LEAF_MAPPINGS and rest:  # e.g. cases.hexagon=[circle, square]
+            flat[head] = {**flat[head], rest: value}
+            continue
         _check_keys({key: value}, "override")
         flat[key] = value
     flat = {key: SCHEMA[key](key, v) for key, v in flat.items()}
@@ -271,7 +372,7 @@ def make_parser(doc):
 
 def from_cli(parser, argv=None):
     """Parse the command line and resolve the config; on a bad value print it and exit 2."""
-    args = parser.parse_args(argv)
+    args = parser.parse_intermixed_args(argv)  # overrides may stand before or after options
     try:
         cfg = load(args.profile, args.overrides, args.params)
     except ConfigError as e:

@@ -9,6 +9,8 @@ import math
 import torch
 import torch.nn as nn
 
+from common.artifacts import load_torch
+
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 LOG_2PI = math.log(2 * math.pi)
 
@@ -100,3 +102,144 @@ def squashed_log_prob(u, mean, log_std):
     # log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)), the numerically stable form.
     log_det = 2 * (math.log(2) - u - nn.functional.softplus(-2 * u))
     return -gaussian_nll(u, mean, log_std) - log_det.sum(-1)
+
+
+def gaussian_entropy(log_std):
+    """Entropy of a diagonal Gaussian, summed over the last dimension."""
+    return (log_std + 0.5 * (1 + LOG_2PI)).sum(-1)
+
+
+# ----------------------------------------------------------------------------------------------
+# Skill model (SPiRL, Pertsch et al. 2020): VAE over H-step action sequences + skill priors p_i(z|s)
+# ----------------------------------------------------------------------------------------------
+class SkillVAE(nn.Module):
+    """q(z | a_t..a_{t+H-1}) and an open-loop decoder z -> a_t..a_{t+H-1} in [-1, 1].
+
+    MLPs on the flattened H x act_dim sequence (an open choice; SPiRL uses LSTMs): H is fixed and
+    small (10 x 8 = 80 numbers), so an MLP fits it as well and is several times faster on a CPU.
+    """
+
+    def __init__(self, horizon, act_dim, latent_dim, hidden):
+        super().__init__()
+        self.horizon, self.act_dim, self.latent_dim, self.hidden = horizon, act_dim, latent_dim, list(hidden)
+        self.encoder = mlp(horizon * act_dim, 2 * latent_dim, hidden)
+        self.decoder = mlp(latent_dim, horizon * act_dim, hidden)
+
+    def encode(self, actions):
+        """actions [B, H, act_dim] -> (mean, log_std) of q(z | actions), each [B, latent_dim]."""
+        mean, log_std = self.encoder(actions.flatten(-2)).chunk(2, dim=-1)
+        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def decode(self, z):
+        """z [B, latent_dim] -> actions [B, H, act_dim] in [-1, 1] (tanh output)."""
+        out = torch.tanh(self.decoder(z))
+        return out.unflatten(-1, (self.horizon, self.act_dim))
+
+
+def vae_loss(vae, actions, beta):
+    """SPiRL's objective: reconstruction MSE + beta * KL(q(z|a) || N(0, I)).
+
+    As SPiRL's code does, both terms are means: the MSE over batch, steps and action entries, the
+    KL over batch and latent dimensions (so beta = 5e-4 has SPiRL's meaning). Returns
+    (loss, rec_mse, kl) with kl in nats summed over the latent dimensions (batch mean), for logs.
+    """
+    mean, log_std = vae.encode(actions)
+    z = mean + log_std.exp() * torch.randn_like(mean)
+    rec_mse = ((vae.decode(z) - actions) ** 2).mean()
+    zeros = torch.zeros_like(mean)
+    kl = gaussian_kl(mean, log_std, zeros, zeros).mean()
+    return rec_mse + beta * kl / vae.latent_dim, rec_mse, kl
+
+
+def prior_loss(prior, obs, q_mean, q_log_std):
+    """E_{z ~ q}[-log p(z | s)] in closed form (= KL(q || p) + H(q)); q is detached, as in SPiRL,
+    so the prior does not shape the embedding. Batch mean, nats."""
+    p_mean, p_log_std = prior(obs)
+    q_mean, q_log_std = q_mean.detach(), q_log_std.detach()
+    return (gaussian_kl(q_mean, q_log_std, p_mean, p_log_std) + gaussian_entropy(q_log_std)).mean()
+
+
+# ----------------------------------------------------------------------------------------------
+# Task discriminator D(s_t, a_t, s_{t+1}) -> logits over the m prior tasks
+# ----------------------------------------------------------------------------------------------
+class Discriminator(nn.Module):
+    """Logits over the m prior tasks from one transition.
+
+    Input features: s / in_scale, a, and (s' - s) / delta_scale. The change s' - s carries the
+    dynamics (how the peg moved under this action and contact), which is what differs between
+    shapes; it is orders of magnitude smaller than s, so it gets its own scale (stage 03 sets it to
+    the per-feature std of s' - s on the training transitions). Both scales are buffers (saved).
+    """
+
+    def __init__(self, obs_dim, act_dim, num_tasks, hidden, in_scale=None, delta_scale=None):
+        super().__init__()
+        self.obs_dim, self.act_dim, self.num_tasks, self.hidden = obs_dim, act_dim, num_tasks, list(hidden)
+        ones = torch.ones(obs_dim)
+        self.register_buffer("in_scale", ones.clone() if in_scale is None
+                             else torch.as_tensor(in_scale, dtype=torch.float32).clone())
+        self.register_buffer("delta_scale", ones.clone() if delta_scale is None
+                             else torch.as_tensor(delta_scale, dtype=torch.float32).clone())
+        self.net = mlp(2 * obs_dim + act_dim, num_tasks, hidden)
+
+    def forward(self, obs, act, next_obs):
+        x = torch.cat([obs / self.in_scale, act, (next_obs - obs) / self.delta_scale], dim=-1)
+        return self.net(x)
+
+
+# ----------------------------------------------------------------------------------------------
+# Saving and loading: constructor kwargs + state_dict, so a loader needs no config
+# ----------------------------------------------------------------------------------------------
+def packed(net):
+    """{'kwargs', 'state_dict'} of one of the networks above (buffers such as in_scale included)."""
+    if isinstance(net, SkillVAE):
+        kwargs = dict(horizon=net.horizon, act_dim=net.act_dim, latent_dim=net.latent_dim, hidden=net.hidden)
+    elif isinstance(net, GaussianMLP):
+        kwargs = dict(in_dim=net.in_dim, out_dim=net.out_dim, hidden=net.hidden)
+    elif isinstance(net, SquashedGaussianActor):
+        kwargs = dict(obs_dim=net.obs_dim, act_dim=net.act_dim, hidden=net.hidden)
+    elif isinstance(net, Discriminator):
+        kwargs = dict(obs_dim=net.obs_dim, act_dim=net.act_dim, num_tasks=net.num_tasks, hidden=net.hidden)
+    else:
+        raise TypeError(f"cannot pack {type(net).__name__}")
+    return {"kwargs": kwargs, "state_dict": {k: v.detach().clone() for k, v in net.state_dict().items()}}
+
+
+def unpacked(cls, blob):
+    net = cls(**blob["kwargs"])
+    net.load_state_dict(blob["state_dict"])
+    return net
+
+
+def _frozen(net):
+    """Eval mode, no gradients: stage 04 uses the skill model and discriminator as fixed functions."""
+    net.eval()
+    for p in net.parameters():
+        p.requires_grad_(False)
+    return net
+
+
+def skill_model_blob(vae, priors, prior_shapes):
+    """What stage 02 saves as skill_model.pt: priors = {name: GaussianMLP}."""
+    return {"vae": packed(vae), "priors": {name: packed(p) for name, p in priors.items()},
+            "prior_shapes": list(prior_shapes), "horizon": vae.horizon, "latent_dim": vae.latent_dim}
+
+
+def load_skill_model(path):
+    """skill_model.pt -> dict(vae=SkillVAE, priors={name: GaussianMLP}, prior_shapes, horizon,
+    latent_dim). For a case, priors has each prior shape and "pooled"; for an oracle, its shape.
+    Networks are frozen (eval mode, requires_grad False)."""
+    blob = load_torch(path, "02_train_vae_priors.py (make skills)")
+    return dict(vae=_frozen(unpacked(SkillVAE, blob["vae"])),
+                priors={name: _frozen(unpacked(GaussianMLP, b)) for name, b in blob["priors"].items()},
+                prior_shapes=list(blob["prior_shapes"]), horizon=blob["horizon"], latent_dim=blob["latent_dim"])
+
+
+def load_bc_policy(path):
+    """bc_policy.pt -> SquashedGaussianActor (trainable, train mode: bc_sac fine-tunes it)."""
+    return unpacked(SquashedGaussianActor, load_torch(path, "02_train_vae_priors.py (make skills)")["actor"])
+
+
+def load_discriminator(path):
+    """discriminator.pt -> (Discriminator (frozen), prior_shapes): logits column i is prior_shapes[i]."""
+    blob = load_torch(path, "03_train_discriminator.py (make discriminator)")
+    return _frozen(unpacked(Discriminator, blob["discriminator"])), list(blob["prior_shapes"])

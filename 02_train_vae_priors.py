@@ -1,0 +1,277 @@
+"""Stage 02: skill models (SPiRL skill VAE + skill priors), oracle skill models and BC policies.
+
+For every case (target shape -> prior shapes, `cases` in params.yaml):
+  1. a skill VAE q(z | a_t..a_t+H-1), p(a_t..a_t+H-1 | z) on the prior shapes' demos only,
+  2. one skill prior p_i(z | s_t) per prior shape, on that shape's demos, and a pooled prior on all
+     of them (for `spirl`), all fitted to the frozen VAE's q(z | a) (detached),
+  3. a behaviour-cloning policy (flat 8-d actions, tanh Gaussian) on the pooled prior demos (bc_sac).
+For every target shape, the oracle skill model: a VAE and one prior on that shape's own demos
+(spirl_oracle). Nothing of a case but its oracle reads the target shape's demos.
+
+Demos are split into train / held-out by episode (per shape, the same split as stage 03). Metrics
+on held-out episodes: reconstruction MSE against the mean-action-sequence baseline, KL, and the
+prior NLL matrix (prior of shape i on held-out windows of shape j). Outputs in artifacts_dir/skills/:
+  <case>/skill_model.pt, <case>/bc_policy.pt, oracle_<shape>/skill_model.pt,
+  <model>/losses.png, <model>/metrics.csv, and metrics.csv (all models, written last).
+
+  python 02_train_vae_priors.py [--profile smoke] [--case hexagon] [--force] [key=value ...]
+"""
+import hashlib
+import json
+import zlib
+
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import torch
+from tqdm import tqdm
+
+from common import artifacts, config, nets
+from common.demo_data import action_windows, demo_path, load_demos, split_episodes, transitions
+from common.env import OBS_SCALE
+
+# ---- arguments ----
+parser = config.make_parser(__doc__)
+parser.add_argument("--case", default="all",
+                    help="train only this case (its skill model, BC policy and its target's oracle), or 'all'")
+parser.add_argument("--force", action="store_true", help="retrain models whose inputs and settings are unchanged")
+args, cfg = config.from_cli(parser)
+sk = cfg.skills
+torch.set_num_threads(cfg.torch_threads)
+if args.case != "all" and args.case not in cfg.cases:
+    artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")
+# ---- which models: name -> the shapes whose demos it reads ----
+# A case's model reads only its prior shapes; an oracle only its own shape (the leak test checks it).
+all_models = {}
+for target, prior_shapes in cfg.cases.items():
+    all_models[target] = list(prior_shapes)
+    all_models[f"oracle_{target}"] = [target]
+selected = [m for m in all_models if args.case == "all" or m in (args.case, f"oracle_{args.case}")]
+for name in selected:  # check every input before any work
+    for shape in all_models[name]:
+        artifacts.require(demo_path(cfg, shape), "01_collect_demos.py (make demos)")
+out_dir = artifacts.stage_dir(cfg, "skills")
+artifacts.save_config(cfg, out_dir)
+
+
+def fingerprint(name, shapes):
+    """Hash of everything a model depends on: its settings, the seed and its demo files' bytes."""
+    h = hashlib.sha256(json.dumps([name, shapes, cfg.seed, sk.to_dict()], sort_keys=True).encode())
+    for shape in shapes:
+        h.update(demo_path(cfg, shape).read_bytes())
+    return h.hexdigest()
+
+
+def batches(n, batch_size, steps, rng):
+    """`steps` index batches drawn with replacement from range(n)."""
+    for _ in range(steps):
+        yield torch.as_tensor(rng.integers(0, n, batch_size))
+
+
+# ---- training loop of every model ----
+for name in selected:
+    shapes = all_models[name]
+    is_oracle = name.startswith("oracle_")
+    model_dir = artifacts.stage_dir(cfg, "skills", name)
+    stamp = fingerprint(name, shapes)
+    if (not args.force and (model_dir / "metrics.csv").exists()
+            and (model_dir / "fingerprint.txt").exists() and (model_dir / "fingerprint.txt").read_text() == stamp):
+        print(f"[{name}] up to date (inputs and settings unchanged), skipping; --force retrains")
+        continue
+    # Seeded by (seed, model name) alone, so a model is the same whether trained alone (--case) or not.
+    model_seed = (cfg.seed * 1_000_003 + zlib.crc32(name.encode())) % 2**31
+    artifacts.seed_everything(model_seed)
+    rng = np.random.default_rng(model_seed)
+    print(f"[{name}] demos of {', '.join(shapes)}; seed {model_seed}")
+
+    # ---- data: H-step windows (start obs, actions) and transitions, split by episode ----
+    train, held = {}, {}  # shape -> dict(obs [W,19], actions [W,H,8], t_obs [N,19], t_act [N,8])
+    for shape in shapes:
+        demo = load_demos(cfg, shape)
+        train_eps, held_eps = split_episodes(demo, sk.held_out_fraction, cfg.seed, shape)
+        for part, eps in ((train, train_eps), (held, held_eps)):
+            obs, acts = action_windows(demo, eps, sk.horizon)
+            t_obs, t_act, _ = transitions(demo, eps)
+            part[shape] = {k: torch.as_tensor(v) for k, v in
+                           dict(obs=obs, actions=acts, t_obs=t_obs, t_act=t_act).items()}
+        if len(train[shape]["actions"]) == 0 or len(held[shape]["actions"]) == 0:
+            artifacts.fail(f"{shape}: no {sk.horizon}-step windows in the train or held-out demos")
+    pooled_train = {k: torch.cat([train[s][k] for s in shapes]) for k in train[shapes[0]]}
+    pooled_held = {k: torch.cat([held[s][k] for s in shapes]) for k in held[shapes[0]]}
+    act_dim, obs_dim = pooled_train["actions"].shape[-1], pooled_train["obs"].shape[-1]
+    curves = {}  # name -> list of (step, value); "held" curves are on the held-out windows
+    eval_steps = lambda steps: set(np.linspace(0, steps - 1, 41).astype(int).tolist())  # ~40 held-out points
+
+    # ---- 1. skill VAE: reconstruction + beta * KL(q || N(0, I)) on all of the model's windows ----
+    vae = nets.SkillVAE(sk.horizon, act_dim, sk.latent_dim, sk.vae_hidden)
+    opt = torch.optim.Adam(vae.parameters(), lr=sk.lr)
+    curves["VAE rec MSE train"], curves["VAE rec MSE held"] = [], []
+    checkpoints = eval_steps(sk.vae_steps)
+    bar = tqdm(batches(len(pooled_train["actions"]), sk.batch_size, sk.vae_steps, rng), total=sk.vae_steps,
+               desc=f"{name} VAE", mininterval=1.0)
+    for step, idx in enumerate(bar):
+        loss, rec, kl = nets.vae_loss(vae, pooled_train["actions"][idx], sk.beta)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        curves["VAE rec MSE train"].append((step, rec.item()))
+        if step in checkpoints:
+            with torch.no_grad():
+                held_actions = pooled_held["actions"]
+                held_rec = ((vae.decode(vae.encode(held_actions)[0]) - held_actions) ** 2).mean().item()
+            curves["VAE rec MSE held"].append((step, held_rec))
+        bar.set_postfix(rec=f"{rec.item():.4f}", kl=f"{kl.item():.1f}", refresh=False)
+    nets._frozen(vae)
+
+    # ---- 2. skill priors p_i(z|s): one per shape (+ pooled for a case), on q(z|a) of the frozen VAE ----
+    with torch.no_grad():
+        for part in (train, held):
+            for shape in shapes:
+                part[shape]["q_mean"], part[shape]["q_log_std"] = vae.encode(part[shape]["actions"])
+    prior_data = {shape: train[shape] for shape in shapes}
+    if not is_oracle:
+        prior_data["pooled"] = {k: torch.cat([train[s][k] for s in shapes]) for k in ("obs", "q_mean", "q_log_std")}
+    priors = {p: nets.GaussianMLP(obs_dim, sk.latent_dim, sk.prior_hidden, in_scale=OBS_SCALE) for p in prior_data}
+    # One Adam over all priors: their losses touch disjoint parameters, so this equals one Adam each.
+    opt = torch.optim.Adam([w for p in priors.values() for w in p.parameters()], lr=sk.lr)
+    for p in priors:
+        curves[f"prior {p} train"], curves[f"prior {p} held"] = [], []
+    held_prior_data = {shape: held[shape] for shape in shapes}
+    if not is_oracle:
+        held_prior_data["pooled"] = {k: torch.cat([held[s][k] for s in shapes]) for k in ("obs", "q_mean", "q_log_std")}
+    checkpoints = eval_steps(sk.prior_steps)
+    bar = tqdm(range(sk.prior_steps), desc=f"{name} priors", mininterval=1.0)
+    for step in bar:
+        losses = {}
+        for p, data in prior_data.items():
+            idx = torch.as_tensor(rng.integers(0, len(data["obs"]), sk.batch_size))
+            losses[p] = nets.prior_loss(priors[p], data["obs"][idx], data["q_mean"][idx], data["q_log_std"][idx])
+        opt.zero_grad(set_to_none=True)
+        sum(losses.values()).backward()
+        opt.step()
+        for p, v in losses.items():
+            curves[f"prior {p} train"].append((step, v.item()))
+            if step in checkpoints:
+                with torch.no_grad():
+                    h = held_prior_data[p]
+                    curves[f"prior {p} held"].append((step, nets.prior_loss(priors[p], h["obs"], h["q_mean"],
+                                                                            h["q_log_std"]).item()))
+        bar.set_postfix(nll=f"{np.mean([v.item() for v in losses.values()]):.2f}", refresh=False)
+    for p in priors.values():
+        nets._frozen(p)
+    artifacts.save_torch(model_dir / "skill_model.pt", nets.skill_model_blob(vae, priors, shapes))
+
+    # ---- 3. BC policy (cases only): max-likelihood tanh Gaussian on the pooled prior transitions ----
+    bc = None
+    if not is_oracle:
+        # hidden sizes = skills.bc_hidden, which must equal the flat SAC actor's so bc_sac loads it as is
+        bc = nets.SquashedGaussianActor(obs_dim, act_dim, sk.bc_hidden, in_scale=OBS_SCALE)
+        opt = torch.optim.Adam(bc.parameters(), lr=sk.lr)
+        u_train = torch.atanh(pooled_train["t_act"].clamp(-sk.bc_action_clip, sk.bc_action_clip))
+        u_held = torch.atanh(pooled_held["t_act"].clamp(-sk.bc_action_clip, sk.bc_action_clip))
+        curves["BC train"], curves["BC held"] = [], []
+        checkpoints = eval_steps(sk.bc_steps)
+        bar = tqdm(batches(len(u_train), sk.batch_size, sk.bc_steps, rng), total=sk.bc_steps,
+                   desc=f"{name} BC", mininterval=1.0)
+        for step, idx in enumerate(bar):
+            mean, log_std = bc(pooled_train["t_obs"][idx])
+            loss = nets.gaussian_nll(u_train[idx], mean, log_std).mean()  # the tanh Jacobian is data-only
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            curves["BC train"].append((step, loss.item()))
+            if step in checkpoints:
+                with torch.no_grad():
+                    mean, log_std = bc(pooled_held["t_obs"])
+                    curves["BC held"].append((step, nets.gaussian_nll(u_held, mean, log_std).mean().item()))
+            bar.set_postfix(nll=f"{loss.item():.3f}", refresh=False)
+        artifacts.save_torch(model_dir / "bc_policy.pt", {"actor": nets.packed(bc)})
+
+    # ---- metrics on the held-out episodes ----
+    rows = []
+    add = lambda metric, value, prior="", data="": rows.append(
+        dict(model=name, metric=metric, prior=prior, data=data, value=float(value)))
+    mean_sequence = pooled_train["actions"].mean(0)  # the trivial baseline: one fixed H-step sequence
+    with torch.no_grad():
+        for shape in shapes + (["all"] if len(shapes) > 1 else []):
+            h = pooled_held if shape == "all" else held[shape]
+            q_mean, q_log_std = vae.encode(h["actions"])
+            rec = ((vae.decode(q_mean) - h["actions"]) ** 2).mean().item()  # decoded from the mean of q
+            base = ((mean_sequence - h["actions"]) ** 2).mean().item()
+            zeros = torch.zeros_like(q_mean)
+            add("rec_mse", rec, data=shape)
+            add("baseline_mse", base, data=shape)
+            add("rec_ratio", rec / base, data=shape)
+            add("kl", nets.gaussian_kl(q_mean, q_log_std, zeros, zeros).mean(), data=shape)
+        # NLL matrix: E_{z~q(z|a)}[-log p_i(z|s)] of prior i on held-out windows of shape j (nats);
+        # N(0, I) is the reference an uninformative prior would score.
+        for shape in shapes:
+            h = held[shape]
+            for p, prior in priors.items():
+                add("prior_nll", nets.prior_loss(prior, h["obs"], h["q_mean"], h["q_log_std"]), prior=p, data=shape)
+            zeros = torch.zeros_like(h["q_mean"])
+            unit = (nets.gaussian_kl(h["q_mean"], h["q_log_std"], zeros, zeros)
+                    + nets.gaussian_entropy(h["q_log_std"])).mean()
+            add("prior_nll", unit, prior="N(0,I)", data=shape)
+            if len(shapes) > 1:  # is the shape's own prior the best of the per-shape priors on its data?
+                nll = {p: nets.prior_loss(priors[p], h["obs"], h["q_mean"], h["q_log_std"]).item() for p in shapes}
+                add("own_prior_best", min(nll, key=nll.get) == shape, prior=shape, data=shape)
+        if bc is not None:
+            mean, log_std = bc(pooled_held["t_obs"])
+            add("bc_nll", -nets.squashed_log_prob(u_held, mean, log_std).mean(), data="all")
+            add("bc_mse", ((torch.tanh(mean) - pooled_held["t_act"]) ** 2).mean(), data="all")
+            add("bc_baseline_mse", ((pooled_train["t_act"].mean(0) - pooled_held["t_act"]) ** 2).mean(), data="all")
+    add("train_windows", len(pooled_train["actions"]), data="all")
+    add("held_out_windows", len(pooled_held["actions"]), data="all")
+
+    # ---- loss curves (train: every step, thin; held-out: ~40 points, thick) ----
+    panels = [("VAE", "VAE reconstruction MSE", True), ("prior", "skill priors: NLL of z ~ q (nats)", False)]
+    if bc is not None:
+        panels.append(("BC", "BC policy: NLL of atanh(a)", False))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.4))
+    for ax, (prefix, title, log_y) in zip(axes, panels):
+        for i, train_key in enumerate(k for k in curves if k.startswith(prefix) and k.endswith(" train")):
+            label = train_key[len(prefix):-len(" train")].strip() or "train"
+            steps, values = zip(*curves[train_key])
+            ax.plot(steps, values, lw=0.4, alpha=0.4, color=f"C{i}")
+            steps, values = zip(*curves[train_key.replace(" train", " held")])
+            ax.plot(steps, values, lw=1.6, color=f"C{i}", label=f"{label} (held-out)" if label != "train" else "held-out")
+        ax.set_title(f"{name}: {title}", fontsize=9)
+        ax.set_xlabel("gradient step")
+        if log_y:
+            ax.set_yscale("log")
+        ax.legend(fontsize=7)
+    artifacts.save_figure(model_dir / "losses.png", fig)
+    plt.close(fig)
+
+    artifacts.save_csv(model_dir / "metrics.csv", pd.DataFrame(rows))
+    artifacts.save_config(cfg, model_dir)
+    artifacts.write_text(model_dir / "fingerprint.txt", stamp)  # last: marks the model complete
+
+# ---- the metrics table of every model (skills/metrics.csv, the stage's make target, last) ----
+missing = [m for m in all_models if not (out_dir / m / "metrics.csv").exists()]
+tables = [pd.read_csv(out_dir / m / "metrics.csv", keep_default_na=False, na_values={"value": [""]}) for m in all_models if m not in missing]
+metrics = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()
+for m in dict.fromkeys(metrics["model"]) if len(metrics) else []:
+    t = metrics[metrics["model"] == m]
+    print(f"\n== {m} (held-out episodes) ==")
+    vae_part = t[t["metric"].isin(["rec_mse", "baseline_mse", "rec_ratio", "kl"])]
+    print(vae_part.pivot(index="data", columns="metric", values="value").to_string(float_format="%.4g"))
+    nll = t[t["metric"] == "prior_nll"].pivot(index="prior", columns="data", values="value")
+    print("prior NLL (rows: prior, columns: held-out data of shape; nats):")
+    print(nll.to_string(float_format="%.3f"))
+    best = t[t["metric"] == "own_prior_best"]
+    if len(best):
+        print("own prior best on its data: " + ", ".join(f"{r.data}={'yes' if r.value else 'no'}"
+                                                        for r in best.itertuples()))
+    bc_part = t[t["metric"].str.startswith("bc_")]
+    if len(bc_part):
+        print("BC: " + ", ".join(f"{r.metric}={r.value:.4g}" for r in bc_part.itertuples()))
+if missing:
+    print(f"\nnot writing skills/metrics.csv: models not trained yet: {', '.join(missing)} "
+          f"(run without --case to train them)")
+else:
+    artifacts.save_csv(out_dir / "metrics.csv", metrics)
+    print(f"\nwrote {out_dir / 'metrics.csv'}")

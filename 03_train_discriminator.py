@@ -1,0 +1,195 @@
+"""Stage 03: the task discriminator D(s_t, a_t, s_t+1) -> logits over a case's prior shapes.
+
+For every case, a classifier over its m prior shapes, trained by cross-entropy on their demo
+transitions (never the target's; class-balanced batches), split into train / held-out by episode
+(per shape, the same split as stage 02). During RL, `common.weights` turns its output into the task
+weights of MPR-RL (adaptive = softmax, hardmax = one-hot of the argmax, uniform = 1/m).
+
+Free-space motion looks alike for every shape, so D can tell the shapes apart only in contact:
+the held-out accuracy is reported overall, per class, for transitions in contact (|f_z| above
+`discriminator.contact_threshold` at s or s') and in free space, and per skill (the argmax of the
+softmax averaged over H consecutive transitions, the rule `common.weights` uses during RL).
+Outputs in artifacts_dir/discriminator/:
+  <case>/discriminator.pt, <case>/confusion.csv, <case>/confusion.png, <case>/metrics.csv,
+  and metrics.csv (all cases, written last).
+
+  python 03_train_discriminator.py [--profile smoke] [--case hexagon] [--force] [key=value ...]
+"""
+import hashlib
+import json
+import zlib
+
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from common import artifacts, config, nets
+from common.demo_data import demo_path, episode_rows, load_demos, split_episodes
+from common.env import OBS_SCALE
+
+# ---- arguments ----
+parser = config.make_parser(__doc__)
+parser.add_argument("--case", default="all", help="train only this case's discriminator, or 'all'")
+parser.add_argument("--force", action="store_true", help="retrain discriminators whose inputs and settings are unchanged")
+args, cfg = config.from_cli(parser)
+dc = cfg.discriminator
+torch.set_num_threads(cfg.torch_threads)
+if args.case != "all" and args.case not in cfg.cases:
+    artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")
+selected = [c for c in cfg.cases if args.case in ("all", c)]
+for case in selected:  # check every input before any work; a case reads its prior shapes only
+    for shape in cfg.cases[case]:
+        artifacts.require(demo_path(cfg, shape), "01_collect_demos.py (make demos)")
+out_dir = artifacts.stage_dir(cfg, "discriminator")
+artifacts.save_config(cfg, out_dir)
+horizon = cfg.skills.horizon  # the skill length over which RL averages D's softmax
+
+
+def fingerprint(case, shapes):
+    """Hash of everything a discriminator depends on: settings, seed, its demo files' bytes."""
+    h = hashlib.sha256(json.dumps([case, shapes, cfg.seed, dc.to_dict(), horizon], sort_keys=True).encode())
+    for shape in shapes:
+        h.update(demo_path(cfg, shape).read_bytes())
+    return h.hexdigest()
+
+
+for case in selected:
+    shapes = list(cfg.cases[case])
+    m = len(shapes)
+    case_dir = artifacts.stage_dir(cfg, "discriminator", case)
+    stamp = fingerprint(case, shapes)
+    if (not args.force and (case_dir / "metrics.csv").exists()
+            and (case_dir / "fingerprint.txt").exists() and (case_dir / "fingerprint.txt").read_text() == stamp):
+        print(f"[{case}] up to date (inputs and settings unchanged), skipping; --force retrains")
+        continue
+    seed = (cfg.seed * 1_000_003 + zlib.crc32(f"discriminator_{case}".encode())) % 2**31
+    artifacts.seed_everything(seed)
+    rng = np.random.default_rng(seed)
+    print(f"[{case}] discriminator over {', '.join(shapes)}; seed {seed}")
+
+    # ---- data: transitions of each prior shape, split by episode; held-out also as skill chunks ----
+    train, held, held_chunks = [], [], []  # per class: (obs, act, next_obs) tensors; chunks: [C, H] row ids
+    for shape in shapes:
+        demo = load_demos(cfg, shape)
+        train_eps, held_eps = split_episodes(demo, dc.held_out_fraction, cfg.seed, shape)
+        for part, eps in ((train, train_eps), (held, held_eps)):
+            rows = np.concatenate([episode_rows(demo, e) for e in eps])
+            part.append(tuple(torch.as_tensor(demo[k][rows]) for k in ("obs", "actions", "next_obs")))
+        # consecutive non-overlapping H-step chunks of each held-out episode, as row ids into held[-1]
+        chunks, offset = [], 0
+        for e in held_eps:
+            n = len(episode_rows(demo, e))
+            chunks += [offset + np.arange(t, t + horizon) for t in range(0, n - horizon + 1, horizon)]
+            offset += n
+        held_chunks.append(np.array(chunks, dtype=np.int64).reshape(-1, horizon))
+    # s' - s is tiny next to s: scale it by its own per-feature std on the training transitions
+    delta = torch.cat([nobs - obs for obs, _, nobs in train])
+    delta_scale = delta.std(0).clamp_min(1e-6)
+
+    # ---- train: cross-entropy with class-balanced batches (each shape an equal share) ----
+    disc = nets.Discriminator(OBS_SCALE.shape[0], train[0][1].shape[1], m, dc.hidden,
+                              in_scale=OBS_SCALE, delta_scale=delta_scale)
+    opt = torch.optim.Adam(disc.parameters(), lr=dc.lr)
+    per_class = max(1, dc.batch_size // m)
+    labels = torch.arange(m).repeat_interleave(per_class)
+    held_labels = [torch.full((len(h[0]),), i) for i, h in enumerate(held)]
+    held_ce = lambda: np.mean([F.cross_entropy(disc(*h), y).item() for h, y in zip(held, held_labels)])
+    checkpoints = set(np.linspace(0, dc.steps - 1, 41).astype(int).tolist())
+    curve, held_curve = [], []  # train CE every step; class-mean held-out CE at ~40 steps
+    bar = tqdm(range(dc.steps), desc=f"{case} discriminator", mininterval=1.0)
+    for step in bar:
+        picks = [torch.as_tensor(rng.integers(0, len(t[0]), per_class)) for t in train]
+        obs, act, nobs = (torch.cat([t[k][i] for t, i in zip(train, picks)]) for k in range(3))
+        loss = F.cross_entropy(disc(obs, act, nobs), labels)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        curve.append(loss.item())
+        if step in checkpoints:
+            with torch.no_grad():
+                held_curve.append((step, held_ce()))
+        bar.set_postfix(ce=f"{loss.item():.3f}", refresh=False)
+    nets._frozen(disc)
+    artifacts.save_torch(case_dir / "discriminator.pt", {"discriminator": nets.packed(disc), "prior_shapes": shapes})
+
+    # ---- held-out evaluation: per class, contact vs free space, per skill, confusion matrix ----
+    rows = []
+    add = lambda metric, value, data="": rows.append(dict(case=case, metric=metric, data=data, value=float(value)))
+    confusion = np.zeros((m, m), dtype=np.int64)  # [true, predicted]
+    correct, in_contact, skill_correct = [], [], []
+    with torch.no_grad():
+        for label, ((obs, act, nobs), chunks) in enumerate(zip(held, held_chunks)):
+            probs = torch.softmax(disc(obs, act, nobs), dim=-1)
+            pred = probs.argmax(-1).numpy()
+            np.add.at(confusion, (label, pred), 1)
+            correct.append(pred == label)
+            in_contact.append(((obs[:, -1].abs() > dc.contact_threshold)
+                               | (nobs[:, -1].abs() > dc.contact_threshold)).numpy())
+            shape = shapes[label]
+            add("accuracy", (pred == label).mean(), shape)
+            contact = in_contact[-1]
+            add("accuracy_contact", (pred == label)[contact].mean() if contact.any() else np.nan, shape)
+            add("accuracy_free", (pred == label)[~contact].mean() if (~contact).any() else np.nan, shape)
+            skill_pred = probs.numpy()[chunks].mean(1).argmax(-1) if len(chunks) else np.zeros(0, int)
+            skill_correct.append(skill_pred == label)
+            add("skill_accuracy", (skill_pred == label).mean() if len(chunks) else np.nan, shape)
+    correct, in_contact = np.concatenate(correct), np.concatenate(in_contact)
+    add("accuracy", correct.mean(), "all")
+    add("balanced_accuracy", np.mean([c.mean() for c in np.split(correct, np.cumsum(confusion.sum(1))[:-1])]), "all")
+    add("accuracy", correct[in_contact].mean() if in_contact.any() else np.nan, "contact")
+    add("accuracy", correct[~in_contact].mean() if (~in_contact).any() else np.nan, "free")
+    add("skill_accuracy", np.concatenate(skill_correct).mean(), "all")
+    add("chance", 1.0 / m, "all")
+    add("contact_fraction", in_contact.mean(), "all")
+    add("held_out_transitions", len(correct), "all")
+    add("train_transitions", sum(len(t[0]) for t in train), "all")
+    add("final_train_ce", np.mean(curve[-100:]), "all")
+    add("held_out_ce", held_curve[-1][1], "all")
+
+    confusion_df = pd.DataFrame(confusion, index=pd.Index(shapes, name="true"), columns=shapes)
+    artifacts.save_csv(case_dir / "confusion.csv", confusion_df.reset_index())
+    fig, (ax_c, ax_l) = plt.subplots(1, 2, figsize=(9, 3.6))
+    normalized = confusion / confusion.sum(1, keepdims=True).clip(min=1)
+    ax_c.imshow(normalized, vmin=0, vmax=1, cmap="Blues")
+    for i in range(m):
+        for j in range(m):
+            ax_c.text(j, i, f"{normalized[i, j]:.2f}\n({confusion[i, j]})", ha="center", va="center", fontsize=8,
+                      color="white" if normalized[i, j] > 0.6 else "black")
+    ax_c.set_xticks(range(m), shapes)
+    ax_c.set_yticks(range(m), shapes)
+    ax_c.set_xlabel("predicted")
+    ax_c.set_ylabel("true")
+    ax_c.set_title(f"case {case}: held-out transitions")
+    ax_l.plot(curve, lw=0.4, alpha=0.5, label="train")
+    ax_l.plot(*zip(*held_curve), lw=1.6, color="C0", label="held-out (class mean)")
+    ax_l.axhline(np.log(m), ls="--", c="gray", lw=0.8, label="chance (log m)")
+    ax_l.set_xlabel("gradient step")
+    ax_l.set_title("cross-entropy")
+    ax_l.legend(fontsize=7)
+    artifacts.save_figure(case_dir / "confusion.png", fig)
+    plt.close(fig)
+    artifacts.save_csv(case_dir / "metrics.csv", pd.DataFrame(rows))
+    artifacts.save_config(cfg, case_dir)
+    artifacts.write_text(case_dir / "fingerprint.txt", stamp)  # last: marks the case complete
+
+# ---- the metrics table of every case (discriminator/metrics.csv, the stage's make target, last) ----
+missing = [c for c in cfg.cases if not (out_dir / c / "metrics.csv").exists()]
+tables = [pd.read_csv(out_dir / c / "metrics.csv", keep_default_na=False, na_values={"value": [""]}) for c in cfg.cases if c not in missing]
+for t in tables:
+    case = t["case"].iloc[0]
+    print(f"\n== case {case}: held-out accuracy (chance {1 / len(cfg.cases[case]):.3f}) ==")
+    wide = t.pivot(index="metric", columns="data", values="value")
+    print(wide[[c for c in ["all", "contact", "free", *cfg.cases[case]] if c in wide]].to_string(
+        float_format="%.3f", na_rep=""))
+    print(pd.read_csv(out_dir / case / "confusion.csv").to_string(index=False))
+if missing:
+    print(f"\nnot writing discriminator/metrics.csv: cases not trained yet: {', '.join(missing)} "
+          f"(run without --case to train them)")
+else:
+    artifacts.save_csv(out_dir / "metrics.csv", pd.concat(tables, ignore_index=True))
+    print(f"\nwrote {out_dir / 'metrics.csv'}")

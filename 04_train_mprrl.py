@@ -1,0 +1,361 @@
+"""Stage 04: RL on each case's target shape with every method (MPR-RL and its baselines).
+
+For each case (target shape, with its three prior shapes), method and seed:
+  mprrl_adaptive | mprrl_hardmax | mprrl_uniform  skill-space SAC, KL to each prior shape's skill
+                  prior weighted by the discriminator's task weights (softmax / one-hot / 1/m)
+  spirl           skill-space SAC, one prior: the case's pooled prior (m = 1)
+  spirl_oracle    skill-space SAC with the target shape's own skill model and prior (m = 1)
+  sac             flat SAC on the 8-d action from scratch (target entropy -8)
+  bc_sac          flat SAC whose actor starts from the case's BC policy
+Skill-space methods: pi(z|s) picks a skill z every H actions, the skill decoder turns it into H
+actions, the high-level reward is their sum (a skill ends early if the episode ends), and the task
+weights for the next skill come from the last skill's transitions (uniform at an episode's start).
+
+Outputs per run in artifacts_dir/rl/<case>/<method>/seed<k>/: progress.csv (one row per training
+episode), eval.csv (deterministic-policy evaluations), config.yaml, checkpoint.pt (every
+rl.checkpoint_period episodes: a killed run resumes from it and ends with the same numbers), and
+summary.json last. A run with summary.json is skipped unless --force.
+
+  python 04_train_mprrl.py                                   # every case, method, seed
+  python 04_train_mprrl.py --case hexagon --method mprrl_adaptive --seed 0
+  python 04_train_mprrl.py --list-runs                       # case/method/seedK per line (Makefile)
+"""
+import argparse
+import json
+import math
+import random
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm import tqdm
+
+from common import artifacts, config, nets, sac, weights
+from common.env import OBS_SCALE, PegInHoleEnv
+
+SKILL_METHODS = ("mprrl_adaptive", "mprrl_hardmax", "mprrl_uniform", "spirl", "spirl_oracle")
+FLAT_METHODS = ("sac", "bc_sac")
+OBS_DIM, ACT_DIM = 19, 8
+EVAL_SEED_KEY = 10**6  # eval episodes use SeedSequence([seed, EVAL_SEED_KEY, j]): one fixed set for all runs
+
+
+# ---- command line ----
+parser = config.make_parser(__doc__)
+parser.add_argument("--case", default="all", help="target shape of the case to run (a key of `cases`), or all")
+parser.add_argument("--method", default="all", help=f"one of {', '.join(config.RL_METHODS)}, or all (rl.methods)")
+parser.add_argument("--seed", default="all", help="seed index k (0..rl.seeds-1), or all")
+parser.add_argument("--list-runs", action="store_true", help="print the selected runs as case/method/seedK and exit")
+parser.add_argument("--force", action="store_true", help="rerun complete runs (summary.json present) from scratch")
+parser.add_argument("--stop-after-episodes", type=int, default=None, help=argparse.SUPPRESS)  # tests: simulate a kill
+
+
+def select_runs(cfg, args):
+    """[(case, method, k)] chosen by --case/--method/--seed (each may be 'all')."""
+    cases = list(cfg.cases) if args.case == "all" else [args.case]
+    methods = list(cfg.rl.methods) if args.method == "all" else [args.method]
+    if args.seed != "all" and not args.seed.isdigit():
+        artifacts.fail(f"--seed {args.seed}: expected a seed index 0, 1, ... or all")
+    seeds = list(range(cfg.rl.seeds)) if args.seed == "all" else [int(args.seed)]
+    for c in cases:
+        if c not in cfg.cases:
+            artifacts.fail(f"--case {c}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")
+    for m in methods:
+        if m not in config.RL_METHODS:
+            artifacts.fail(f"--method {m}: unknown (methods: {', '.join(config.RL_METHODS)})")
+    return [(c, m, k) for c in cases for m in methods for k in seeds]
+
+
+def seed_of(*keys):
+    """A 32-bit seed derived from a tuple of non-negative ints (independent streams per key)."""
+    return int(np.random.SeedSequence(list(keys)).generate_state(1)[0])
+
+
+# ---- what each method loads (and only that: SPEC section 1's data-use table) ----
+def load_method(cfg, case, method):
+    """The frozen models a method acts with. Nothing else is opened (tests run each method with
+    only its allowed artifacts present)."""
+    skills = Path(cfg.artifacts_dir) / "skills"
+    if method == "sac":
+        return {}
+    if method == "bc_sac":
+        actor = nets.load_bc_policy(artifacts.require(skills / case / "bc_policy.pt"))
+        if actor.hidden != list(cfg.rl.actor_hidden):
+            artifacts.fail(f"the BC policy has hidden sizes {actor.hidden} but rl.actor_hidden is "
+                           f"{cfg.rl.actor_hidden}; they must match (skills.bc_hidden = rl.actor_hidden)")
+        return {"bc_actor": actor}
+    if method == "spirl_oracle":  # the target shape's own skill model: the only method that sees its demos
+        model = nets.load_skill_model(artifacts.require(skills / f"oracle_{case}" / "skill_model.pt"))
+        return {"vae": model["vae"], "priors": [model["priors"][case]], "init_prior": model["priors"][case],
+                "horizon": model["horizon"], "latent_dim": model["latent_dim"]}
+    model = nets.load_skill_model(artifacts.require(skills / case / "skill_model.pt"))
+    if list(model["prior_shapes"]) != list(cfg.cases[case]):
+        artifacts.fail(f"skills/{case}/skill_model.pt has prior shapes {model['prior_shapes']}, params.yaml "
+                       f"cases.{case} = {cfg.cases[case]}: rerun stage 02")
+    out = {"vae": model["vae"], "init_prior": model["priors"]["pooled"],
+           "horizon": model["horizon"], "latent_dim": model["latent_dim"]}
+    if method == "spirl":
+        out["priors"] = [model["priors"]["pooled"]]
+        return out
+    disc, disc_shapes = nets.load_discriminator(
+        artifacts.require(Path(cfg.artifacts_dir) / "discriminator" / case / "discriminator.pt"))
+    if list(disc_shapes) != list(cfg.cases[case]):
+        artifacts.fail(f"discriminator/{case} has prior shapes {disc_shapes}, params.yaml cases.{case} = "
+                       f"{cfg.cases[case]}: rerun stage 03")
+    out["priors"] = [model["priors"][s] for s in cfg.cases[case]]
+    out["discriminator"], out["weight_mode"] = disc, method.removeprefix("mprrl_")
+    return out
+
+
+def make_agent(cfg, method, models):
+    r = cfg.rl
+    common = dict(obs_dim=OBS_DIM, critic_hidden=r.critic_hidden, in_scale=OBS_SCALE, gamma=r.gamma, tau=r.tau,
+                  critic_lr=r.critic_lr, actor_lr=r.actor_lr, alpha_lr=r.alpha_lr, init_alpha=r.init_alpha)
+    if method in FLAT_METHODS:
+        actor = nets.SquashedGaussianActor(OBS_DIM, ACT_DIM, r.actor_hidden, in_scale=OBS_SCALE)
+        if method == "bc_sac":
+            actor.load_state_dict(models["bc_actor"].state_dict())
+        agent = sac.FlatSAC(actor, act_dim=ACT_DIM, target_entropy=r.target_entropy, **common)
+        return agent, sac.FlatSAC.buffer_fields(OBS_DIM, ACT_DIM)
+    # pi(z|s) has the prior's architecture; SPiRL initialises it from the prior.
+    init = models["init_prior"]
+    policy = nets.GaussianMLP(init.in_dim, init.out_dim, init.hidden, in_scale=OBS_SCALE)
+    if r.policy_init == "prior":
+        policy.load_state_dict(init.state_dict())
+    policy.requires_grad_(True).train()
+    agent = sac.SkillSAC(policy, latent_dim=models["latent_dim"], target_divergence=r.target_divergence, **common)
+    return agent, sac.SkillSAC.buffer_fields(OBS_DIM, models["latent_dim"], len(models["priors"]))
+
+
+# ---- one episode of each kind ----
+def as_batch(obs):
+    return torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0)
+
+
+def prior_stats(models, obs):
+    """Every prior's Gaussian at s: (mean [m, nz], log_std [m, nz])."""
+    out = [p(as_batch(obs)) for p in models["priors"]]
+    return torch.cat([o[0] for o in out]), torch.cat([o[1] for o in out])
+
+
+@torch.no_grad()
+def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=False, on_step=None):
+    """Run one episode choosing a skill every H actions; store high-level transitions in `buffer`.
+
+    on_step() is called after each stored transition (the updates). Returns the episode's stats."""
+    m = len(models["priors"])
+    obs, info = env.reset(seed=reset_seed)
+    w = weights.uniform_weights(m)  # an episode starts with uniform weights
+    p_mean, p_log_std = prior_stats(models, obs)
+    ep_return, ep_steps, done, ws, kls = 0.0, 0, False, [], []
+    while not done:
+        z, mean, log_std = agent.policy.sample(as_batch(obs))
+        if deterministic:
+            z = mean
+        kls.append(float(sac.weighted_kl(sac.prior_kls(mean, log_std, p_mean[None], p_log_std[None]),
+                                         torch.as_tensor(w)[None])))
+        ws.append(w)
+        actions = models["vae"].decode(z)[0].numpy()
+        skill_obs, skill_next = [], []
+        skill_return, next_obs = 0.0, obs
+        for a in actions:  # the skill, open loop; it ends early if the episode does
+            skill_obs.append(next_obs)
+            next_obs, reward, terminated, truncated, info = env.step(a)
+            skill_next.append(next_obs)
+            skill_return += reward
+            ep_steps += 1
+            if terminated or truncated:
+                done = True
+                break
+        n = len(skill_obs)
+        if "discriminator" in models:  # mprrl: weights for the next skill from this skill's transitions
+            next_w = weights.next_skill_weights(models["discriminator"], np.array(skill_obs), actions[:n],
+                                                np.array(skill_next), models["weight_mode"])
+        else:
+            next_w = weights.uniform_weights(m)  # m = 1: the single prior has weight 1
+        next_p_mean, next_p_log_std = prior_stats(models, next_obs)
+        if buffer is not None:
+            buffer.add(obs=obs, z=z[0], reward=skill_return, next_obs=next_obs, done=float(terminated), w=w,
+                       next_w=next_w, prior_mean=p_mean, prior_log_std=p_log_std,
+                       next_prior_mean=next_p_mean, next_prior_log_std=next_p_log_std)
+            if on_step is not None:
+                on_step(1)
+        ep_return += skill_return
+        obs, w, p_mean, p_log_std = next_obs, next_w, next_p_mean, next_p_log_std
+    return {"return": ep_return, "steps": ep_steps, "success": bool(info["success"]),
+            "insertion_depth": float(info["insertion_depth"]), "w": np.mean(ws, axis=0), "kl": float(np.mean(kls))}
+
+
+@torch.no_grad()
+def flat_episode(env, agent, reset_seed, buffer=None, deterministic=False, random_actions=False, on_step=None):
+    """One episode of the flat 8-d policy (uniformly random actions during sac's warm-up)."""
+    obs, info = env.reset(seed=reset_seed)
+    ep_return, ep_steps, done = 0.0, 0, False
+    while not done:
+        if random_actions:
+            a = torch.rand(ACT_DIM) * 2 - 1  # torch's RNG: saved in checkpoints like the rest
+        elif deterministic:
+            a = agent.actor.act(as_batch(obs))[0]
+        else:
+            a = agent.actor.sample(as_batch(obs))[0][0]
+        next_obs, reward, terminated, truncated, info = env.step(a.numpy())
+        if buffer is not None:
+            buffer.add(obs=obs, act=a, reward=reward, next_obs=next_obs, done=float(terminated))
+            if on_step is not None:
+                on_step(1)
+        obs, ep_return, ep_steps = next_obs, ep_return + reward, ep_steps + 1
+        done = terminated or truncated
+    return {"return": ep_return, "steps": ep_steps, "success": bool(info["success"]),
+            "insertion_depth": float(info["insertion_depth"]), "w": None, "kl": math.nan}
+
+
+def evaluate(cfg, env, agent, method, models):
+    """Deterministic policy on the fixed evaluation seeds: (success rate, mean return)."""
+    results = []
+    for j in range(cfg.rl.eval_episodes):
+        reset_seed = seed_of(cfg.seed, EVAL_SEED_KEY, j)
+        if method in FLAT_METHODS:
+            results.append(flat_episode(env, agent, reset_seed, deterministic=True))
+        else:
+            results.append(skill_episode(env, agent, models, reset_seed, deterministic=True))
+    return float(np.mean([r["success"] for r in results])), float(np.mean([r["return"] for r in results]))
+
+
+# ---- checkpoints: everything a resumed run needs to continue exactly ----
+def save_checkpoint(path, agent, buffer, state, cfg_text):
+    artifacts.save_torch(path, {"agent": agent.state_dict(), "buffer": buffer.state_dict(), **state, "config": cfg_text,
+                                "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(),
+                                        "python": random.getstate()}})
+
+
+def load_checkpoint(path, agent, buffer):
+    ckpt = artifacts.load_torch(path)
+    agent.load_state_dict(ckpt["agent"])
+    buffer.load_state_dict(ckpt["buffer"])
+    torch.set_rng_state(ckpt["rng"]["torch"])
+    np.random.set_state(ckpt["rng"]["numpy"])
+    random.setstate(ckpt["rng"]["python"])
+    return {k: ckpt[k] for k in ("episode", "env_steps", "updates", "progress", "evals", "wall_time")}
+
+
+def write_tables(run_dir, progress, evals):
+    artifacts.save_csv(run_dir / "progress.csv", pd.DataFrame(progress))
+    artifacts.save_csv(run_dir / "eval.csv", pd.DataFrame(evals, columns=["episode", "env_steps", "eval_success_rate",
+                                                                          "eval_return"]))
+
+
+# ---- one run ----
+def train_run(cfg, case, method, k, force=False, stop_after=None):
+    r = cfg.rl
+    run_dir = artifacts.stage_dir(cfg, "rl", case, method, f"seed{k}")
+    summary_path, ckpt_path = run_dir / "summary.json", run_dir / "checkpoint.pt"
+    if summary_path.exists() and not force:
+        print(f"[{case}/{method}/seed{k}] complete (summary.json present); skipped (--force to rerun)")
+        return json.loads(summary_path.read_text())
+
+    # -- models, agent, replay (seeded: network init identical for a seed across reruns) --
+    artifacts.seed_everything(seed_of(cfg.seed, k))
+    models = load_method(cfg, case, method)
+    artifacts.save_config(cfg, run_dir)
+    agent, fields = make_agent(cfg, method, models)
+    buffer = sac.ReplayBuffer(r.buffer_size, fields)
+    env = PegInHoleEnv(case, **cfg.env)
+    prior_shapes = list(cfg.cases[case])
+    state = {"episode": 0, "env_steps": 0, "updates": 0, "progress": [], "evals": [], "wall_time": 0.0}
+    if ckpt_path.exists() and not force:
+        if artifacts.load_torch(ckpt_path)["config"] == config.dump(cfg):
+            state = load_checkpoint(ckpt_path, agent, buffer)
+            print(f"[{case}/{method}/seed{k}] resuming from checkpoint at episode {state['episode']}")
+        else:  # a checkpoint of other parameters cannot continue this run
+            print(f"[{case}/{method}/seed{k}] checkpoint.pt was made with another config; starting afresh")
+
+    skill = method in SKILL_METHODS
+    updates_per = r.skill_updates_per_step if skill else r.flat_updates_per_step
+
+    def on_step(n):  # after each stored transition: updates once warm-up is over
+        if state["episode"] >= r.warmup_episodes:
+            with torch.enable_grad():  # the episode itself runs under no_grad
+                for _ in range(updates_per * n):
+                    agent.update(buffer.sample(r.batch_size))
+            state["updates"] += updates_per * n
+
+    # -- the training loop: one episode at a time, checkpoints at episode boundaries --
+    t0, steps0 = time.perf_counter() - state["wall_time"], state["env_steps"]
+    t_start = time.perf_counter()
+    bar = tqdm(total=r.episodes, initial=state["episode"], desc=f"{case}/{method}/seed{k}", unit="ep",
+               dynamic_ncols=True, file=sys.stdout)
+    while state["episode"] < r.episodes:
+        e = state["episode"]
+        reset_seed = seed_of(cfg.seed, k, e)  # each episode's start depends on (seed, episode) only
+        if skill:
+            ep = skill_episode(env, agent, models, reset_seed, buffer, on_step=on_step)
+        else:
+            ep = flat_episode(env, agent, reset_seed, buffer, on_step=on_step,
+                              random_actions=(method == "sac" and e < r.warmup_episodes))
+        state["env_steps"] += ep["steps"]
+        row = {"episode": e, "env_steps": state["env_steps"], "return": ep["return"], "success": int(ep["success"]),
+               "insertion_depth": ep["insertion_depth"]}
+        for i, s in enumerate(prior_shapes):  # mean weight of each prior shape over the episode's skills
+            row[f"w_{s}"] = float(ep["w"][i]) if method.startswith("mprrl") else math.nan
+        row["alpha"], row["kl"] = float(agent.log_alpha.detach().exp()), ep["kl"]
+        state["progress"].append(row)
+        state["episode"] = e + 1
+
+        if state["episode"] % r.eval_period == 0 or state["episode"] == r.episodes:
+            sr, ret = evaluate(cfg, env, agent, method, models)
+            state["evals"].append({"episode": e, "env_steps": state["env_steps"], "eval_success_rate": sr,
+                                   "eval_return": ret})
+        if state["episode"] % r.checkpoint_period == 0 or state["episode"] == r.episodes:
+            state["wall_time"] = time.perf_counter() - t0
+            save_checkpoint(ckpt_path, agent, buffer, state, config.dump(cfg))
+            write_tables(run_dir, state["progress"], state["evals"])
+        recent = [p["success"] for p in state["progress"][-20:]]
+        bar.update(1)
+        bar.set_postfix(success=f"{np.mean(recent):.2f}", steps_s=f"{(state['env_steps'] - steps0) / max(time.perf_counter() - t_start, 1e-9):.0f}")
+        if stop_after is not None and state["episode"] >= stop_after and state["episode"] < r.episodes:
+            bar.close()
+            env.close()
+            print(f"[{case}/{method}/seed{k}] stopped after {state['episode']} episodes (--stop-after-episodes)")
+            return None
+    bar.close()
+    env.close()
+
+    # -- summary, written last (the Makefile's target for the run) --
+    progress = pd.DataFrame(state["progress"])
+    last = progress.tail(max(1, len(progress) // 10))
+    wall = time.perf_counter() - t0
+    summary = {"case": case, "method": method, "seed": k, "episodes": len(progress),
+               "env_steps": state["env_steps"], "updates": state["updates"],
+               "final_eval_success_rate": state["evals"][-1]["eval_success_rate"],
+               "final_eval_return": state["evals"][-1]["eval_return"],
+               "last10pct_success_rate": float(last["success"].mean()), "last10pct_return": float(last["return"].mean()),
+               "wall_time_s": wall, "env_steps_per_s": state["env_steps"] / max(wall, 1e-9)}
+    artifacts.write_text(summary_path, json.dumps(summary, indent=2) + "\n")
+    print(f"[{case}/{method}/seed{k}] {summary['episodes']} episodes, {summary['env_steps']} env steps, "
+          f"final eval success {summary['final_eval_success_rate']:.2f}, last-10% success "
+          f"{summary['last10pct_success_rate']:.2f}, {wall:.0f} s ({summary['env_steps_per_s']:.0f} env steps/s)")
+    return summary
+
+
+def main():
+    args = parser.parse_args()
+    if args.list_runs:  # for the Makefile: the run list only, no config printout
+        try:
+            cfg = config.load(args.profile, args.overrides, args.params)
+        except config.ConfigError as e:
+            print(f"config error: {e}", file=sys.stderr)
+            sys.exit(2)
+        for case, method, k in select_runs(cfg, args):
+            print(f"{case}/{method}/seed{k}")
+        return
+    args, cfg = config.from_cli(parser)
+    torch.set_num_threads(cfg.torch_threads)
+    runs = select_runs(cfg, args)
+    for case, method, k in runs:
+        train_run(cfg, case, method, k, force=args.force, stop_after=args.stop_after_episodes)
+
+
+if __name__ == "__main__":
+    main()

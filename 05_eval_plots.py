@@ -1,0 +1,341 @@
+"""Stage 05: learning curves, the 10-waypoint figure and the results table, from stage 04's runs.
+
+Reads every run artifacts_dir/rl/<case>/<method>/seed<k>/ of the configured cases, methods and seeds.
+A run counts only when complete (its summary.json exists); missing or unfinished runs are listed as
+warnings, in the table (n_seeds, "missing") and in the figure legends ("2/3 seeds", "no runs").
+
+Curves: per seed, a trailing moving average of `return` and `success` over plots.smooth_episodes
+episodes (fewer at the very start); then mean and POPULATION std (ddof=0) over the seeds at each episode.
+Writes into results_dir:
+  <case>_curves.png       two panels (return, success rate) against episodes, every method, mean +- std
+  curves.csv              the plotted numbers: case, method, episode, n_seeds, return_mean/std, success_mean/std
+  waypoints_<case>.png    the H actions decoded from each prior's mean z and from the multi-prior, as xy
+                          waypoints of the commanded peg tip, with the hole (needs stage 02 and the env;
+                          skipped with a warning otherwise); waypoints.csv holds the plotted points
+  results.csv / .md       per case and method: final success rate, last eval success rate, episodes to
+                          plots.success_threshold, area under the success curve (results.md written last)
+  config.yaml             the resolved config
+"""
+import sys
+from pathlib import Path
+
+import matplotlib
+matplotlib.use("Agg")  # headless
+import matplotlib.pyplot as plt
+import matplotlib.ticker
+import numpy as np
+import pandas as pd
+import torch
+
+from common import artifacts, config
+
+# The seven methods of SPEC section 1, used if the rl section does not list them (yet).
+METHODS = ["mprrl_adaptive", "mprrl_hardmax", "mprrl_uniform", "spirl", "spirl_oracle", "sac", "bc_sac"]
+# Told apart in print: MPR-RL variants share blues and solid lines, SPiRL variants dashes, flat SAC dots.
+STYLE = {
+    "mprrl_adaptive": dict(color="#08306b", linestyle="-", marker="o"),
+    "mprrl_hardmax": dict(color="#2171b5", linestyle="-", marker="s"),
+    "mprrl_uniform": dict(color="#6baed6", linestyle="-", marker="^"),
+    "spirl": dict(color="#d94801", linestyle="--", marker="D"),
+    "spirl_oracle": dict(color="#238b45", linestyle="--", marker="v"),
+    "sac": dict(color="#525252", linestyle=":", marker="x"),
+    "bc_sac": dict(color="#807dba", linestyle=":", marker="P"),
+}
+FALLBACK_STYLE = dict(color="black", linestyle="-.", marker="*")
+
+
+def trailing_mean(values, window):
+    """Mean of the last `window` values up to and including each position (fewer at the start)."""
+    return pd.Series(values, dtype=float).rolling(window, min_periods=1).mean().to_numpy()
+
+
+def mean_std(values):
+    """(mean, population std) of the finite values, NaN if there are none."""
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    return (float(values.mean()), float(values.std(ddof=0))) if len(values) else (np.nan, np.nan)
+
+
+def fmt(mean, std, digits=2):
+    return "-" if not np.isfinite(mean) else f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def main():
+    parser = config.make_parser(__doc__)
+    args, cfg = config.from_cli(parser)
+    torch.set_num_threads(cfg.torch_threads)
+    rl_cfg = cfg.get("rl", {})  # read defensively: the rl section may not declare these yet
+    methods = list(rl_cfg.get("methods", METHODS))
+    n_seeds = int(rl_cfg.get("seeds", 3))
+    plots = cfg.plots
+    rl_dir = Path(cfg.artifacts_dir) / "rl"
+    results_dir = Path(cfg.results_dir)
+    results_dir.mkdir(parents=True, exist_ok=True)
+
+    # ---- find the complete runs; list what is missing ----
+    runs, warnings = {}, []  # runs[(case, method)] = [(seed, progress df, eval df or None), ...]
+    for case in cfg.cases:
+        for method in methods:
+            runs[case, method] = []
+            for seed in range(n_seeds):
+                run_dir = rl_dir / case / method / f"seed{seed}"
+                if not (run_dir / "summary.json").exists():
+                    state = "incomplete (no summary.json)" if run_dir.exists() else "missing"
+                    warnings.append(f"{case}/{method}/seed{seed}: {state}")
+                    continue
+                progress = pd.read_csv(run_dir / "progress.csv").sort_values("episode")
+                eval_path = run_dir / "eval.csv"
+                evals = pd.read_csv(eval_path) if eval_path.exists() else None
+                runs[case, method].append((seed, progress, evals))
+    if not any(runs.values()):
+        artifacts.fail(f"no complete RL run under {rl_dir} (no summary.json for any configured "
+                       f"case/method/seed); they are made by {artifacts.MADE_BY['rl']}; run that first "
+                       f"(with the same --profile and artifacts_dir).")
+    if warnings:
+        print(f"\nWARNING: {len(warnings)} of {len(cfg.cases) * len(methods) * n_seeds} configured runs "
+              f"are not complete and are left out of the curves and table:", file=sys.stderr)
+        for w in warnings:
+            print(f"  - {w}", file=sys.stderr)
+
+    # ---- learning curves: per-seed trailing average, then mean and std over seeds per episode ----
+    curve_rows = []
+    for (case, method), seed_runs in runs.items():
+        per_seed = [pd.DataFrame({"episode": p["episode"].to_numpy(), "seed": seed,
+                                  "return": trailing_mean(p["return"], plots.smooth_episodes),
+                                  "success": trailing_mean(p["success"].astype(float), plots.smooth_episodes)})
+                    for seed, p, _ in seed_runs]
+        if not per_seed:
+            continue
+        by_episode = pd.concat(per_seed).groupby("episode")
+        curve = pd.DataFrame({
+            "n_seeds": by_episode["seed"].count(),
+            "return_mean": by_episode["return"].mean(), "return_std": by_episode["return"].std(ddof=0),
+            "success_mean": by_episode["success"].mean(), "success_std": by_episode["success"].std(ddof=0),
+        }).reset_index()
+        curve.insert(0, "method", method)
+        curve.insert(0, "case", case)
+        curve_rows.append(curve)
+    curves = pd.concat(curve_rows, ignore_index=True)
+
+    for case in cfg.cases:
+        fig, (ax_ret, ax_succ) = plt.subplots(1, 2, figsize=(12, 4.5))
+        for i, method in enumerate(methods):
+            style = STYLE.get(method, FALLBACK_STYLE)
+            n_done = len(runs[case, method])
+            label = method if n_done == n_seeds else (
+                f"{method} (no runs)" if n_done == 0 else f"{method} ({n_done}/{n_seeds} seeds)")
+            c = curves[(curves.case == case) & (curves.method == method)]
+            if c.empty:  # keep it in the legend so a missing method is never silently dropped
+                ax_succ.plot([], [], label=label, **style)
+                continue
+            x = c.episode.to_numpy()
+            every = max(1, len(x) // 8)
+            every = (i * every // len(methods), every)  # stagger the markers so they do not overlap
+            for ax, key in ((ax_ret, "return"), (ax_succ, "success")):
+                mean, std = c[f"{key}_mean"].to_numpy(), c[f"{key}_std"].to_numpy()
+                ax.plot(x, mean, markevery=every, markersize=5, linewidth=1.6,
+                        label=label if key == "success" else None, **style)
+                ax.fill_between(x, mean - std, mean + std, color=style["color"], alpha=0.15, linewidth=0)
+        ax_ret.set(xlabel="training episode", ylabel="episode return",
+                   title=f"{case}: return (moving avg {plots.smooth_episodes} ep.)")
+        ax_succ.set(xlabel="training episode", ylabel="success rate", ylim=(-0.03, 1.03),
+                    title=f"{case}: success rate (moving avg {plots.smooth_episodes} ep.)")
+        ax_succ.axhline(plots.success_threshold, color="0.6", linewidth=0.8, linestyle="-.")
+        for ax in (ax_ret, ax_succ):
+            ax.grid(alpha=0.3)
+            ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+        ax_succ.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=9,
+                       title=f"mean ± std over seeds (ddof=0)", title_fontsize=8)
+        artifacts.save_figure(results_dir / f"{case}_curves.png", fig, dpi=plots.dpi)
+        plt.close(fig)
+    artifacts.save_csv(results_dir / "curves.csv", curves)
+
+    # ---- the 10-waypoint figure: decoded skills of each prior and of the multi-prior, one state ----
+    waypoint_rows, waypoints_drawn = [], []
+    for case in cfg.cases:
+        note = waypoint_figure(cfg, case, results_dir, waypoint_rows)
+        if note:
+            print(f"WARNING: waypoints_{case}.png skipped: {note}", file=sys.stderr)
+        else:
+            waypoints_drawn.append(case)
+    if waypoint_rows:
+        artifacts.save_csv(results_dir / "waypoints.csv", pd.DataFrame(waypoint_rows))
+
+    # ---- results table: per case and method ----
+    rows = []
+    for (case, method), seed_runs in runs.items():
+        final = [p["success"].astype(float).to_numpy()[-plots.final_episodes:].mean() for _, p, _ in seed_runs]
+        auc = [p["success"].astype(float).mean() for _, p, _ in seed_runs]
+        last_eval = [e["eval_success_rate"].iloc[-1] if e is not None and len(e) else np.nan
+                     for _, _, e in seed_runs]
+        c = curves[(curves.case == case) & (curves.method == method)]
+        reached = np.nan
+        if len(c):
+            # Count a crossing only once the trailing window is full, so a lucky first episode is not one.
+            window = min(plots.smooth_episodes, len(c))
+            crossed = np.flatnonzero(c.success_mean.to_numpy()[window - 1:] >= plots.success_threshold)
+            reached = float(crossed[0] + window) if len(crossed) else np.nan  # episodes done at the crossing
+        rows.append(dict(
+            case=case, method=method, n_seeds=len(seed_runs), seeds_configured=n_seeds,
+            missing_seeds=" ".join(str(s) for s in range(n_seeds) if s not in {r[0] for r in seed_runs}),
+            episodes=int(min(len(p) for _, p, _ in seed_runs)) if seed_runs else 0,
+            **dict(zip(("final_success_mean", "final_success_std"), mean_std(final))),
+            **dict(zip(("eval_success_mean", "eval_success_std"), mean_std(last_eval))),
+            episodes_to_threshold=reached, threshold_reached=bool(np.isfinite(reached)),
+            **dict(zip(("auc_success_mean", "auc_success_std"), mean_std(auc))),
+        ))
+    table = pd.DataFrame(rows)
+    artifacts.save_csv(results_dir / "results.csv", table)
+    artifacts.save_config(cfg, results_dir)
+
+    thr = f"{plots.success_threshold:.0%}"
+    lines = [f"# Results (profile `{cfg.profile}`, {n_seeds} seed(s) per method)", "",
+             f"Mean ± std (ddof=0) over seeds. Final success: last {plots.final_episodes} training episodes. "
+             f"Episodes to {thr}: on the mean success curve (moving average of {plots.smooth_episodes} "
+             f"episodes, window full). AUC: mean success over all training episodes.", ""]
+    for case in cfg.cases:
+        lines += [f"### case `{case}` (priors: {', '.join(cfg.cases[case])})", "",
+                  f"| method | seeds | final success | last eval success | episodes to {thr} | AUC success |",
+                  "|---|---|---|---|---|---|"]
+        for r in table[table.case == case].itertuples():
+            if r.n_seeds == 0:
+                lines.append(f"| {r.method} | 0/{r.seeds_configured} **missing** | - | - | - | - |")
+                continue
+            seeds = f"{r.n_seeds}/{r.seeds_configured}" + (" (missing: " + r.missing_seeds + ")"
+                                                             if r.missing_seeds else "")
+            to_thr = f"{int(r.episodes_to_threshold)}" if r.threshold_reached else f"not reached ({r.episodes} ep.)"
+            lines.append(f"| {r.method} | {seeds} | {fmt(r.final_success_mean, r.final_success_std)} | "
+                         f"{fmt(r.eval_success_mean, r.eval_success_std)} | {to_thr} | "
+                         f"{fmt(r.auc_success_mean, r.auc_success_std)} |")
+        lines.append("")
+        lines += [f"![{case} learning curves]({case}_curves.png)", ""]
+        if case in waypoints_drawn:
+            lines += [f"![{case} waypoints](waypoints_{case}.png)", ""]
+    if warnings:
+        lines += [f"Runs not complete ({len(warnings)}): " + ", ".join(warnings), ""]
+    markdown = "\n".join(lines)
+    print("\n" + markdown)
+    artifacts.write_text(results_dir / "results.md", markdown)  # last: the Makefile's target
+    print(f"wrote {results_dir}/: " + ", ".join(f"{c}_curves.png" for c in cfg.cases)
+          + ", curves.csv, results.csv, results.md")
+
+
+def multi_prior(means, log_stds, weights):
+    """The Gaussian the regularizer pulls pi towards: argmin_q sum_i w_i KL(q || p_i) for diagonal p_i.
+
+    means, log_stds [m, ..., nz], weights [m] summing to 1 -> (mean, log_std) [..., nz] with
+    precision = sum_i w_i / std_i^2 and mean = sum_i w_i mu_i / std_i^2 / precision (per dimension)."""
+    w = weights.reshape(-1, *([1] * (means.dim() - 1)))
+    precisions = (-2 * log_stds).exp()
+    precision = (w * precisions).sum(0)
+    return (w * precisions * means).sum(0) / precision, -0.5 * precision.log()
+
+
+def waypoint_figure(cfg, case, results_dir, rows):
+    """Draw waypoints_<case>.png and append its points to `rows`; return None, or why it could not."""
+    skill_path = Path(cfg.artifacts_dir) / "skills" / case / "skill_model.pt"
+    if not skill_path.exists():
+        return f"no skill model {skill_path} (made by {artifacts.MADE_BY['skills']})"
+    try:
+        from common import nets
+        from common import shapes as shapes_lib
+        from common.env import PegInHoleEnv
+    except ImportError as e:
+        return f"cannot import the env or the skill loader ({e})"
+    env = PegInHoleEnv(case, **cfg.env)
+    obs, _ = env.reset(seed=cfg.plots.waypoint_seed)
+    env.close()
+    model = nets.load_skill_model(skill_path)
+    obs_t = torch.as_tensor(obs, dtype=torch.float32)[None]
+
+    with torch.no_grad():
+        gaussians = {name: model["priors"][name](obs_t) for name in model["priors"]}  # name -> (mean, log_std)
+        shapes = list(model["prior_shapes"])
+        z = {s: gaussians[s][0] for s in shapes}
+        if "pooled" in gaussians:
+            z["pooled (SPiRL)"] = gaussians["pooled"][0]
+        # At an episode's start the weights are uniform (the discriminator needs a transition).
+        uniform = torch.full((len(shapes),), 1.0 / len(shapes))
+        z["multi-prior (uniform w)"] = multi_prior(torch.stack([gaussians[s][0] for s in shapes]),
+                                                   torch.stack([gaussians[s][1] for s in shapes]), uniform)[0]
+        policy_z = adaptive_policy_mean(cfg, case, obs_t)
+        if policy_z is not None:
+            z["mprrl_adaptive policy"] = policy_z
+        actions = {name: model["vae"].decode(zz)[0].numpy() for name, zz in z.items()}  # [H, 8]
+
+    # Waypoints of the commanded peg tip in the hole's frame: obs[14:17] is the tip's offset to the hole
+    # rim centre, each action moves the equilibrium pose by a[:3] * max_step_xyz (metres).
+    start = obs[14:17].astype(float)
+    fig, (ax_xy, ax_z) = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw=dict(width_ratios=[1.1, 1]))
+    styles = dict(zip(shapes, ({"color": c} for c in ("#e6550d", "#31a354", "#756bb1"))))
+    styles["pooled (SPiRL)"] = dict(color="#636363", linestyle="--")
+    styles["multi-prior (uniform w)"] = dict(color="#08306b", linewidth=2.6)
+    styles["mprrl_adaptive policy"] = dict(color="#3182bd", linestyle=":", linewidth=2.2, marker="s")
+    paths_xy = []
+    for name, a in actions.items():
+        path = np.vstack([start, start + np.cumsum(a[:, :3] * cfg.env.max_step_xyz, axis=0)]) * 1000  # mm
+        rows += [dict(case=case, source=name, waypoint=k, x_mm=x, y_mm=y, z_mm=zz)
+                 for k, (x, y, zz) in enumerate(path)]
+        st = dict(linewidth=1.5, marker="o", markersize=3.5) | styles.get(name, {})
+        ax_xy.plot(path[:, 0], path[:, 1], label=name, **st)
+        paths_xy.append(path[:, :2])
+        ax_z.plot(np.arange(len(path)), path[:, 2], **st)
+    outline = 1000 * shapes_lib.polygon(shapes_lib.sides(case, cfg.env.circle_sides),
+                                        shapes_lib.hole_inradius(case, cfg.env))
+    ax_xy.fill(outline[:, 0], outline[:, 1], facecolor="#fee0d2", edgecolor="red", linewidth=1, label="hole opening")
+    ax_xy.plot(0, 0, marker="o", color="red", markersize=8, linestyle="none", label="hole centre")
+    ax_xy.plot(*(start[:2] * 1000), marker="*", color="black", markersize=13, linestyle="none",
+               label="peg tip start", zorder=5)
+    # zoom on the waypoints and the hole centre (the opening is drawn only in part)
+    xy = np.vstack([np.zeros((1, 2))] + paths_xy)
+    centre, half = (xy.max(0) + xy.min(0)) / 2, max(1.0, 0.6 * (xy.max(0) - xy.min(0)).max())
+    ax_xy.set_xlim(centre[0] - half, centre[0] + half)
+    ax_xy.set_ylim(centre[1] - half, centre[1] + half)
+    ax_xy.set(xlabel="x offset to hole (mm)", ylabel="y offset to hole (mm)", aspect="equal",
+              title=f"{case}: {len(a)} decoded waypoints (top view)")
+    ax_z.axhline(0, color="red", linewidth=1)
+    ax_z.set(xlabel="waypoint", ylabel="z offset to hole rim (mm)", title="height above the rim")
+    for ax in (ax_xy, ax_z):
+        ax.grid(alpha=0.3)
+    ax_xy.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    fig.suptitle(f"{case} target, one initial state (reset seed {cfg.plots.waypoint_seed}, tip "
+                 f"{1000 * np.linalg.norm(start[:2]):.1f} mm off the axis, yaw offset {obs[17]:+.2f} rad)\n"
+                 f"the decoder applied to each prior's mean z; multi-prior = argmin_q sum_i w_i KL(q||p_i) "
+                 f"with uniform weights (episode start)", fontsize=9)
+    fig.tight_layout()
+    artifacts.save_figure(results_dir / f"waypoints_{case}.png", fig, dpi=cfg.plots.dpi)
+    plt.close(fig)
+    return None
+
+
+def adaptive_policy_mean(cfg, case, obs_t):
+    """Mean z of the trained mprrl_adaptive policy (seed 0) at obs, or None if there is no complete run.
+
+    The policy is a GaussianMLP; its state_dict is found in the checkpoint under a key "policy" and
+    rebuilt from its own weight shapes, so this does not depend on stage 04's other checkpoint fields."""
+    from common import nets
+    run_dir = Path(cfg.artifacts_dir) / "rl" / case / "mprrl_adaptive" / "seed0"
+    if not (run_dir / "summary.json").exists() or not (run_dir / "checkpoint.pt").exists():
+        return None
+
+    def find_policy(node):
+        if isinstance(node, dict):
+            if isinstance(node.get("policy"), dict) and "net.in_scale" in node["policy"]:
+                return node["policy"]
+            for value in node.values():
+                found = find_policy(value)
+                if found is not None:
+                    return found
+        return None
+
+    state = find_policy(artifacts.load_torch(run_dir / "checkpoint.pt"))
+    if state is None:
+        print(f"WARNING: no policy state_dict found in {run_dir / 'checkpoint.pt'}", file=sys.stderr)
+        return None
+    weights = [v for k, v in state.items() if k.endswith(".weight")]  # Linear layers in order
+    policy = nets.GaussianMLP(weights[0].shape[1], weights[-1].shape[0] // 2, [w.shape[0] for w in weights[:-1]])
+    policy.load_state_dict(state)
+    return policy.eval()(obs_t)[0]
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+# mprrl-kit: the pipeline 01 -> 05 as file targets, so `make` reruns only what is stale.
+#   make all       full reproduction on the default profile (both cores), figures into results/
+#   make smoke     the same chain on the smoke profile (a few minutes; artifacts_smoke/)
+#   make test      unit + integration + end-to-end smoke tests (what CI runs)
+#   make bench     simulation and SAC-update speed
+#   make demos | skills | discriminator | rl | plots    one stage (and what it needs)
+# Choose a profile with PROFILE=smoke; pass extra dotted overrides with ARGS="seed=3".
+# Every target installs .venv from requirements.txt first when it is missing or older than the file.
+
+PYTHON  ?= python3
+VENV    := .venv
+PY      := $(VENV)/bin/python
+STAMP   := $(VENV)/.installed
+PROFILE ?= default
+ARGS    ?=
+JOBS    ?= 2
+export OMP_NUM_THREADS := 1
+export MKL_NUM_THREADS := 1
+
+.PHONY: all smoke test bench venv pipeline demos skills discriminator rl plots clean clean-smoke
+
+all: $(STAMP)
+	$(MAKE) --no-print-directory -j$(JOBS) pipeline PROFILE=$(PROFILE)
+
+smoke: $(STAMP)
+	$(MAKE) --no-print-directory -j$(JOBS) pipeline PROFILE=smoke
+
+test: $(STAMP)
+	$(PY) -m pytest -q tests
+
+bench: $(STAMP) $(VENV)/.bench-installed
+	$(PY) bench/bench_sim.py
+	$(PY) bench/bench_sac.py
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	touch $@
+
+$(VENV)/.bench-installed: bench/requirements-bench.txt $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r bench/requirements-bench.txt
+	touch $@
+
+# ---- the pipeline (evaluated once .venv exists, so the paths come from params.yaml) -------------
+ifneq ($(wildcard $(PY)),)
+ART     := $(shell $(PY) -c 'from common.config import load; print(load("$(PROFILE)", "$(ARGS)".split()).artifacts_dir)' 2>/dev/null)
+RESULTS := $(shell $(PY) -c 'from common.config import load; print(load("$(PROFILE)", "$(ARGS)".split()).results_dir)' 2>/dev/null)
+RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(ARGS) 2>/dev/null)
+endif
+STAGE_ARGS := --profile $(PROFILE) $(ARGS)
+# What each stage's code depends on (a change reruns that stage and everything after it).
+SIM_CODE   := common/config.py common/artifacts.py common/shapes.py common/sim.py common/env.py \
+              $(wildcard common/assets/*) params.yaml
+NET_CODE   := common/config.py common/artifacts.py common/nets.py params.yaml
+
+DEMOS   := $(ART)/demos/summary.csv
+SKILLS  := $(ART)/skills/metrics.csv
+DISC    := $(ART)/discriminator/metrics.csv
+RL_RUNS := $(foreach run,$(RUNS),$(ART)/rl/$(run)/summary.json)
+PLOTS   := $(RESULTS)/results.md
+
+pipeline: $(STAMP)
+	@test -n "$(ART)" || { echo "error: cannot resolve params.yaml for PROFILE=$(PROFILE)"; \
+	  $(PY) -c 'from common.config import load; load("$(PROFILE)", "$(ARGS)".split())'; exit 2; }
+	$(MAKE) --no-print-directory $(PLOTS)
+
+demos: $(STAMP) ; $(MAKE) --no-print-directory $(DEMOS)
+skills: $(STAMP) ; $(MAKE) --no-print-directory $(SKILLS)
+discriminator: $(STAMP) ; $(MAKE) --no-print-directory $(DISC)
+rl: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(RL_RUNS)
+plots: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(PLOTS)
+
+$(DEMOS): 01_collect_demos.py common/expert.py $(SIM_CODE)
+	$(PY) 01_collect_demos.py $(STAGE_ARGS)
+
+$(SKILLS): 02_train_vae_priors.py $(DEMOS) $(NET_CODE)
+	$(PY) 02_train_vae_priors.py $(STAGE_ARGS)
+
+$(DISC): 03_train_discriminator.py common/weights.py $(DEMOS) $(NET_CODE)
+	$(PY) 03_train_discriminator.py $(STAGE_ARGS)
+
+# One RL run per target: $* is <case>/<method>/seed<k>, so `make -j2` runs two at a time.
+$(ART)/rl/%/summary.json: 04_train_mprrl.py common/sac.py common/weights.py $(SKILLS) $(DISC) \
+                          $(SIM_CODE) $(NET_CODE)
+	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --case $(word 1,$(subst /, ,$*)) \
+	  --method $(word 2,$(subst /, ,$*)) --seed $(patsubst seed%,%,$(word 3,$(subst /, ,$*)))
+
+$(PLOTS): 05_eval_plots.py $(RL_RUNS) $(SIM_CODE) $(NET_CODE)
+	$(PY) 05_eval_plots.py $(STAGE_ARGS)
+
+clean-smoke:
+	rm -rf artifacts_smoke
+
+clean:
+	rm -rf artifacts artifacts_smoke

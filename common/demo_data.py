@@ -1,0 +1,69 @@
+"""Reading the demos of stage 01 for stages 02 and 03: the per-shape split by episode, transitions,
+and H-step action windows. Both stages use the same split, so held-out episodes are the same.
+"""
+from pathlib import Path
+
+import numpy as np
+
+from common.artifacts import load_npz
+from common.config import SHAPES
+
+MADE_BY = "01_collect_demos.py (make demos)"
+
+
+def demo_path(cfg, shape):
+    return Path(cfg.artifacts_dir) / "demos" / f"{shape}.npz"
+
+
+def load_demos(cfg, shape):
+    """The demo arrays of one shape (exits naming the file and stage 01 if it is missing)."""
+    return load_npz(demo_path(cfg, shape), MADE_BY)
+
+
+def split_episodes(demo, held_out_fraction, seed, shape):
+    """(train, held_out) episode ids of one shape's demos, a random split by episode.
+
+    The permutation is seeded by (seed, shape) only, so a shape's split is the same in every case
+    and every stage, and does not depend on which other shapes are loaded.
+    """
+    episodes = np.arange(len(demo["lengths"]))
+    if len(episodes) < 2:
+        raise ValueError(f"{shape}: {len(episodes)} demo episode(s); need at least 2 to hold one out")
+    n_held = min(max(1, round(held_out_fraction * len(episodes))), len(episodes) - 1)
+    perm = np.random.default_rng([seed, SHAPES.index(shape)]).permutation(episodes)
+    return np.sort(perm[n_held:]), np.sort(perm[:n_held])
+
+
+def transitions(demo, episodes):
+    """(obs, actions, next_obs) of the rows belonging to `episodes`, in file order."""
+    rows = np.isin(demo["episode"], episodes)
+    return demo["obs"][rows], demo["actions"][rows], demo["next_obs"][rows]
+
+
+def episode_rows(demo, episode):
+    """Row indices of one episode, in step order."""
+    rows = np.flatnonzero(demo["episode"] == episode)
+    return rows[np.argsort(demo["step"][rows], kind="stable")]
+
+
+def action_windows(demo, episodes, horizon):
+    """Every window of `horizon` consecutive actions inside one episode of `episodes`.
+
+    Windows never cross an episode's end and are not padded: an episode of length L gives the
+    L - H + 1 windows starting at t = 0..L-H (the final push-in is the last window's tail; episodes
+    shorter than H give none). Returns (obs at the window's first step [W, obs_dim],
+    actions [W, H, act_dim]).
+    """
+    start_obs, windows = [], []
+    for e in episodes:
+        rows = episode_rows(demo, e)
+        n = len(rows) - horizon + 1
+        if n <= 0:
+            continue
+        idx = rows[np.arange(n)[:, None] + np.arange(horizon)[None, :]]  # [n, H]
+        start_obs.append(demo["obs"][rows[:n]])
+        windows.append(demo["actions"][idx])
+    obs_dim, act_dim = demo["obs"].shape[1], demo["actions"].shape[1]
+    if not windows:
+        return np.zeros((0, obs_dim), np.float32), np.zeros((0, horizon, act_dim), np.float32)
+    return np.concatenate(start_obs), np.concatenate(windows)

@@ -1,0 +1,125 @@
+"""PegInHoleEnv: the gymnasium environment of one shape's peg-in-hole task.
+
+Action (8,) in [-1, 1]:  dx, dy, dz (x max_step_xyz m), dyaw (x max_step_yaw rad) move the
+    equilibrium pose of the impedance controller; k_x, k_y, k_z, k_yaw map affinely into
+    stiffness_trans (N/m) and stiffness_yaw (Nm/rad). One action is held for action_repeat physics
+    steps (1/24 s by default).
+Observation (19,) float32:  q (7, rad), qdot (7, rad/s), peg-tip position minus the hole's rim
+    centre (3, m), peg yaw minus hole yaw wrapped to [-pi, pi) (1, rad), contact force z on the peg
+    (1, N, upward positive, at the end of the control step).
+Reward: -reward_dist_scale * |tip - goal| with the goal on the hole axis at success_depth, plus
+    success_bonus when the tip reaches success_depth (the episode then terminates); truncated after
+    episode_steps actions.
+"""
+import math
+
+import gymnasium as gym
+import numpy as np
+import pybullet as p
+
+from common import config, shapes
+from common.sim import PandaSim, quat_yaw
+
+# Fixed physical scales of the observation (networks divide by these to see O(1) inputs):
+# joint angles ~1 rad, joint speeds ~0.5 rad/s, tip offset ~2 cm (the initial offsets),
+# yaw offset ~0.3 rad (the initial range), contact force ~20 N.
+OBS_SCALE = np.array([1.0] * 7 + [0.5] * 7 + [0.02, 0.02, 0.02] + [0.3] + [20.0], dtype=np.float32)
+OBS_DIM, ACT_DIM = 19, 8
+
+
+def env_config(overrides):
+    """params.yaml's env section (default profile) with `overrides` applied and validated."""
+    return config.load(overrides={"env": dict(overrides)}).env if overrides else config.load().env
+
+
+class PegInHoleEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 24}
+
+    def __init__(self, shape, render_mode=None, **overrides):
+        if shape not in shapes.SHAPES:
+            raise ValueError(f"unknown shape {shape!r}; expected one of {shapes.SHAPES}")
+        assert render_mode in (None, "rgb_array"), render_mode
+        self.shape, self.render_mode = shape, render_mode
+        self.cfg = c = env_config(overrides)
+        self.sim = PandaSim(shape, c)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
+        self.goal = self.sim.hole_pos - np.array([0.0, 0.0, c.success_depth])
+        self.k_trans, self.k_yaw = np.array(c.stiffness_trans), np.array(c.stiffness_yaw)
+        self.t, self.force_z = 0, 0.0
+
+    # ---- helpers ----
+    def stiffness(self, action):
+        """Stiffness coefficients of an action: (k_xyz (3,) N/m, k_yaw Nm/rad)."""
+        u = (np.clip(action[4:8], -1, 1) + 1) / 2
+        k = self.k_trans[0] + u[:3] * (self.k_trans[1] - self.k_trans[0])
+        return k, float(self.k_yaw[0] + u[3] * (self.k_yaw[1] - self.k_yaw[0]))
+
+    def stiffness_action(self, k_trans, k_yaw):
+        """The inverse of `stiffness`: action coefficients in [-1, 1] giving these stiffnesses."""
+        a = 2 * (np.asarray(k_trans, float) - self.k_trans[0]) / (self.k_trans[1] - self.k_trans[0]) - 1
+        b = 2 * (k_yaw - self.k_yaw[0]) / (self.k_yaw[1] - self.k_yaw[0]) - 1
+        return np.clip(np.append(a, b), -1, 1)
+
+    def tip(self):
+        """Peg tip position relative to the hole rim centre (m) and yaw offset (rad)."""
+        pos, quat = self.sim.tip_pose()
+        yaw = (quat_yaw(quat) + math.pi) % (2 * math.pi) - math.pi
+        return pos - self.sim.hole_pos, yaw
+
+    def setpoint(self):
+        """Equilibrium pose relative to the hole (position (3,), yaw): what the scripted expert reads."""
+        return self.sim.setpoint - self.sim.hole_pos, self.sim.setpoint_yaw
+
+    def insertion_depth(self):
+        return float(self.sim.hole_pos[2] - self.sim.tip_pose()[0][2])
+
+    def _obs(self):
+        q, qdot = self.sim.joint_state()
+        offset, yaw = self.tip()
+        return np.concatenate([q, qdot, offset, [yaw, self.force_z]]).astype(np.float32)
+
+    def _info(self, depth):
+        return {"success": bool(depth >= self.cfg.success_depth), "insertion_depth": depth,
+                "contact_force_z": self.force_z}
+
+    # ---- gymnasium API ----
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        c, rng = self.cfg, self.np_random
+        r = c.init_xy_radius * math.sqrt(rng.uniform())
+        phi = rng.uniform(-math.pi, math.pi)
+        yaw = rng.uniform(-c.init_yaw_range, c.init_yaw_range)
+        start = self.sim.hole_pos + np.array([r * math.cos(phi), r * math.sin(phi), c.init_height])
+        self.sim.reset(start, yaw)
+        self.t, self.force_z = 0, 0.0
+        return self._obs(), self._info(self.insertion_depth())
+
+    def step(self, action):
+        c = self.cfg
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        sp, sp_yaw = self.sim.setpoint, self.sim.setpoint_yaw
+        target = sp + a[:3] * c.max_step_xyz
+        target_yaw = sp_yaw + a[3] * c.max_step_yaw
+        k_xyz, k_yaw = self.stiffness(a)
+        self.force_z = self.sim.control_step(target, target_yaw, k_xyz, k_yaw, c.action_repeat)
+        self.t += 1
+        pos = self.sim.tip_pose()[0]
+        depth = float(self.sim.hole_pos[2] - pos[2])
+        info = self._info(depth)
+        reward = -c.reward_dist_scale * float(np.linalg.norm(pos - self.goal))
+        if info["success"]:
+            reward += c.success_bonus
+        truncated = self.t >= c.episode_steps and not info["success"]
+        return self._obs(), reward, info["success"], truncated, info
+
+    def render(self, width=320, height=240):
+        """RGB image (H, W, 3) uint8 of the peg and hole, TinyRenderer (works headless)."""
+        cid, target = self.sim.client, self.sim.hole_pos + [0.0, 0.0, 0.06]
+        view = p.computeViewMatrixFromYawPitchRoll(target.tolist(), 0.45, 50, -35, 0, 2, physicsClientId=cid)
+        proj = p.computeProjectionMatrixFOV(45, width / height, 0.01, 3.0, physicsClientId=cid)
+        img = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=cid)[2]
+        return np.asarray(img, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+
+    def close(self):
+        self.sim.close()

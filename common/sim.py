@@ -1,0 +1,248 @@
+"""The simulated Panda holding a peg above a hole, and its variable-impedance torque controller.
+
+PyBullet in `p.DIRECT` mode, one client per `PandaSim`. The peg is a fixed link of the robot
+(common/shapes.py), so there is no constraint to slip. Every physics step applies
+
+    tau = J^T F + N^T tau_null + g(q, qdot),   F = K e - D xdot,     tau clipped to the Panda's limits
+
+with e the position and orientation error of the peg tip to the equilibrium pose (setpoint),
+D_i = 2 zeta sqrt(K_i Lambda_ii) (damping scaled by the effective mass Lambda = (J M^-1 J^T)^-1;
+the plain 2 sqrt(K) diverges at 240 Hz because the wrist's inertia about z is tiny), a joint-space
+spring-damper to a rest posture projected into the null space of the task (dynamically consistent
+projector N = I - Jbar J, Jbar = M^-1 J^T Lambda), and g the gravity and Coriolis torques from
+`calculateInverseDynamics(q, qdot, 0)`.
+
+What changes slowly is computed once per control step (1/24 s by default) rather than per physics
+step: J, M, Lambda, D and the null-space projector. The tip pose, q, qdot, the velocity J qdot and
+g(q, qdot) are fresh every physics step. The setpoint moves linearly within a control step (so its
+speed is bounded by max_step / control period: PyBullet does not enforce joint speed limits under
+torque control) and is clamped to the workspace box around the hole.
+"""
+import math
+
+import numpy as np
+import pybullet as p
+
+from common import shapes
+
+N_JOINTS = 7
+TORQUE_LIMIT = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])        # Nm (Franka datasheet)
+SPEED_LIMIT = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])      # rad/s (panda.urdf)
+DOWN = (1.0, 0.0, 0.0, 0.0)   # quaternion (x, y, z, w) of Rx(pi): the peg's z axis pointing down
+
+
+def yaw_quat(yaw):
+    """Orientation of the peg frame pointing down, rotated by `yaw` about the world z axis."""
+    return p.multiplyTransforms((0, 0, 0), p.getQuaternionFromEuler((0, 0, yaw)), (0, 0, 0), DOWN)[1]
+
+
+def quat_yaw(quat):
+    """Yaw of the peg's x axis projected on the world xy plane."""
+    x, y, z, w = quat
+    return math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+
+
+def orientation_error(q_des, q_cur):
+    """Rotation vector (world frame) taking q_cur to q_des: log(R_des R_cur^T)."""
+    x1, y1, z1, w1 = q_des
+    x2, y2, z2, w2 = -q_cur[0], -q_cur[1], -q_cur[2], q_cur[3]      # conjugate of q_cur
+    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    v = np.array([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                  w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                  w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    if w < 0:                      # the short way round
+        w, v = -w, -v
+    s = math.sqrt(v @ v)
+    if s < 1e-12:
+        return 2.0 * v
+    return v * (2.0 * math.atan2(s, w) / s)
+
+
+def _down_yaw_error(c, s, quat):
+    """orientation_error(yaw_quat(yaw), quat) with (c, s) = (cos, sin)(yaw / 2), in plain floats.
+
+    yaw_quat(yaw) = Rz(yaw) Rx(pi) = (c, s, 0, 0) as (x, y, z, w); the per-physics-step hot path.
+    """
+    x2, y2, z2, w2 = -quat[0], -quat[1], -quat[2], quat[3]
+    w = -c * x2 - s * y2
+    vx = c * w2 + s * z2
+    vy = s * w2 - c * z2
+    vz = c * y2 - s * x2
+    if w < 0:
+        w, vx, vy, vz = -w, -vx, -vy, -vz
+    n = math.sqrt(vx * vx + vy * vy + vz * vz)
+    k = 2.0 if n < 1e-12 else 2.0 * math.atan2(n, w) / n
+    return vx * k, vy * k, vz * k
+
+
+def impedance_torque(J, M_inv, Lam, K, zeta, e, xdot, qdot, q, q_rest, k_null, g):
+    """The torque law in one place (tests check it against an independent computation).
+
+    Returns (tau_unclipped, D) with D the mass-scaled damping diagonal. Arguments are numpy arrays:
+    J (6, 7), M_inv (7, 7), Lam (6, 6), K (6,), e (6,), xdot (6,), qdot/q/q_rest/g (7,).
+    """
+    D = 2.0 * zeta * np.sqrt(K * np.diag(Lam))
+    F = K * e - D * xdot
+    M = np.linalg.inv(M_inv)
+    d_null = 2.0 * np.sqrt(k_null * np.diag(M))
+    tau_null = k_null * (q_rest - q) - d_null * qdot
+    Jbar = M_inv @ J.T @ Lam
+    N_T = np.eye(N_JOINTS) - J.T @ Jbar.T
+    return J.T @ F + N_T @ tau_null + g, D
+
+
+class PandaSim:
+    """One PyBullet world: the Panda with the peg of `shape`, the hole block, the controller."""
+
+    def __init__(self, shape, env_cfg):
+        self.shape, self.cfg = shape, env_cfg
+        c = env_cfg
+        self.dt = 1.0 / c["physics_hz"]
+        self.hole_pos = np.array([c["hole_x"], c["hole_y"], c["hole_top_z"]])
+        self.client = p.connect(p.DIRECT)
+        cid = self.client
+        p.setTimeStep(self.dt, physicsClientId=cid)
+        p.setGravity(0, 0, -9.81, physicsClientId=cid)
+        p.setPhysicsEngineParameter(numSolverIterations=c["solver_iterations"], deterministicOverlappingPairs=1,
+                                    physicsClientId=cid)
+        folder = shapes.asset_dir(shape, c)
+        self.robot = p.loadURDF(str(folder / "robot.urdf"), useFixedBase=True,
+                                flags=p.URDF_USE_IMPLICIT_CYLINDER, physicsClientId=cid)
+        self.hole = p.loadURDF(str(folder / "hole.urdf"), self.hole_pos.tolist(), useFixedBase=True,
+                               physicsClientId=cid)
+        names = [p.getJointInfo(self.robot, i, physicsClientId=cid)[1].decode()
+                 for i in range(p.getNumJoints(self.robot, physicsClientId=cid))]
+        self.joints = [names.index(f"panda_joint{i}") for i in range(1, 8)]
+        self.peg_link = names.index("peg_joint")        # contacts and friction
+        self.tip_link = names.index("peg_tip_joint")    # pose and Jacobian of the tip
+        info = [p.getJointInfo(self.robot, j, physicsClientId=cid) for j in self.joints]
+        self.q_low, self.q_high = np.array([i[8] for i in info]), np.array([i[9] for i in info])
+        for body, link in ((self.robot, self.peg_link), (self.hole, -1)):
+            p.changeDynamics(body, link, lateralFriction=c["friction"], spinningFriction=0.0,
+                             rollingFriction=0.0, physicsClientId=cid)
+        # Torque control: switch the default velocity motors off first.
+        p.setJointMotorControlArray(self.robot, self.joints, p.VELOCITY_CONTROL, forces=[0.0] * N_JOINTS,
+                                    physicsClientId=cid)
+        for j in self.joints:
+            p.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
+                             physicsClientId=cid)
+        self.zeros7 = [0.0] * N_JOINTS
+        # Rest posture for the null space: the IK solution above the hole centre.
+        self.q_rest = np.array([0.0, -0.3, 0.0, -2.4, 0.0, 2.1, 0.785])
+        self.q_rest = self.solve_ik(self.hole_pos + [0, 0, c["init_height"]], 0.0)
+        self.ws_low = self.hole_pos + np.array([-c["workspace_xy"], -c["workspace_xy"], c["workspace_z"][0]])
+        self.ws_high = self.hole_pos + np.array([c["workspace_xy"], c["workspace_xy"], c["workspace_z"][1]])
+        self.k_rot_xy = c["stiffness_rot_xy"]
+        self.saved = p.saveState(physicsClientId=cid)
+        self.last_tau = np.zeros(N_JOINTS)
+
+    # ---- state ----
+    def joint_state(self):
+        s = p.getJointStates(self.robot, self.joints, physicsClientId=self.client)
+        return np.array([x[0] for x in s]), np.array([x[1] for x in s])
+
+    def tip_pose(self):
+        """Peg tip position (3,) and orientation quaternion, world frame."""
+        s = p.getLinkState(self.robot, self.tip_link, computeForwardKinematics=1, physicsClientId=self.client)
+        return np.array(s[4]), s[5]
+
+    def contact_force_z(self):
+        """Upward contact force on the peg from the hole block (N), summed over contact points."""
+        pts = p.getContactPoints(self.robot, self.hole, self.peg_link, -1, physicsClientId=self.client)
+        return float(sum(c[9] * c[7][2] for c in pts))
+
+    # ---- reset ----
+    def set_joints(self, q):
+        for j, v in zip(self.joints, q):
+            p.resetJointState(self.robot, j, float(v), 0.0, physicsClientId=self.client)
+
+    def solve_ik(self, pos, yaw, iterations=8):
+        """Joint angles placing the peg tip at pos with yaw (iterated IK from the rest posture)."""
+        q = self.q_rest
+        self.set_joints(q)
+        orn = yaw_quat(yaw)
+        for _ in range(iterations):
+            sol = p.calculateInverseKinematics(
+                self.robot, self.tip_link, pos.tolist(), orn, lowerLimits=self.q_low.tolist(),
+                upperLimits=self.q_high.tolist(), jointRanges=(self.q_high - self.q_low).tolist(),
+                restPoses=list(self.q_rest), maxNumIterations=200, residualThreshold=1e-9,
+                physicsClientId=self.client)
+            q = np.array(sol[:N_JOINTS])
+            self.set_joints(q)
+        return q
+
+    def reset(self, tip_pos, tip_yaw):
+        """Restore the initial world (contacts included, for determinism), place the peg, hold it."""
+        p.restoreState(self.saved, physicsClientId=self.client)
+        self.solve_ik(np.asarray(tip_pos, float), tip_yaw)
+        pos, quat = self.tip_pose()
+        self.setpoint = pos.copy()
+        self.setpoint_yaw = quat_yaw(quat)
+        self.last_tau = np.zeros(N_JOINTS)
+
+    # ---- control ----
+    def control_terms(self, K, q, J, M):
+        """What the torque law needs that is held for one control step.
+
+        Returns (G (7, 20), c (7,), D (6,)) such that tau = G @ [e, q, qdot] + c + g(q, qdot) equals
+        `impedance_torque` (tested), so each physics step costs one matrix-vector product.
+        """
+        M_inv = np.linalg.inv(M)
+        Lam = np.linalg.inv(J @ M_inv @ J.T)
+        D = 2.0 * self.cfg["damping_ratio"] * np.sqrt(K * np.diag(Lam))
+        k_null = self.cfg["stiffness_null"]
+        d_null = 2.0 * np.sqrt(k_null * np.diag(M))
+        N_T = np.eye(N_JOINTS) - J.T @ (M_inv @ J.T @ Lam).T
+        G = np.hstack([J.T * K, -k_null * N_T, -(J.T * D) @ J - N_T * d_null])
+        return G, N_T @ (k_null * self.q_rest), D
+
+    def control_step(self, target_pos, target_yaw, k_trans, k_yaw, n_steps):
+        """Move the setpoint linearly to the (clamped) target over n_steps physics steps.
+
+        k_trans (3,) N/m and k_yaw Nm/rad are the stiffness for this control step. Returns the
+        contact force z at the last physics step (one contact query per control step).
+        """
+        c, cid, robot, joints = self.cfg, self.client, self.robot, self.joints
+        target_pos = np.minimum(np.maximum(target_pos, self.ws_low), self.ws_high)
+        target_yaw = min(max(float(target_yaw), -c["workspace_yaw"]), c["workspace_yaw"])
+        K = np.array([k_trans[0], k_trans[1], k_trans[2], self.k_rot_xy, self.k_rot_xy, k_yaw], dtype=float)
+        # Once per control step: Jacobian, mass matrix, operational-space inertia, damping, projector.
+        q, _ = self.joint_state()
+        G, bias, _ = self.control_terms(K, q, self.jacobian(q), self.mass_matrix(q))
+        x0, y0, z0 = self.setpoint.tolist()
+        dx, dy, dz = (target_pos - self.setpoint).tolist()
+        yaw0, dyaw = self.setpoint_yaw, target_yaw - self.setpoint_yaw
+        zeros, lim, tip = self.zeros7, TORQUE_LIMIT, self.tip_link
+        for i in range(1, n_steps + 1):
+            f = i / n_steps
+            states = p.getJointStates(robot, joints, physicsClientId=cid)
+            q = [s[0] for s in states]
+            qdot = [s[1] for s in states]
+            link = p.getLinkState(robot, tip, computeForwardKinematics=1, physicsClientId=cid)
+            pos, quat = link[4], link[5]
+            half = 0.5 * (yaw0 + f * dyaw)
+            rx, ry, rz = _down_yaw_error(math.cos(half), math.sin(half), quat)
+            v = np.array([x0 + f * dx - pos[0], y0 + f * dy - pos[1], z0 + f * dz - pos[2], rx, ry, rz,
+                          *q, *qdot])
+            g = p.calculateInverseDynamics(robot, q, qdot, zeros, physicsClientId=cid)
+            tau = np.minimum(np.maximum(G @ v + bias + g, -lim), lim)
+            p.setJointMotorControlArray(robot, joints, p.TORQUE_CONTROL, forces=tau.tolist(),
+                                        physicsClientId=cid)
+            p.stepSimulation(physicsClientId=cid)
+        self.last_tau = tau
+        self.setpoint, self.setpoint_yaw = target_pos, target_yaw
+        return self.contact_force_z()
+
+    def mass_matrix(self, q):
+        return np.array(p.calculateMassMatrix(self.robot, list(q), physicsClientId=self.client))[:N_JOINTS, :N_JOINTS]
+
+    def jacobian(self, q):
+        """6x7 geometric Jacobian of the peg tip (linear; angular), world frame."""
+        lin, ang = p.calculateJacobian(self.robot, self.tip_link, [0.0, 0.0, 0.0], q.tolist(), self.zeros7,
+                                       self.zeros7, physicsClientId=self.client)
+        return np.vstack([np.array(lin)[:, :N_JOINTS], np.array(ang)[:, :N_JOINTS]])
+
+    def close(self):
+        if self.client is not None:
+            p.disconnect(physicsClientId=self.client)
+            self.client = None

@@ -1,0 +1,108 @@
+"""Configuration and artifact I/O: bad values fail fast and clearly, writes are atomic."""
+import os
+from pathlib import Path
+
+import pytest
+import yaml
+
+from common import artifacts, config
+from conftest import ROOT, STAGES, run_stage
+
+
+def test_default_and_smoke_profiles_resolve():
+    default = config.load()
+    smoke = config.load("smoke")
+    assert default.profile == "default" and smoke.profile == "smoke"
+    assert set(default) == set(smoke)  # a profile changes values, never the set of keys
+    assert smoke.artifacts_dir != default.artifacts_dir  # smoke never overwrites a full run
+
+
+def test_overrides_are_typed_and_win_over_profile():
+    cfg = config.load("smoke", ["seed=7", "artifacts_dir=/tmp/x"])
+    assert cfg.seed == 7 and isinstance(cfg.seed, int)
+    assert cfg.artifacts_dir == "/tmp/x"
+    assert config.load(overrides={"seed": 9}).seed == 9
+
+
+@pytest.mark.parametrize("override, message", [
+    ("seed=-1", "seed: must be in"),
+    ("seed=abc", "seed: expected an integer"),
+    ("seed=1.5", "seed: expected an integer"),
+    ("no_such_key=1", "unknown key 'no_such_key'"),
+    ("rl.no_such_key=1", "unknown key 'rl.no_such_key'"),
+    ("artifacts_dir=", "artifacts_dir: expected a non-empty string"),
+    ("cases.hexagon=[hexagon, square]", "cannot be one of its priors"),
+    ("seed", "not of the form key=value"),
+])
+def test_bad_override_names_the_key(override, message):
+    with pytest.raises(config.ConfigError, match=message.replace("[", r"\[")):
+        config.load(overrides=[override])
+
+
+def test_float_accepts_exponent_strings_and_rejects_words():
+    # PyYAML reads `1e-3` (no dot) as a string; a float key must still take it as a number.
+    assert config.Float(0, 1)("lr", "1e-3") == pytest.approx(1e-3)
+    assert config.Float(0, 1)("lr", 1) == 1.0
+    for bad in ["fast", True, float("nan"), [1]]:
+        with pytest.raises(config.ConfigError, match="lr: expected"):
+            config.Float(0, 1)("lr", bad)
+    with pytest.raises(config.ConfigError, match=r"lr: must be in \[0, 1\]"):
+        config.Float(0, 1)("lr", "2e0")
+
+
+def test_every_schema_key_is_in_params_and_vice_versa():
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw.pop("profiles")
+    assert set(config._flatten(raw)) == set(config.SCHEMA)
+
+
+def test_unknown_profile_and_bad_profile_key(tmp_path):
+    with pytest.raises(config.ConfigError, match="unknown profile 'nope'"):
+        config.load("nope")
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    params["profiles"]["smoke"]["typo_key"] = 1
+    bad = tmp_path / "params.yaml"
+    bad.write_text(yaml.safe_dump(params))
+    with pytest.raises(config.ConfigError, match="profile 'smoke': unknown key 'typo_key'"):
+        config.load("smoke", params_path=bad)
+
+
+@pytest.mark.parametrize("stage", sorted(STAGES))
+def test_stage_rejects_bad_params_file_before_writing(stage, tmp_path):
+    script = STAGES[stage]
+    if not (ROOT / script).exists():
+        pytest.skip(f"{script} not written yet")
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    params["seed"] = "zero"  # wrong type in the file itself
+    bad = tmp_path / "params.yaml"
+    bad.write_text(yaml.safe_dump(params))
+    out = tmp_path / "art"
+    proc = run_stage(script, "--params", bad, f"artifacts_dir={out}", f"results_dir={out}/r", check=False)
+    assert proc.returncode == 2, proc.stderr
+    assert "seed: expected an integer" in proc.stderr
+    assert not out.exists()
+    proc = run_stage(script, f"artifacts_dir={out}", f"results_dir={out}/r", "seed=-3", check=False)
+    assert proc.returncode == 2 and "seed: must be in" in proc.stderr
+    assert not out.exists()
+
+
+def test_atomic_write_leaves_nothing_on_failure(tmp_path):
+    target = tmp_path / "a.npz"
+
+    def broken(tmp):
+        Path(tmp).write_bytes(b"half a file")
+        raise KeyboardInterrupt  # as if the stage were interrupted mid-write
+
+    with pytest.raises(KeyboardInterrupt):
+        artifacts.atomic_write(target, broken)
+    assert os.listdir(tmp_path) == []
+    artifacts.save_npz(target, x=[1, 2, 3])
+    assert artifacts.load_npz(target)["x"].tolist() == [1, 2, 3]
+    assert os.listdir(tmp_path) == ["a.npz"]
+
+
+def test_require_names_the_artifact_and_its_stage(tmp_path):
+    missing = tmp_path / "skills" / "hexagon" / "skill_model.pt"
+    with pytest.raises(SystemExit) as err:
+        artifacts.require(missing)
+    assert str(missing) in str(err.value) and "02_train_vae_priors.py" in str(err.value)

@@ -1,0 +1,40 @@
+"""End to end: the whole chain 01 -> 05 on the smoke profile, as `make smoke` runs it."""
+import pandas as pd
+import pytest
+
+from common import config
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def smoke_results(smoke_chain):
+    smoke_chain.upto(5)
+    return smoke_chain.dir / "results"
+
+
+def test_results_table_has_one_row_per_case_and_method(smoke_results):
+    cfg = config.load("smoke")
+    table = pd.read_csv(smoke_results / "results.csv")
+    expected = {(case, method) for case in cfg.cases for method in cfg.rl.methods}
+    assert set(zip(table["case"], table["method"])) == expected
+    assert len(table) == len(expected)
+    for col in [c for c in table.columns if "success" in c and table[c].dtype.kind == "f"]:
+        assert table[col].dropna().between(0, 1).all(), col
+    assert (smoke_results / "results.md").read_text().count("|") > 10
+
+
+def test_figures_are_pngs(smoke_results):
+    cfg = config.load("smoke")
+    for case in cfg.cases:
+        for name in (f"{case}_curves.png", f"waypoints_{case}.png"):
+            path = smoke_results / name
+            assert path.read_bytes()[:8] == PNG_MAGIC, name
+            assert path.stat().st_size > 5000, f"{name} looks empty"
+
+
+def test_every_stage_saved_its_config(smoke_chain, smoke_results):
+    for folder in ["demos", "skills", "discriminator"]:
+        saved = (smoke_chain.dir / folder / "config.yaml").read_text()
+        assert "profile: smoke" in saved
+    assert "profile: smoke" in (smoke_results / "config.yaml").read_text()

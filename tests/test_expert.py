@@ -1,0 +1,78 @@
+"""The scripted expert: succeeds, searches when its hole estimate is off, varies its impedance.
+
+The >= 90% success rate per shape on the default profile is measured by stage 01 (its summary.csv,
+on seeds derived from the master seed, never the small seeds used here).
+"""
+import math
+
+import numpy as np
+import pytest
+
+from common import config, shapes
+from common.env import PegInHoleEnv
+from common.expert import ScriptedExpert, nearest_symmetric_yaw
+
+CFG = config.load()
+
+
+def run(env, expert, seed):
+    obs, _ = env.reset(seed=seed)
+    expert.reset(np.random.default_rng(seed))
+    phases, actions, info, done = [], [], {}, False
+    while not done:
+        action = expert.act(obs)
+        assert action.dtype == np.float32 and action.shape == (8,) and np.all(np.abs(action) <= 1)
+        obs, _, terminated, truncated, info = env.step(action)
+        phases.append(expert.phase)
+        actions.append(action)
+        done = terminated or truncated
+    return info["success"], phases, np.array(actions)
+
+
+@pytest.mark.parametrize("shape", shapes.SHAPES)
+def test_expert_succeeds_within_the_episode(shape):
+    env = PegInHoleEnv(shape)
+    expert = ScriptedExpert(env, CFG.demos)
+    lengths = []
+    for seed in range(3):
+        success, phases, _ = run(env, expert, seed)
+        assert success, (shape, seed, "".join(p[0] for p in phases))
+        lengths.append(len(phases))
+    assert max(lengths) < CFG.env.episode_steps
+    env.close()
+
+
+def test_expert_searches_when_its_estimate_is_off_and_varies_stiffness():
+    """With a large hole-position error it gets stuck on the rim, spirals, and still inserts."""
+    demos = config.load(overrides={"demos": {"estimate_error": 0.005, "action_noise": 0.0,
+                                             "stiffness_noise": 0.0}}).demos
+    env = PegInHoleEnv("square")
+    expert = ScriptedExpert(env, demos)
+    searched = 0
+    for seed in range(4):
+        success, phases, actions = run(env, expert, seed)
+        assert success and phases[0] == "approach" and phases[-1] == "insert"
+        searched += "search" in phases
+        stiff_approach = actions[[p == "approach" for p in phases], 4].mean()
+        stiff_insert = actions[[p == "insert" for p in phases], 4].mean()
+        assert stiff_approach > stiff_insert + 0.5        # stiff approaching, compliant inserting
+    assert searched >= 1
+    env.close()
+
+
+def test_same_rng_same_demo():
+    env = PegInHoleEnv("hexagon")
+    expert = ScriptedExpert(env, CFG.demos)
+    a = run(env, expert, 11)[2]
+    b = run(env, expert, 11)[2]
+    assert np.array_equal(a, b)
+    env.close()
+
+
+def test_nearest_symmetric_yaw():
+    assert nearest_symmetric_yaw(0.9, "square") == pytest.approx(math.pi / 2)
+    assert nearest_symmetric_yaw(0.7, "square") == 0
+    assert nearest_symmetric_yaw(0.7, "hexagon") == pytest.approx(math.pi / 3)
+    assert nearest_symmetric_yaw(-1.2, "triangle") == pytest.approx(-2 * math.pi / 3)
+    assert nearest_symmetric_yaw(0.3, "triangle") == 0
+    assert nearest_symmetric_yaw(0.7, "circle") == 0.7

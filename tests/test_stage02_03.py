@@ -1,0 +1,172 @@
+"""Stages 02 and 03 end to end on the smoke profile: artifacts load with the shared loaders, the
+metrics tables have their rows, same seed -> identical weights, the input check, skip on rerun,
+and the leak test: nothing of a case but its oracle reads the target shape's demos."""
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from common import config, nets
+from common.artifacts import load_npz, save_npz
+from common.weights import next_skill_weights
+from conftest import run_stage
+
+CFG = config.load("smoke")
+CASE = "hexagon"  # the case the leak and determinism tests rerun alone
+
+
+@pytest.fixture(scope="module")
+def smoke(smoke_chain):
+    smoke_chain.upto(3)
+    return smoke_chain.dir
+
+
+def stage_args(folder):
+    return ["--profile", "smoke", f"artifacts_dir={folder}"]
+
+
+def state_dicts(path):
+    """Every tensor saved in a stage-02/03 artifact, by dotted name."""
+    blob = torch.load(path, weights_only=False)
+    out = {}
+
+    def walk(node, prefix):
+        if isinstance(node, torch.Tensor):
+            out[prefix] = node
+        elif isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{prefix}.{k}" if prefix else str(k))
+    walk(blob, "")
+    return out
+
+
+def identical(path_a, path_b):
+    a, b = state_dicts(path_a), state_dicts(path_b)
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def copy_demos(src, dst):
+    shutil.copytree(src / "demos", dst / "demos")
+    return dst
+
+
+def test_artifacts_load_with_the_shared_loaders(smoke):
+    for case, prior_shapes in CFG.cases.items():
+        model = nets.load_skill_model(smoke / "skills" / case / "skill_model.pt")
+        assert model["prior_shapes"] == prior_shapes
+        assert set(model["priors"]) == set(prior_shapes) | {"pooled"}
+        assert model["horizon"] == CFG.skills.horizon and model["latent_dim"] == CFG.skills.latent_dim
+        demo = load_npz(smoke / "demos" / f"{prior_shapes[0]}.npz")
+        obs = torch.as_tensor(demo["obs"][:5])
+        mean, log_std = model["priors"]["pooled"](obs)
+        assert mean.shape == (5, CFG.skills.latent_dim) and torch.isfinite(log_std).all()
+        actions = model["vae"].decode(mean)
+        assert actions.shape == (5, CFG.skills.horizon, 8) and actions.abs().max() <= 1
+
+        bc = nets.load_bc_policy(smoke / "skills" / case / "bc_policy.pt")
+        assert bc.hidden == CFG.skills.bc_hidden and bc.act(obs).shape == (5, 8)
+
+        oracle = nets.load_skill_model(smoke / "skills" / f"oracle_{case}" / "skill_model.pt")
+        assert oracle["prior_shapes"] == [case] and set(oracle["priors"]) == {case}
+
+        disc, shapes = nets.load_discriminator(smoke / "discriminator" / case / "discriminator.pt")
+        assert shapes == prior_shapes
+        act, nobs = torch.as_tensor(demo["actions"][:10]), torch.as_tensor(demo["next_obs"][:10])
+        assert disc(torch.as_tensor(demo["obs"][:10]), act, nobs).shape == (10, len(prior_shapes))
+        for mode in ("adaptive", "hardmax", "uniform"):
+            w = next_skill_weights(disc, demo["obs"][:10], demo["actions"][:10], demo["next_obs"][:10], mode)
+            assert w.shape == (len(prior_shapes),) and abs(w.sum() - 1) < 1e-5
+
+
+def test_skills_metrics_table(smoke):
+    table = pd.read_csv(smoke / "skills" / "metrics.csv", keep_default_na=False, na_values={"value": [""]})
+    assert list(table.columns) == ["model", "metric", "prior", "data", "value"]
+    models = set(CFG.cases) | {f"oracle_{t}" for t in CFG.cases}
+    assert set(table["model"]) == models
+    for case, prior_shapes in CFG.cases.items():
+        t = table[table["model"] == case]
+        for metric in ("rec_mse", "baseline_mse", "rec_ratio", "kl"):
+            assert set(t[t["metric"] == metric]["data"]) == set(prior_shapes) | {"all"}, metric
+        nll = t[t["metric"] == "prior_nll"]
+        assert set(zip(nll["prior"], nll["data"])) == {(p, d) for p in [*prior_shapes, "pooled", "N(0,I)"]
+                                                      for d in prior_shapes}
+        assert len(t[t["metric"] == "own_prior_best"]) == len(prior_shapes)
+        assert case not in set(t["data"]) and case not in set(t["prior"])  # the target is never scored
+        assert np.isfinite(t["value"]).all()
+        oracle = table[table["model"] == f"oracle_{case}"]
+        assert set(oracle["data"]) - {"all"} == {case}
+
+
+def test_discriminator_metrics_and_confusion(smoke):
+    table = pd.read_csv(smoke / "discriminator" / "metrics.csv", keep_default_na=False, na_values={"value": [""]})
+    assert list(table.columns) == ["case", "metric", "data", "value"]
+    assert set(table["case"]) == set(CFG.cases)
+    for case, prior_shapes in CFG.cases.items():
+        t = table[table["case"] == case]
+        acc = t[t["metric"] == "accuracy"].set_index("data")["value"]
+        assert set(acc.index) == set(prior_shapes) | {"all", "contact", "free"}
+        assert acc.drop(["contact", "free"]).between(0, 1).all()
+        confusion = pd.read_csv(smoke / "discriminator" / case / "confusion.csv").set_index("true")
+        assert list(confusion.index) == list(confusion.columns) == prior_shapes
+        n_held = t[t["metric"] == "held_out_transitions"]["value"].item()
+        assert confusion.values.sum() == n_held
+        # per-class accuracy is the confusion diagonal over its row
+        for shape in prior_shapes:
+            assert acc[shape] == pytest.approx(confusion.loc[shape, shape] / confusion.loc[shape].sum())
+        assert (smoke / "discriminator" / case / "confusion.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_rerun_skips_up_to_date_models(smoke):
+    before = (smoke / "skills" / CASE / "skill_model.pt").stat().st_mtime_ns
+    out = run_stage("02_train_vae_priors.py", *stage_args(smoke)).stdout
+    assert out.count("up to date") == 2 * len(CFG.cases)
+    assert (smoke / "skills" / CASE / "skill_model.pt").stat().st_mtime_ns == before
+    out = run_stage("03_train_discriminator.py", *stage_args(smoke)).stdout
+    assert out.count("up to date") == len(CFG.cases)
+
+
+def test_same_seed_same_weights_alone_or_not(smoke, tmp_path):
+    """--case alone in a fresh folder reproduces the full run bit for bit (and its metrics)."""
+    folder = copy_demos(smoke, tmp_path)
+    run_stage("02_train_vae_priors.py", *stage_args(folder), "--case", CASE)
+    run_stage("03_train_discriminator.py", *stage_args(folder), "--case", CASE)
+    for rel in [f"skills/{CASE}/skill_model.pt", f"skills/{CASE}/bc_policy.pt",
+                f"skills/oracle_{CASE}/skill_model.pt", f"discriminator/{CASE}/discriminator.pt"]:
+        assert identical(smoke / rel, folder / rel), rel
+    for rel in [f"skills/{CASE}/metrics.csv", f"discriminator/{CASE}/metrics.csv"]:
+        assert (smoke / rel).read_text() == (folder / rel).read_text(), rel
+    assert not (folder / "skills" / "metrics.csv").exists()  # not every model is trained there
+
+
+def test_target_demos_never_leak_into_a_case(smoke, tmp_path):
+    """Poison the target's demos: the case's VAE, priors, BC policy and discriminator are bit-identical,
+    its oracle changes. With the target's demo file deleted, stage 03 still trains the case."""
+    folder = copy_demos(smoke, tmp_path)
+    demo = load_npz(folder / "demos" / f"{CASE}.npz")
+    rng = np.random.default_rng(0)
+    demo["actions"] = rng.uniform(-1, 1, demo["actions"].shape).astype(np.float32)
+    demo["obs"] = demo["obs"] + rng.normal(0, 0.1, demo["obs"].shape).astype(np.float32)
+    save_npz(folder / "demos" / f"{CASE}.npz", **demo)
+    run_stage("02_train_vae_priors.py", *stage_args(folder), "--case", CASE)
+    for rel in [f"skills/{CASE}/skill_model.pt", f"skills/{CASE}/bc_policy.pt"]:
+        assert identical(smoke / rel, folder / rel), f"{rel} changed when the target's demos changed"
+    rel = f"skills/oracle_{CASE}/skill_model.pt"
+    assert not identical(smoke / rel, folder / rel), "the oracle should be trained on the target's demos"
+
+    (folder / "demos" / f"{CASE}.npz").unlink()
+    run_stage("03_train_discriminator.py", *stage_args(folder), "--case", CASE)
+    rel = f"discriminator/{CASE}/discriminator.pt"
+    assert identical(smoke / rel, folder / rel)
+    proc = run_stage("02_train_vae_priors.py", *stage_args(folder), "--case", CASE, check=False)
+    assert proc.returncode != 0 and f"{CASE}.npz" in proc.stderr + proc.stdout  # only the oracle needs it
+
+
+@pytest.mark.parametrize("script", ["02_train_vae_priors.py", "03_train_discriminator.py"])
+def test_missing_demos_named_with_their_stage(tmp_path, script):
+    proc = run_stage(script, *stage_args(tmp_path), check=False)
+    message = proc.stderr + proc.stdout
+    assert proc.returncode != 0
+    assert "demos/circle.npz" in message and "01_collect_demos.py" in message
+    assert not any((tmp_path / d).exists() for d in ("skills", "discriminator"))  # nothing written first

@@ -1,0 +1,155 @@
+"""Stage 04 end to end on the smoke profile: every method runs with ONLY the artifacts it may use
+(the no-leak rule of SPEC section 1), its tables have the specified columns, task weights are
+proper, a stopped run resumes to the same numbers as an uninterrupted one, reruns are skipped."""
+import json
+import os
+import re
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from conftest import run_stage
+
+CASE = "hexagon"  # one case keeps the suite fast; --list-runs covers both
+PRIORS = ["circle", "square", "triangle"]
+METHODS = ["mprrl_adaptive", "mprrl_hardmax", "mprrl_uniform", "spirl", "spirl_oracle", "sac", "bc_sac"]
+# What each method may read (relative to artifacts_dir); nothing else is present when it runs.
+ALLOWED = {
+    "mprrl_adaptive": [f"skills/{CASE}/skill_model.pt", f"discriminator/{CASE}/discriminator.pt"],
+    "mprrl_hardmax": [f"skills/{CASE}/skill_model.pt", f"discriminator/{CASE}/discriminator.pt"],
+    "mprrl_uniform": [f"skills/{CASE}/skill_model.pt", f"discriminator/{CASE}/discriminator.pt"],
+    "spirl": [f"skills/{CASE}/skill_model.pt"],
+    "spirl_oracle": [f"skills/oracle_{CASE}/skill_model.pt"],
+    "sac": [],
+    "bc_sac": [f"skills/{CASE}/bc_policy.pt"],
+}
+PROGRESS_COLUMNS = ["episode", "env_steps", "return", "success", "insertion_depth"] + \
+                   [f"w_{s}" for s in PRIORS] + ["alpha", "kl"]
+
+
+def isolated_artifacts(src, dst, files):
+    """An artifacts dir holding only `files` (copied from the smoke chain's dir)."""
+    for f in files:
+        (dst / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(src / f, dst / f)
+    return dst
+
+
+def stage04(art, *extra, overrides=()):
+    # overrides go in one contiguous block (argparse's positional list)
+    return run_stage("04_train_mprrl.py", "--profile", "smoke", f"artifacts_dir={art}", *overrides, *extra)
+
+
+@pytest.fixture(scope="module")
+def method_runs(smoke_chain, tmp_path_factory):
+    """Each method run once on the smoke profile in its own artifacts dir with only its allowed inputs."""
+    src = smoke_chain.upto(3)
+    dirs = {}
+    for method in METHODS:
+        art = isolated_artifacts(src, tmp_path_factory.mktemp(f"only_{method}"), ALLOWED[method])
+        assert not (art / "demos").exists()
+        stage04(art, "--case", CASE, "--method", method, "--seed", "0")
+        dirs[method] = art / "rl" / CASE / method / "seed0"
+    return dirs
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
+    run = method_runs[method]
+    for name in ["progress.csv", "eval.csv", "config.yaml", "checkpoint.pt", "summary.json"]:
+        assert (run / name).exists(), name
+    progress = pd.read_csv(run / "progress.csv")
+    assert list(progress.columns) == PROGRESS_COLUMNS
+    summary = json.loads((run / "summary.json").read_text())
+    assert len(progress) == summary["episodes"] > 0
+    assert progress["episode"].tolist() == list(range(len(progress)))
+    assert (np.diff(progress["env_steps"]) > 0).all() and progress["env_steps"].iloc[-1] == summary["env_steps"]
+    assert set(progress["success"].unique()) <= {0, 1}
+    assert (progress["alpha"] > 0).all()
+    evals = pd.read_csv(run / "eval.csv")
+    assert list(evals.columns) == ["episode", "env_steps", "eval_success_rate", "eval_return"]
+    assert len(evals) >= 1 and evals["eval_success_rate"].between(0, 1).all()
+    assert summary["final_eval_success_rate"] == evals["eval_success_rate"].iloc[-1]
+    w = progress[[f"w_{s}" for s in PRIORS]]
+    if method.startswith("mprrl"):
+        np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-5)
+        assert progress["kl"].notna().all()
+    else:
+        assert w.isna().all().all()  # no weights over the case's prior shapes
+    if method in ("sac", "bc_sac"):
+        assert progress["kl"].isna().all()
+
+
+@pytest.mark.parametrize("method", ["mprrl_adaptive", "mprrl_hardmax", "mprrl_uniform"])
+def test_weights_stored_in_replay(method_runs, method):
+    """Every stored weight vector sums to 1; hardmax is one-hot (uniform only at an episode's start)."""
+    buf = torch.load(method_runs[method] / "checkpoint.pt", weights_only=False)["buffer"]["data"]
+    w, next_w = buf["w"].numpy(), buf["next_w"].numpy()
+    assert len(w) > 0
+    np.testing.assert_allclose(w.sum(1), 1.0, atol=1e-5)
+    np.testing.assert_allclose(next_w.sum(1), 1.0, atol=1e-5)
+    is_uniform = lambda x: np.all(np.abs(x - 1 / 3) < 1e-6, axis=1)
+    is_onehot = lambda x: np.all((np.abs(x) < 1e-6) | (np.abs(x - 1) < 1e-6), axis=1) & (np.abs(x.sum(1) - 1) < 1e-6)
+    if method == "mprrl_hardmax":
+        assert is_onehot(next_w).all()
+        assert (is_onehot(w) | is_uniform(w)).all() and is_onehot(w).any()
+    elif method == "mprrl_uniform":
+        assert is_uniform(w).all() and is_uniform(next_w).all()
+    else:
+        assert not is_uniform(next_w).all()  # adaptive: the discriminator moves the weights
+
+
+def test_missing_input_names_the_artifact_and_its_stage(tmp_path):
+    proc = run_stage("04_train_mprrl.py", "--profile", "smoke", f"artifacts_dir={tmp_path}", "--case", CASE,
+                     "--method", "mprrl_adaptive", "--seed", "0", check=False)
+    assert proc.returncode != 0
+    assert "skill_model.pt" in proc.stderr + proc.stdout and "02_train_vae_priors.py" in proc.stderr + proc.stdout
+
+
+def test_list_runs_prints_only_the_runs():
+    proc = run_stage("04_train_mprrl.py", "--list-runs", "--profile", "smoke")
+    lines = proc.stdout.split()
+    assert lines and all(re.fullmatch(r"(hexagon|square)/[a-z_]+/seed\d+", x) for x in lines)
+    assert len(lines) == 2 * len(METHODS) * 1  # smoke: 1 seed
+    proc = run_stage("04_train_mprrl.py", "--list-runs", "--profile", "smoke", "rl.seeds=2", "--case", "square",
+                     "--method", "spirl")
+    assert proc.stdout.split() == ["square/spirl/seed0", "square/spirl/seed1"]
+
+
+@pytest.mark.parametrize("method", ["mprrl_adaptive", "sac"])
+def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, method):
+    src = smoke_chain.upto(3)
+    art = isolated_artifacts(src, tmp_path, ALLOWED[method])
+    overrides = ["rl.episodes=4"]
+    args = ["--case", CASE, "--method", method, "--seed", "0"]
+    run = art / "rl" / CASE / method / "seed0"
+    stage04(art, *args, overrides=overrides)
+    full = {f: (run / f).read_bytes() for f in ["progress.csv", "eval.csv"]}
+    full_summary = json.loads((run / "summary.json").read_text())
+    shutil.rmtree(art / "rl")
+
+    out = stage04(art, *args, "--stop-after-episodes", "2", overrides=overrides).stdout
+    assert "stopped after 2 episodes" in out
+    assert not (run / "summary.json").exists() and (run / "checkpoint.pt").exists()
+    assert len(pd.read_csv(run / "progress.csv")) == 2
+    out = stage04(art, *args, overrides=overrides).stdout
+    assert "resuming from checkpoint at episode 2" in out
+    for f, data in full.items():
+        assert (run / f).read_bytes() == data, f
+    summary = json.loads((run / "summary.json").read_text())
+    timing = {"wall_time_s", "env_steps_per_s"}
+    assert {k: v for k, v in summary.items() if k not in timing} == \
+           {k: v for k, v in full_summary.items() if k not in timing}
+
+    if method != "mprrl_adaptive":
+        return
+    # a complete run is skipped on rerun (summary untouched) ...
+    mtime = os.stat(run / "summary.json").st_mtime_ns
+    out = stage04(art, *args, overrides=overrides).stdout
+    assert "skipped" in out and os.stat(run / "summary.json").st_mtime_ns == mtime
+    # ... and --force reruns it from scratch to the same numbers
+    stage04(art, *args, "--force", overrides=overrides)
+    assert (run / "progress.csv").read_bytes() == full["progress.csv"]

@@ -1,0 +1,214 @@
+"""Stage 05 on a synthetic artifacts dir: figures, tables, missing runs, and the plotted numbers
+recomputed independently from the progress CSVs."""
+import json
+
+import matplotlib.image
+import numpy as np
+import pandas as pd
+import pytest
+
+from common import config
+from conftest import run_stage
+
+EPISODES, SMOOTH, FINAL = 40, 5, 8
+CFG = config.load()
+METHODS = list(CFG.get("rl", {}).get("methods", ["mprrl_adaptive", "mprrl_hardmax", "mprrl_uniform",
+                                                  "spirl", "spirl_oracle", "sac", "bc_sac"]))
+N_SEEDS = int(CFG.get("rl", {}).get("seeds", 3))
+CASES = dict(CFG.cases)
+MISSING_SEED = ("hexagon", "mprrl_hardmax", N_SEEDS - 1)  # no folder at all
+INCOMPLETE_SEED = ("square", "sac", 0)                     # folder, progress.csv, but no summary.json
+MISSING_METHOD = ("square", "bc_sac")                      # no seed at all
+
+
+def success_of(method, rng):
+    """spirl_oracle: 0 for 10 episodes then always 1 (a known crossing); sac: never; others random."""
+    if method == "spirl_oracle":
+        return (np.arange(EPISODES) >= 10).astype(float)
+    if method == "sac":
+        return np.zeros(EPISODES)
+    return (rng.random(EPISODES) < np.linspace(0.0, 0.7, EPISODES)).astype(float)
+
+
+def write_run(run_dir, case, method, seed, complete=True):
+    rng = np.random.default_rng([list(CASES).index(case), METHODS.index(method), seed])
+    run_dir.mkdir(parents=True)
+    success = success_of(method, rng)
+    progress = pd.DataFrame({"episode": np.arange(EPISODES), "env_steps": 150 * np.arange(1, EPISODES + 1),
+                             "return": rng.normal(-50, 10, EPISODES) + 40 * success,
+                             "success": success.astype(bool), "insertion_depth": 0.025 * success})
+    for shape in CASES[case]:
+        progress[f"w_{shape}"] = 1.0 / len(CASES[case]) if method.startswith("mprrl") else np.nan
+    progress["alpha"], progress["kl"] = 0.1, 5.0
+    progress.to_csv(run_dir / "progress.csv", index=False)
+    ev = np.arange(9, EPISODES, 10)
+    pd.DataFrame({"episode": ev, "env_steps": 150 * (ev + 1), "eval_success_rate": success[ev],
+                  "eval_return": -20.0}).to_csv(run_dir / "eval.csv", index=False)
+    if complete:
+        (run_dir / "summary.json").write_text(json.dumps({"episodes": EPISODES}))
+
+
+@pytest.fixture(scope="module")
+def stage05(tmp_path_factory):
+    root = tmp_path_factory.mktemp("stage05")
+    for case in CASES:
+        for method in METHODS:
+            for seed in range(N_SEEDS):
+                if (case, method, seed) == MISSING_SEED or (case, method) == MISSING_METHOD:
+                    continue
+                write_run(root / "rl" / case / method / f"seed{seed}", case, method, seed,
+                          complete=(case, method, seed) != INCOMPLETE_SEED)
+    proc = run_stage("05_eval_plots.py", f"artifacts_dir={root}", f"results_dir={root / 'results'}",
+                     f"plots.smooth_episodes={SMOOTH}", f"plots.final_episodes={FINAL}")
+    return root, root / "results", proc
+
+
+def test_figures_are_valid_pngs(stage05):
+    _, results, proc = stage05
+    for case in CASES:
+        path = results / f"{case}_curves.png"
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        image = matplotlib.image.imread(path)
+        assert image.ndim == 3 and image.shape[0] > 200 and image.shape[1] > 400
+        assert image.std() > 0.01  # not a blank canvas
+        # no skill model in this fake dir: the waypoint figure is skipped with a warning, not a crash
+        assert not (results / f"waypoints_{case}.png").exists()
+        assert f"waypoints_{case}.png skipped" in proc.stderr
+    assert (results / "config.yaml").exists()
+
+
+def test_results_table(stage05):
+    _, results, _ = stage05
+    table = pd.read_csv(results / "results.csv")
+    for col in ["case", "method", "n_seeds", "final_success_mean", "final_success_std", "eval_success_mean",
+                "episodes_to_threshold", "threshold_reached", "auc_success_mean", "auc_success_std"]:
+        assert col in table.columns
+    assert sorted(zip(table.case, table.method)) == sorted((c, m) for c in CASES for m in METHODS)
+    for col in ["final_success_mean", "eval_success_mean", "auc_success_mean"]:
+        values = table[col].dropna()
+        assert len(values) and values.between(0, 1).all()
+    steps = table.episodes_to_threshold.dropna()
+    assert steps.between(SMOOTH, EPISODES).all()
+    row = table.set_index(["case", "method"])
+    # spirl_oracle: success from episode index 10 on; 4 of the last 5 first at index 13 -> 14 episodes
+    oracle = row.loc["hexagon", "spirl_oracle"]
+    assert oracle.episodes_to_threshold == 14 and oracle.threshold_reached
+    assert oracle.final_success_mean == 1.0 and oracle.final_success_std == 0.0
+    assert oracle.auc_success_mean == pytest.approx((EPISODES - 10) / EPISODES)
+    assert not row.loc["hexagon", "sac"].threshold_reached and row.loc["hexagon", "sac"].auc_success_mean == 0
+    markdown = (results / "results.md").read_text()
+    assert "not reached" in markdown and markdown.count("| spirl_oracle |") == len(CASES)
+
+
+def test_missing_runs_are_reported(stage05):
+    _, results, proc = stage05
+    row = pd.read_csv(results / "results.csv").set_index(["case", "method"])
+    case, method, seed = MISSING_SEED
+    assert row.loc[(case, method), "n_seeds"] == N_SEEDS - 1
+    assert f"{case}/{method}/seed{seed}: missing" in proc.stderr
+    case, method, seed = INCOMPLETE_SEED
+    assert row.loc[(case, method), "n_seeds"] == N_SEEDS - 1
+    assert f"{case}/{method}/seed{seed}: incomplete" in proc.stderr
+    assert row.loc[MISSING_METHOD, "n_seeds"] == 0 and np.isnan(row.loc[MISSING_METHOD, "final_success_mean"])
+    markdown = (results / "results.md").read_text()
+    assert f"| {MISSING_METHOD[1]} | 0/{N_SEEDS} **missing** |" in markdown
+    assert f"{N_SEEDS - 1}/{N_SEEDS} (missing: {MISSING_SEED[2]})" in markdown
+    curves = pd.read_csv(results / "curves.csv")
+    assert set(curves[(curves.case == MISSING_SEED[0]) & (curves.method == MISSING_SEED[1])].n_seeds) == {N_SEEDS - 1}
+    assert not ((curves.case == MISSING_METHOD[0]) & (curves.method == MISSING_METHOD[1])).any()
+
+
+@pytest.mark.parametrize("case, method", [("hexagon", "mprrl_adaptive"), ("square", "sac")])
+def test_curve_recomputed_from_progress_csvs(stage05, case, method):
+    root, results, _ = stage05
+    runs = sorted((root / "rl" / case / method).glob("seed*/summary.json"))
+    assert len(runs) >= 2
+    returns, successes = [], []
+    for summary in runs:
+        p = pd.read_csv(summary.parent / "progress.csv")
+        for values, out in ((p["return"].to_numpy(float), returns), (p["success"].to_numpy(float), successes)):
+            # trailing moving average, written independently: mean of values[max(0, t-w+1) : t+1]
+            out.append([values[max(0, t - SMOOTH + 1): t + 1].mean() for t in range(len(values))])
+    returns, successes = np.array(returns), np.array(successes)
+    curve = pd.read_csv(results / "curves.csv")
+    curve = curve[(curve.case == case) & (curve.method == method)].sort_values("episode")
+    assert list(curve.episode) == list(range(EPISODES)) and set(curve.n_seeds) == {len(runs)}
+    np.testing.assert_allclose(curve.return_mean, returns.mean(0), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(curve.return_std, returns.std(0), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(curve.success_mean, successes.mean(0), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(curve.success_std, successes.std(0), rtol=1e-9, atol=1e-9)
+
+
+def test_no_runs_fails_naming_stage04(tmp_path):
+    proc = run_stage("05_eval_plots.py", f"artifacts_dir={tmp_path}", f"results_dir={tmp_path / 'results'}",
+                     check=False)
+    assert proc.returncode != 0
+    assert "04_train_mprrl.py" in proc.stderr
+    assert not (tmp_path / "results" / "results.md").exists()
+
+
+def load_stage05():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("stage05", config.ROOT / "05_eval_plots.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_multi_prior_minimises_the_weighted_kl():
+    import torch
+    from common.nets import gaussian_kl
+    torch.manual_seed(0)
+    means, log_stds = torch.randn(3, 4, 10), 0.5 * torch.randn(3, 4, 10)
+    weights = torch.tensor([0.2, 0.5, 0.3])
+    mean, log_std = load_stage05().multi_prior(means, log_stds, weights)
+    mean, log_std = mean.clone().requires_grad_(True), log_std.clone().requires_grad_(True)
+
+    def objective(m, ls):
+        return sum(w * gaussian_kl(m, ls, means[i], log_stds[i]) for i, w in enumerate(weights)).sum()
+
+    value = objective(mean, log_std)
+    value.backward()  # a minimum of this convex-in-mean, smooth objective: zero gradient ...
+    assert mean.grad.abs().max() < 1e-5 and log_std.grad.abs().max() < 1e-5
+    with torch.no_grad():  # ... and every nearby point is worse
+        for _ in range(20):
+            assert objective(mean + 0.05 * torch.randn_like(mean), log_std + 0.05 * torch.randn_like(log_std)) > value
+    # equal weights and equal stds: the plain average of the means
+    m, _ = load_stage05().multi_prior(means, torch.zeros_like(log_stds), torch.full((3,), 1 / 3))
+    torch.testing.assert_close(m, means.mean(0))
+
+
+def test_waypoint_figure(tmp_path):
+    """A tiny skill model in the loader's format and a fake adaptive checkpoint on the real env."""
+    pytest.importorskip("common.env")
+    import torch
+    from common import artifacts, nets
+    from common.env import OBS_SCALE, PegInHoleEnv
+    case = "hexagon"
+    prior_shapes = CASES[case]
+    torch.manual_seed(0)
+    vae = nets.SkillVAE(horizon=10, act_dim=8, latent_dim=4, hidden=[16])
+    priors = {name: nets.GaussianMLP(19, 4, [16], in_scale=OBS_SCALE) for name in [*prior_shapes, "pooled"]}
+    artifacts.save_torch(tmp_path / "skills" / case / "skill_model.pt", nets.skill_model_blob(vae, priors, prior_shapes))
+    run_dir = tmp_path / "rl" / case / "mprrl_adaptive" / "seed0"
+    write_run(run_dir, case, "mprrl_adaptive", 0)
+    policy = nets.GaussianMLP(19, 4, [8, 8], in_scale=OBS_SCALE)
+    artifacts.save_torch(run_dir / "checkpoint.pt", {"agent": {"policy": policy.state_dict()}, "episode": 3})
+    run_stage("05_eval_plots.py", f"artifacts_dir={tmp_path}", f"results_dir={tmp_path / 'results'}",
+              f"cases={{{case}: [{', '.join(prior_shapes)}]}}")
+
+    png = tmp_path / "results" / f"waypoints_{case}.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and matplotlib.image.imread(png).std() > 0.01
+    points = pd.read_csv(tmp_path / "results" / "waypoints.csv")
+    sources = set(points.source)
+    assert set(prior_shapes) | {"pooled (SPiRL)", "multi-prior (uniform w)", "mprrl_adaptive policy"} == sources
+    assert all(len(points[points.source == s]) == 11 for s in sources)  # start + H = 10 waypoints
+    # recompute one prior's waypoints: the state after reset(seed), its mean z, decoded, accumulated
+    env = PegInHoleEnv(case, **CFG.env)
+    obs, _ = env.reset(seed=CFG.plots.waypoint_seed)
+    env.close()
+    with torch.no_grad():
+        actions = vae.decode(priors[prior_shapes[0]](torch.as_tensor(obs)[None])[0])[0].numpy()
+    expected = 1000 * (obs[14:17] + np.vstack([np.zeros(3), np.cumsum(actions[:, :3], 0)]) * CFG.env.max_step_xyz)
+    got = points[points.source == prior_shapes[0]].sort_values("waypoint")[["x_mm", "y_mm", "z_mm"]].to_numpy()
+    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-4)
