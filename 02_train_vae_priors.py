@@ -19,6 +19,7 @@ prior NLL matrix (prior of shape i on held-out windows of shape j). Outputs in a
 import hashlib
 import json
 import zlib
+from pathlib import Path
 
 import matplotlib
 matplotlib.use("Agg")
@@ -28,7 +29,7 @@ import pandas as pd
 import torch
 from tqdm import tqdm
 
-from common import artifacts, config, nets
+from common import artifacts, config, demo_data, nets
 from common.demo_data import action_windows, demo_path, load_demos, split_episodes, transitions
 from common.env import OBS_SCALE
 
@@ -57,8 +58,10 @@ artifacts.save_config(cfg, out_dir)
 
 
 def fingerprint(name, shapes):
-    """Hash of everything a model depends on: its settings, the seed and its demo files' bytes."""
+    """Hash of everything a model depends on: settings, seed, code, and its demo files' bytes."""
     h = hashlib.sha256(json.dumps([name, shapes, cfg.seed, sk.to_dict()], sort_keys=True).encode())
+    for source in (__file__, nets.__file__, demo_data.__file__):  # a code change retrains too
+        h.update(Path(source).read_bytes())
     for shape in shapes:
         h.update(demo_path(cfg, shape).read_bytes())
     return h.hexdigest()
@@ -123,7 +126,7 @@ for name in selected:
                 held_rec = ((vae.decode(vae.encode(held_actions)[0]) - held_actions) ** 2).mean().item()
             curves["VAE rec MSE held"].append((step, held_rec))
         bar.set_postfix(rec=f"{rec.item():.4f}", kl=f"{kl.item():.1f}", refresh=False)
-    nets._frozen(vae)
+    nets.frozen(vae)
 
     # ---- 2. skill priors p_i(z|s): one per shape (+ pooled for a case), on q(z|a) of the frozen VAE ----
     with torch.no_grad():
@@ -160,7 +163,7 @@ for name in selected:
                                                                             h["q_log_std"]).item()))
         bar.set_postfix(nll=f"{np.mean([v.item() for v in losses.values()]):.2f}", refresh=False)
     for p in priors.values():
-        nets._frozen(p)
+        nets.frozen(p)
     artifacts.save_torch(model_dir / "skill_model.pt", nets.skill_model_blob(vae, priors, shapes))
 
     # ---- 3. BC policy (cases only): max-likelihood tanh Gaussian on the pooled prior transitions ----
@@ -238,6 +241,7 @@ for name in selected:
             ax.plot(steps, values, lw=0.4, alpha=0.4, color=f"C{i}")
             steps, values = zip(*curves[train_key.replace(" train", " held")])
             ax.plot(steps, values, lw=1.6, color=f"C{i}", label=f"{label} (held-out)" if label != "train" else "held-out")
+        ax.plot([], [], lw=0.4, color="gray", label="train batches (thin)")
         ax.set_title(f"{name}: {title}", fontsize=9)
         ax.set_xlabel("gradient step")
         if log_y:

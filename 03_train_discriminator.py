@@ -18,6 +18,7 @@ Outputs in artifacts_dir/discriminator/:
 import hashlib
 import json
 import zlib
+from pathlib import Path
 
 import matplotlib
 matplotlib.use("Agg")
@@ -28,7 +29,7 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from common import artifacts, config, nets
+from common import artifacts, config, demo_data, nets
 from common.demo_data import demo_path, episode_rows, load_demos, split_episodes
 from common.env import OBS_SCALE
 
@@ -51,8 +52,10 @@ horizon = cfg.skills.horizon  # the skill length over which RL averages D's soft
 
 
 def fingerprint(case, shapes):
-    """Hash of everything a discriminator depends on: settings, seed, its demo files' bytes."""
+    """Hash of everything a discriminator depends on: settings, seed, code, its demo files' bytes."""
     h = hashlib.sha256(json.dumps([case, shapes, cfg.seed, dc.to_dict(), horizon], sort_keys=True).encode())
+    for source in (__file__, nets.__file__, demo_data.__file__):  # a code change retrains too
+        h.update(Path(source).read_bytes())
     for shape in shapes:
         h.update(demo_path(cfg, shape).read_bytes())
     return h.hexdigest()
@@ -114,7 +117,7 @@ for case in selected:
             with torch.no_grad():
                 held_curve.append((step, held_ce()))
         bar.set_postfix(ce=f"{loss.item():.3f}", refresh=False)
-    nets._frozen(disc)
+    nets.frozen(disc)
     artifacts.save_torch(case_dir / "discriminator.pt", {"discriminator": nets.packed(disc), "prior_shapes": shapes})
 
     # ---- held-out evaluation: per class, contact vs free space, per skill, confusion matrix ----

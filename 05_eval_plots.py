@@ -10,7 +10,7 @@ Writes into results_dir:
   <case>_curves.png       two panels (return, success rate) against episodes, every method, mean +- std
   curves.csv              the plotted numbers: case, method, episode, n_seeds, return_mean/std, success_mean/std
   waypoints_<case>.png    the H actions decoded from each prior's mean z and from the multi-prior, as xy
-                          waypoints of the commanded peg tip, with the hole (needs stage 02 and the env;
+                          waypoints of the commanded peg tip, with the hole (needs stage 02's skill model;
                           skipped with a warning otherwise); waypoints.csv holds the plotted points
   results.csv / .md       per case and method: final success rate, last eval success rate, episodes to
                           plots.success_threshold, area under the success curve (results.md written last)
@@ -27,7 +27,9 @@ import numpy as np
 import pandas as pd
 import torch
 
-from common import artifacts, config
+from common import artifacts, config, nets
+from common import shapes as shapes_lib
+from common.env import PegInHoleEnv
 
 # The seven methods of SPEC section 1, used if the rl section does not list them (yet).
 METHODS = ["mprrl_adaptive", "mprrl_hardmax", "mprrl_uniform", "spirl", "spirl_oracle", "sac", "bc_sac"]
@@ -236,12 +238,6 @@ def waypoint_figure(cfg, case, results_dir, rows):
     skill_path = Path(cfg.artifacts_dir) / "skills" / case / "skill_model.pt"
     if not skill_path.exists():
         return f"no skill model {skill_path} (made by {artifacts.MADE_BY['skills']})"
-    try:
-        from common import nets
-        from common import shapes as shapes_lib
-        from common.env import PegInHoleEnv
-    except ImportError as e:
-        return f"cannot import the env or the skill loader ({e})"
     env = PegInHoleEnv(case, **cfg.env)
     obs, _ = env.reset(seed=cfg.plots.waypoint_seed)
     env.close()
@@ -313,7 +309,6 @@ def adaptive_policy_mean(cfg, case, obs_t):
 
     The policy is a GaussianMLP; its state_dict is found in the checkpoint under a key "policy" and
     rebuilt from its own weight shapes, so this does not depend on stage 04's other checkpoint fields."""
-    from common import nets
     run_dir = Path(cfg.artifacts_dir) / "rl" / case / "mprrl_adaptive" / "seed0"
     if not (run_dir / "summary.json").exists() or not (run_dir / "checkpoint.pt").exists():
         return None

@@ -90,7 +90,7 @@ skills:                      # stage 02: skill VAE, skill priors, oracle, BC pol
 
 discriminator:               # stage 03: task discriminator D(s, a, s') over a case's prior shapes (SPEC section 5)
   hidden: [256, 256]         # MLP hidden sizes; input is s / OBS_SCALE, a, (s' - s) / std(s' - s)
-  steps: 1500                # gradient steps per case, class-balanced batches (open: held-out CE is lowest near 1000-1500, then rises as D memorises episodes)
+  steps: 1000                # gradient steps per case, class-balanced batches (open: held-out CE is flat at its lowest over ~500-1250 steps on default demos, then rises as D memorises episodes)
   batch_size: 256            # transitions per gradient step (an equal share from each prior shape)
   lr: 1.0e-3                 # Adam learning rate
   held_out_fraction: 0.2     # fraction of each shape's demo episodes held out (same seed-derived split as stage 02 when equal)
@@ -98,19 +98,19 @@ discriminator:               # stage 03: task discriminator D(s, a, s') over a c
 
 rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and flat SAC (common/sac.py)
   seeds: 3                   # seeds per (case, method): runs seed0..seed{seeds-1}
-  episodes: 300              # training episodes per run (budget; ~30k env steps at T=100); sized so the 42-run grid fits ~2 h on 2 cores (README)
+  episodes: 400              # training episodes per run (budget, <= 40k env steps at T=100); measured: the 42-run grid takes ~1.5 h on 2 cores (README)
   methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac]  # methods run by default (a profile may drop some)
   gamma: 0.99                # discount per decision: per skill (H actions) for skill-space methods, per action for flat SAC (open: SPiRL's high-level setting)
   tau: 0.005                 # Polyak rate of the target critics per update
   critic_lr: 3.0e-4          # Adam learning rate of the twin critic
   actor_lr: 3.0e-4           # Adam learning rate of pi(z|s) / the flat actor
-  alpha_lr: 3.0e-4           # Adam learning rate of log alpha
+  alpha_lr: 3.0e-3           # Adam learning rate of log alpha (open: 10x SAC's usual 3e-4; at 3e-4 alpha moved too slowly to hold the KL near delta and it blew up past 1000 nats within 60 episodes)
   batch_size: 256            # transitions per update
   buffer_size: 100000        # replay capacity (transitions); holds every transition of a default run
   critic_hidden: [256, 256]  # hidden sizes of each of the two Q networks (input: obs / OBS_SCALE and z or a)
   actor_hidden: [256, 256]   # flat SAC actor hidden sizes; MUST equal skills.bc_hidden (bc_sac loads the BC policy into it)
   policy_init: prior         # prior | random: pi(z|s) starts as a copy of a skill prior (SPiRL does; mprrl: the case's pooled prior, spirl: pooled, oracle: its own) or fresh weights of the same architecture
-  init_alpha: 0.1            # initial alpha of both learners (open: KL and -log pi are O(1-10), per-skill reward O(1))
+  init_alpha: 1.0            # initial alpha of both learners (log alpha = 0, as SPiRL and SB3; 0.1 let the KL run away early)
   target_divergence: 5.0     # delta: alpha is tuned so that sum_i w_i KL(pi || p_i) approaches this (nats; SPiRL's value)
   target_entropy: -8.0       # flat SAC target entropy (-|A|)
   warmup_episodes: 5         # episodes before the first update; actions meanwhile from the (prior-initialised) policy, uniform random for sac (open)

@@ -24,6 +24,10 @@ MADE_BY = {
 }
 
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
 class MissingArtifact(SystemExit):
     pass
 
@@ -54,6 +58,7 @@ def atomic_write(path, write):
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual mode
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.artifacts import load_npz
+from common.artifacts import fail, load_npz
 from common.config import SHAPES
 
 MADE_BY = "01_collect_demos.py (make demos)"
@@ -28,7 +28,7 @@ def split_episodes(demo, held_out_fraction, seed, shape):
     """
     episodes = np.arange(len(demo["lengths"]))
     if len(episodes) < 2:
-        raise ValueError(f"{shape}: {len(episodes)} demo episode(s); need at least 2 to hold one out")
+        fail(f"{shape}: {len(episodes)} demo episode(s); need at least 2 to hold one out (demos.per_shape)")
     n_held = min(max(1, round(held_out_fraction * len(episodes))), len(episodes) - 1)
     perm = np.random.default_rng([seed, SHAPES.index(shape)]).permutation(episodes)
     return np.sort(perm[n_held:]), np.sort(perm[:n_held])

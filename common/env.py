@@ -6,7 +6,7 @@ Action (8,) in [-1, 1]:  dx, dy, dz (x max_step_xyz m), dyaw (x max_step_yaw rad
     steps (1/24 s by default).
 Observation (19,) float32:  q (7, rad), qdot (7, rad/s), peg-tip position minus the hole's rim
     centre (3, m), peg yaw minus hole yaw wrapped to [-pi, pi) (1, rad), contact force z on the peg
-    (1, N, upward positive, at the end of the control step).
+    (1, N, upward external force on the peg from the wrist force sensor, averaged over the control step).
 Reward: -reward_dist_scale * |tip - goal| with the goal on the hole axis at success_depth, plus
     success_bonus when the tip reaches success_depth (the episode then terminates); truncated after
     episode_steps actions.

@@ -210,7 +210,7 @@ def unpacked(cls, blob):
     return net
 
 
-def _frozen(net):
+def frozen(net):
     """Eval mode, no gradients: stage 04 uses the skill model and discriminator as fixed functions."""
     net.eval()
     for p in net.parameters():
@@ -229,8 +229,8 @@ def load_skill_model(path):
     latent_dim). For a case, priors has each prior shape and "pooled"; for an oracle, its shape.
     Networks are frozen (eval mode, requires_grad False)."""
     blob = load_torch(path, "02_train_vae_priors.py (make skills)")
-    return dict(vae=_frozen(unpacked(SkillVAE, blob["vae"])),
-                priors={name: _frozen(unpacked(GaussianMLP, b)) for name, b in blob["priors"].items()},
+    return dict(vae=frozen(unpacked(SkillVAE, blob["vae"])),
+                priors={name: frozen(unpacked(GaussianMLP, b)) for name, b in blob["priors"].items()},
                 prior_shapes=list(blob["prior_shapes"]), horizon=blob["horizon"], latent_dim=blob["latent_dim"])
 
 
@@ -242,4 +242,4 @@ def load_bc_policy(path):
 def load_discriminator(path):
     """discriminator.pt -> (Discriminator (frozen), prior_shapes): logits column i is prior_shapes[i]."""
     blob = load_torch(path, "03_train_discriminator.py (make discriminator)")
-    return _frozen(unpacked(Discriminator, blob["discriminator"])), list(blob["prior_shapes"])
+    return frozen(unpacked(Discriminator, blob["discriminator"])), list(blob["prior_shapes"])

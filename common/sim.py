@@ -13,8 +13,9 @@ projector N = I - Jbar J, Jbar = M^-1 J^T Lambda), and g the gravity and Corioli
 `calculateInverseDynamics(q, qdot, 0)`.
 
 What changes slowly is computed once per control step (1/24 s by default) rather than per physics
-step: J, M, Lambda, D and the null-space projector. The tip pose, q, qdot, the velocity J qdot and
-g(q, qdot) are fresh every physics step. The setpoint moves linearly within a control step (so its
+step: J, M, Lambda, D and the null-space projector, folded into one (7, 20) matrix G so that
+tau = G [e, q, qdot] + c + g. The tip pose (forward kinematics), q, qdot and g(q, qdot) are fresh
+every physics step (the tip velocity is J qdot with the control step's J). The setpoint moves linearly within a control step (so its
 speed is bounded by max_step / control period: PyBullet does not enforce joint speed limits under
 torque control) and is clamped to the workspace box around the hole.
 """
@@ -127,6 +128,9 @@ class PandaSim:
             p.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
                              physicsClientId=cid)
         self.zeros7 = [0.0] * N_JOINTS
+        # A wrist force sensor: the hand-to-peg joint's reaction force (cheap, unlike contact queries).
+        p.enableJointForceTorqueSensor(self.robot, self.peg_link, 1, physicsClientId=cid)
+        self.peg_weight = shapes.PEG_MASS * 9.81
         # Rest posture for the null space: the IK solution above the hole centre.
         self.q_rest = np.array([0.0, -0.3, 0.0, -2.4, 0.0, 2.1, 0.785])
         self.q_rest = self.solve_ik(self.hole_pos + [0, 0, c["init_height"]], 0.0)
@@ -145,6 +149,16 @@ class PandaSim:
         """Peg tip position (3,) and orientation quaternion, world frame."""
         s = p.getLinkState(self.robot, self.tip_link, computeForwardKinematics=1, physicsClientId=self.client)
         return np.array(s[4]), s[5]
+
+    def external_force_z(self, hand_on_peg, quat):
+        """Upward external force on the peg (N, world z) from the wrist sensor reading.
+
+        `hand_on_peg` is the force the hand applies to the peg in the peg frame (PyBullet's joint
+        reaction force); at rest hand + contact + weight = 0, so contact_z = -(R f)_z + m g.
+        """
+        x, y, z, w = quat
+        row_z = (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))   # 3rd row of R
+        return -(row_z[0] * hand_on_peg[0] + row_z[1] * hand_on_peg[1] + row_z[2] * hand_on_peg[2]) + self.peg_weight
 
     def contact_force_z(self):
         """Upward contact force on the peg from the hole block (N), summed over contact points."""
@@ -200,7 +214,8 @@ class PandaSim:
         """Move the setpoint linearly to the (clamped) target over n_steps physics steps.
 
         k_trans (3,) N/m and k_yaw Nm/rad are the stiffness for this control step. Returns the
-        contact force z at the last physics step (one contact query per control step).
+        external force on the peg along world z (N, upward positive) measured by the wrist sensor
+        and averaged over the control step (a low-passed force reading, friction included).
         """
         c, cid, robot, joints = self.cfg, self.client, self.robot, self.joints
         target_pos = np.minimum(np.maximum(target_pos, self.ws_low), self.ws_high)
@@ -212,7 +227,8 @@ class PandaSim:
         x0, y0, z0 = self.setpoint.tolist()
         dx, dy, dz = (target_pos - self.setpoint).tolist()
         yaw0, dyaw = self.setpoint_yaw, target_yaw - self.setpoint_yaw
-        zeros, lim, tip = self.zeros7, TORQUE_LIMIT, self.tip_link
+        zeros, lim, tip, peg = self.zeros7, TORQUE_LIMIT, self.tip_link, self.peg_link
+        fx = fy = fz = 0.0          # wrist force, summed over the control step
         for i in range(1, n_steps + 1):
             f = i / n_steps
             states = p.getJointStates(robot, joints, physicsClientId=cid)
@@ -229,9 +245,11 @@ class PandaSim:
             p.setJointMotorControlArray(robot, joints, p.TORQUE_CONTROL, forces=tau.tolist(),
                                         physicsClientId=cid)
             p.stepSimulation(physicsClientId=cid)
+            f = p.getJointState(robot, peg, physicsClientId=cid)[2]
+            fx, fy, fz = fx + f[0], fy + f[1], fz + f[2]
         self.last_tau = tau
         self.setpoint, self.setpoint_yaw = target_pos, target_yaw
-        return self.contact_force_z()
+        return self.external_force_z((fx / n_steps, fy / n_steps, fz / n_steps), quat)
 
     def mass_matrix(self, q):
         return np.array(p.calculateMassMatrix(self.robot, list(q), physicsClientId=self.client))[:N_JOINTS, :N_JOINTS]

@@ -235,3 +235,17 @@ def test_fast_orientation_error_matches_general_one():
         assert sim.quat_yaw(sim.yaw_quat(0.3)) == pytest.approx(0.3, abs=1e-6)
     finally:
         p.disconnect(cid)
+
+
+def test_wrist_force_reading_matches_contact_forces(envs):
+    """The observed force (wrist sensor, control-step mean) equals the contact normal forces at rest."""
+    env = envs["square"]
+    env.reset(seed=0)
+    s = env.sim
+    assert abs(s.control_step(s.setpoint, s.setpoint_yaw, [800.0] * 3, 15.0, 10)) < 0.05   # free space
+    s.reset(s.hole_pos + [0.006, 0.0, 0.002], 0.0)        # over the rim, off the hole
+    target = s.hole_pos + [0.006, 0.0, -0.02]             # 2 cm below the top face: ~16 N at 800 N/m
+    for _ in range(30):
+        force = s.control_step(target, 0.0, [800.0] * 3, 15.0, 10)
+    assert force > 10.0
+    assert force == pytest.approx(s.contact_force_z(), abs=0.3)

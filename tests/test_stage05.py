@@ -180,7 +180,6 @@ def test_multi_prior_minimises_the_weighted_kl():
 
 def test_waypoint_figure(tmp_path):
     """A tiny skill model in the loader's format and a fake adaptive checkpoint on the real env."""
-    pytest.importorskip("common.env")
     import torch
     from common import artifacts, nets
     from common.env import OBS_SCALE, PegInHoleEnv
