@@ -14,7 +14,7 @@ weights for the next skill come from the last skill's transitions (uniform at an
 Outputs per run in artifacts_dir/rl/<case>/<method>/seed<k>/: progress.csv (one row per training
 episode), eval.csv (deterministic-policy evaluations), config.yaml, checkpoint.pt (every
 rl.checkpoint_period episodes: a killed run resumes from it and ends with the same numbers), and
-summary.json last. A run with summary.json is skipped unless --force.
+summary.json last. A run with summary.json is skipped unless --force (then it restarts from scratch).
 
   python 04_train_mprrl.py                                   # every case, method, seed
   python 04_train_mprrl.py --case hexagon --method mprrl_adaptive --seed 0
@@ -48,7 +48,9 @@ parser.add_argument("--case", default="all", help="target shape of the case to r
 parser.add_argument("--method", default="all", help=f"one of {', '.join(config.RL_METHODS)}, or all (rl.methods)")
 parser.add_argument("--seed", default="all", help="seed index k (0..rl.seeds-1), or all")
 parser.add_argument("--list-runs", action="store_true", help="print the selected runs as case/method/seedK and exit")
-parser.add_argument("--force", action="store_true", help="rerun complete runs (summary.json present) from scratch")
+parser.add_argument("--force", action="store_true",
+                    help="rerun complete runs (summary.json present) from scratch; an incomplete run always resumes "
+                         "from its checkpoint.pt if that was made with the same config (delete it to restart)")
 parser.add_argument("--stop-after-episodes", type=int, default=None, help=argparse.SUPPRESS)  # tests: simulate a kill
 
 
@@ -251,9 +253,12 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     r = cfg.rl
     run_dir = artifacts.stage_dir(cfg, "rl", case, method, f"seed{k}")
     summary_path, ckpt_path = run_dir / "summary.json", run_dir / "checkpoint.pt"
-    if summary_path.exists() and not force:
-        print(f"[{case}/{method}/seed{k}] complete (summary.json present); skipped (--force to rerun)")
-        return json.loads(summary_path.read_text())
+    if summary_path.exists():
+        if not force:
+            print(f"[{case}/{method}/seed{k}] complete (summary.json present); skipped (--force to rerun)")
+            return json.loads(summary_path.read_text())
+        summary_path.unlink()  # --force on a complete run: start it afresh (summary first, so no stale target)
+        ckpt_path.unlink(missing_ok=True)
 
     # -- models, agent, replay (seeded: network init identical for a seed across reruns) --
     artifacts.seed_everything(seed_of(cfg.seed, k))
@@ -264,7 +269,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     env = PegInHoleEnv(case, **cfg.env)
     prior_shapes = list(cfg.cases[case])
     state = {"episode": 0, "env_steps": 0, "updates": 0, "progress": [], "evals": [], "wall_time": 0.0}
-    if ckpt_path.exists() and not force:
+    if ckpt_path.exists():  # an incomplete run (killed or stopped) continues where it left off
         if artifacts.load_torch(ckpt_path)["config"] == config.dump(cfg):
             state = load_checkpoint(ckpt_path, agent, buffer)
             print(f"[{case}/{method}/seed{k}] resuming from checkpoint at episode {state['episode']}")
@@ -311,9 +316,10 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
             state["wall_time"] = time.perf_counter() - t0
             save_checkpoint(ckpt_path, agent, buffer, state, config.dump(cfg))
             write_tables(run_dir, state["progress"], state["evals"])
-        recent = [p["success"] for p in state["progress"][-20:]]
+        recent_success = np.mean([p["success"] for p in state["progress"][-20:]])
+        steps_per_s = (state["env_steps"] - steps0) / max(time.perf_counter() - t_start, 1e-9)
         bar.update(1)
-        bar.set_postfix(success=f"{np.mean(recent):.2f}", steps_s=f"{(state['env_steps'] - steps0) / max(time.perf_counter() - t_start, 1e-9):.0f}")
+        bar.set_postfix(success=f"{recent_success:.2f}", steps_s=f"{steps_per_s:.0f}")
         if stop_after is not None and state["episode"] >= stop_after and state["episode"] < r.episodes:
             bar.close()
             env.close()

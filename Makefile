@@ -53,7 +53,7 @@ STAGE_ARGS := --profile $(PROFILE) $(ARGS)
 # What each stage's code depends on (a change reruns that stage and everything after it).
 SIM_CODE   := common/config.py common/artifacts.py common/shapes.py common/sim.py common/env.py \
               $(wildcard common/assets/*) params.yaml
-NET_CODE   := common/config.py common/artifacts.py common/nets.py params.yaml
+NET_CODE   := common/config.py common/artifacts.py common/nets.py common/demo_data.py params.yaml
 
 DEMOS   := $(ART)/demos/summary.csv
 SKILLS  := $(ART)/skills/metrics.csv

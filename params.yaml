@@ -137,6 +137,6 @@ profiles:
     demos:
       per_shape: 4             # a few demos per shape: stage 01 in seconds
       max_attempts: 20
-    skills: {vae_steps: 60, prior_steps: 40, bc_steps: 40}
-    discriminator: {steps: 60}
+    skills: {vae_steps: 60, prior_steps: 40, bc_steps: 40}  # gradient steps: every stage-02 code path in ~10 s (sizes unchanged, so stage 04 loads the same shapes)
+    discriminator: {steps: 60}  # gradient steps: stage 03 in ~5 s
     rl: {seeds: 1, episodes: 3, warmup_episodes: 1, skill_updates_per_step: 2, batch_size: 32, eval_period: 2, eval_episodes: 1, checkpoint_period: 1, critic_hidden: [32, 32]}  # every method in seconds

@@ -135,7 +135,8 @@ def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, metho
     assert "stopped after 2 episodes" in out
     assert not (run / "summary.json").exists() and (run / "checkpoint.pt").exists()
     assert len(pd.read_csv(run / "progress.csv")) == 2
-    out = stage04(art, *args, overrides=overrides).stdout
+    # the resumed invocation; with --force for one method: --force restarts only complete runs
+    out = stage04(art, *args, *(["--force"] if method == "mprrl_adaptive" else []), overrides=overrides).stdout
     assert "resuming from checkpoint at episode 2" in out
     for f, data in full.items():
         assert (run / f).read_bytes() == data, f
