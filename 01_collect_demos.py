@@ -39,8 +39,10 @@ torch.set_num_threads(cfg.torch_threads)
 artifacts.seed_everything(cfg.seed)
 out = artifacts.stage_dir(cfg, "demos")
 artifacts.save_config(cfg, out)
-# What a shape's demos depend on: if any of it changed, a rerun recollects that shape.
-fingerprint = json.loads(json.dumps({"seed": cfg.seed, "env": cfg.env, "demos": cfg.demos}))
+# What a shape's demos depend on (settings and simulation code): if any changed, a rerun recollects.
+code = [__file__] + [f"{config.ROOT}/common/{f}.py" for f in ("shapes", "sim", "env", "expert")]
+settings = {"seed": cfg.seed, "env": cfg.env.to_dict(), "demos": cfg.demos.to_dict()}
+fingerprint = artifacts.fingerprint(settings, code)
 
 
 def episode_seed(shape, attempt):
@@ -119,7 +121,7 @@ for shape in todo:
     stats = {"shape": shape, "demos": len(kept), "attempts": attempts, "failed": failed,
              "success_rate": len(kept) / attempts, "mean_length": float(lengths.mean()),
              "max_length": int(lengths.max()), "seconds": round(time.time() - start, 1),
-             "fingerprint": fingerprint}
+             "settings": settings, "fingerprint": fingerprint}
     artifacts.save_npz(
         out / f"{shape}.npz",
         obs=cat("obs", np.float32), next_obs=cat("next_obs", np.float32),

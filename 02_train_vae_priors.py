@@ -16,10 +16,6 @@ prior NLL matrix (prior of shape i on held-out windows of shape j). Outputs in a
 
   python 02_train_vae_priors.py [--profile smoke] [--case hexagon] [--force] [key=value ...]
 """
-import hashlib
-import json
-import zlib
-from pathlib import Path
 
 import matplotlib
 matplotlib.use("Agg")
@@ -59,12 +55,8 @@ artifacts.save_config(cfg, out_dir)
 
 def fingerprint(name, shapes):
     """Hash of everything a model depends on: settings, seed, code, and its demo files' bytes."""
-    h = hashlib.sha256(json.dumps([name, shapes, cfg.seed, sk.to_dict()], sort_keys=True).encode())
-    for source in (__file__, nets.__file__, demo_data.__file__):  # a code change retrains too
-        h.update(Path(source).read_bytes())
-    for shape in shapes:
-        h.update(demo_path(cfg, shape).read_bytes())
-    return h.hexdigest()
+    code = [__file__, nets.__file__, demo_data.__file__]  # a code change retrains too
+    return artifacts.fingerprint([name, shapes, cfg.seed, sk.to_dict()], code + [demo_path(cfg, s) for s in shapes])
 
 
 def batches(n, batch_size, steps, rng):
@@ -79,12 +71,11 @@ for name in selected:
     is_oracle = name.startswith("oracle_")
     model_dir = artifacts.stage_dir(cfg, "skills", name)
     stamp = fingerprint(name, shapes)
-    if (not args.force and (model_dir / "metrics.csv").exists()
-            and (model_dir / "fingerprint.txt").exists() and (model_dir / "fingerprint.txt").read_text() == stamp):
+    if not args.force and artifacts.is_up_to_date(model_dir, stamp):
         print(f"[{name}] up to date (inputs and settings unchanged), skipping; --force retrains")
         continue
     # Seeded by (seed, model name) alone, so a model is the same whether trained alone (--case) or not.
-    model_seed = (cfg.seed * 1_000_003 + zlib.crc32(name.encode())) % 2**31
+    model_seed = artifacts.derive_seed(cfg.seed, name)
     artifacts.seed_everything(model_seed)
     rng = np.random.default_rng(model_seed)
     print(f"[{name}] demos of {', '.join(shapes)}; seed {model_seed}")
@@ -252,7 +243,7 @@ for name in selected:
 
     artifacts.save_csv(model_dir / "metrics.csv", pd.DataFrame(rows))
     artifacts.save_config(cfg, model_dir)
-    artifacts.write_text(model_dir / "fingerprint.txt", stamp)  # last: marks the model complete
+    artifacts.mark_complete(model_dir, stamp)  # last: marks the model complete
 
 # ---- the metrics table of every model (skills/metrics.csv, the stage's make target, last) ----
 missing = [m for m in all_models if not (out_dir / m / "metrics.csv").exists()]

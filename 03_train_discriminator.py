@@ -15,10 +15,6 @@ Outputs in artifacts_dir/discriminator/:
 
   python 03_train_discriminator.py [--profile smoke] [--case hexagon] [--force] [key=value ...]
 """
-import hashlib
-import json
-import zlib
-from pathlib import Path
 
 import matplotlib
 matplotlib.use("Agg")
@@ -53,12 +49,8 @@ horizon = cfg.skills.horizon  # the skill length over which RL averages D's soft
 
 def fingerprint(case, shapes):
     """Hash of everything a discriminator depends on: settings, seed, code, its demo files' bytes."""
-    h = hashlib.sha256(json.dumps([case, shapes, cfg.seed, dc.to_dict(), horizon], sort_keys=True).encode())
-    for source in (__file__, nets.__file__, demo_data.__file__):  # a code change retrains too
-        h.update(Path(source).read_bytes())
-    for shape in shapes:
-        h.update(demo_path(cfg, shape).read_bytes())
-    return h.hexdigest()
+    code = [__file__, nets.__file__, demo_data.__file__]  # a code change retrains too
+    return artifacts.fingerprint([case, shapes, cfg.seed, dc.to_dict(), horizon], code + [demo_path(cfg, s) for s in shapes])
 
 
 for case in selected:
@@ -66,11 +58,10 @@ for case in selected:
     m = len(shapes)
     case_dir = artifacts.stage_dir(cfg, "discriminator", case)
     stamp = fingerprint(case, shapes)
-    if (not args.force and (case_dir / "metrics.csv").exists()
-            and (case_dir / "fingerprint.txt").exists() and (case_dir / "fingerprint.txt").read_text() == stamp):
+    if not args.force and artifacts.is_up_to_date(case_dir, stamp):
         print(f"[{case}] up to date (inputs and settings unchanged), skipping; --force retrains")
         continue
-    seed = (cfg.seed * 1_000_003 + zlib.crc32(f"discriminator_{case}".encode())) % 2**31
+    seed = artifacts.derive_seed(cfg.seed, f"discriminator_{case}")
     artifacts.seed_everything(seed)
     rng = np.random.default_rng(seed)
     print(f"[{case}] discriminator over {', '.join(shapes)}; seed {seed}")
@@ -178,7 +169,7 @@ for case in selected:
     plt.close(fig)
     artifacts.save_csv(case_dir / "metrics.csv", pd.DataFrame(rows))
     artifacts.save_config(cfg, case_dir)
-    artifacts.write_text(case_dir / "fingerprint.txt", stamp)  # last: marks the case complete
+    artifacts.mark_complete(case_dir, stamp)  # last: marks the case complete
 
 # ---- the metrics table of every case (discriminator/metrics.csv, the stage's make target, last) ----
 missing = [c for c in cfg.cases if not (out_dir / c / "metrics.csv").exists()]

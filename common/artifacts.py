@@ -4,11 +4,14 @@ Every file a stage writes goes through `atomic_write`: it is written to a tempor
 folder and renamed into place, so an interrupted stage never leaves a half-written file that a later
 stage (or `make`) would take for a finished one.
 """
+import hashlib
 import io
+import json
 import os
 import random
 import sys
 import tempfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -114,6 +117,35 @@ def save_figure(path, fig, dpi=120):
 def save_config(cfg, folder):
     """Write the resolved config beside a stage's artifacts as config.yaml."""
     return write_text(Path(folder) / "config.yaml", dump(cfg))
+
+
+def derive_seed(*parts):
+    """A 31-bit seed from the master seed and names/numbers, stable across processes and machines.
+
+    Each model or run gets its own, so it is the same whether trained alone or with the rest.
+    """
+    ints = [p if isinstance(p, int) else zlib.crc32(str(p).encode()) for p in parts]
+    return int(np.random.SeedSequence(ints).generate_state(1)[0] % 2**31)
+
+
+# ---- skip what is up to date: a fingerprint of settings, inputs and code, written last ----------
+def fingerprint(settings, files=()):
+    """Hash of `settings` (JSON-able) and the bytes of `files` (input artifacts, source code)."""
+    h = hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode())
+    for path in files:
+        h.update(Path(path).read_bytes())
+    return h.hexdigest()
+
+
+def is_up_to_date(folder, stamp):
+    """True if `folder` was completed (mark_complete) with this fingerprint."""
+    marker = Path(folder) / "fingerprint.txt"
+    return marker.exists() and marker.read_text() == stamp
+
+
+def mark_complete(folder, stamp):
+    """Write the fingerprint last: a folder without it (an interrupted stage) is redone."""
+    return write_text(Path(folder) / "fingerprint.txt", stamp)
 
 
 def seed_everything(seed):

@@ -235,3 +235,10 @@ def test_flat_sac_update_runs_and_moves_every_network():
         assert any(not torch.equal(v, sd[k]) for k, v in net.state_dict().items() if k in sd and v.dtype.is_floating_point
                    and "in_scale" not in k)
     assert agent.log_alpha.item() != alpha0
+
+
+def test_flat_actor_size_equals_bc_policy_size_in_every_profile():
+    from common import config
+    for profile in ["default", "smoke"]:
+        cfg = config.load(profile)
+        assert cfg.rl.actor_hidden == cfg.skills.bc_hidden, profile  # bc_sac loads the BC weights unchanged

@@ -66,7 +66,7 @@ def test_rerun_skips_complete_shapes_and_force_recollects(smoke_chain, tmp_path)
     # a changed setting makes a shape stale (no skip)
     out = run_stage("01_collect_demos.py", *args, "demos.action_noise=0.05", "--shape", "circle").stdout
     assert "[circle] complete, skipped" not in out
-    assert json.loads((tmp_path / "demos" / "circle.json").read_text())["fingerprint"]["demos"]["action_noise"] == 0.05
+    assert json.loads((tmp_path / "demos" / "circle.json").read_text())["settings"]["demos"]["action_noise"] == 0.05
 
 
 def test_failing_expert_leaves_no_demo_file(tmp_path):
