@@ -127,7 +127,8 @@ def make_agent(cfg, method, models):
     if r.policy_init == "prior":
         policy.load_state_dict(init.state_dict())
     policy.requires_grad_(True).train()
-    agent = sac.SkillSAC(policy, latent_dim=models["latent_dim"], target_divergence=r.target_divergence, **common)
+    agent = sac.SkillSAC(policy, latent_dim=models["latent_dim"], target_divergence=r.target_divergence,
+                         max_alpha=r.max_alpha, **common)
     return agent, sac.SkillSAC.buffer_fields(OBS_DIM, models["latent_dim"], len(models["priors"]))
 
 

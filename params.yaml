@@ -17,7 +17,7 @@ env:
   physics_hz: 240              # physics steps per second (PyBullet time step 1/240 s; SPEC: the damping law is validated here)
   action_repeat: 10            # physics steps per action (one control step = 1/24 s)
   solver_iterations: 50        # PyBullet constraint-solver iterations per physics step (its default)
-  episode_steps: 100           # T: actions per episode (open: the expert needs 25-70, search included; random actions almost never succeed)
+  episode_steps: 100           # T: actions per episode (open: the expert needs 24-94, mean 45-53, search and up to 26 actions of turning included; random actions never succeed)
   # ---- action scaling: the equilibrium pose moves at most this much per action (this is the setpoint rate limit) ----
   max_step_xyz: 0.004          # m per action at |a| = 1 (0.1 m/s; keeps joint speeds far below the Panda's limits)
   max_step_yaw: 0.04           # rad per action at |a| = 1 (~1 rad/s)
@@ -31,7 +31,7 @@ env:
   # ---- workspace box around the hole (clamps the equilibrium pose), relative to the hole's rim centre ----
   workspace_xy: 0.04           # m, |x|, |y| of the setpoint from the hole axis
   workspace_z: [-0.05, 0.10]   # m, setpoint height range (5 mm below the hole floor .. 10 cm above the rim)
-  workspace_yaw: 1.2           # rad, |yaw| of the setpoint from the hole's frame (room for 60 deg misalignment tests)
+  workspace_yaw: 1.75          # rad, |yaw| of the setpoint from the hole's frame (100 deg: the square's +-90 deg alignments plus noise; joint 7 = 0.785 - yaw stays 0.4 rad inside its limit)
   # ---- peg and hole geometry (common/shapes.py) ----
   peg_size: 0.025              # m, circumscribed diameter of every peg (circle: its diameter)
   peg_length: 0.12             # m, peg length
@@ -48,7 +48,7 @@ env:
   success_depth: 0.025         # m, insertion depth of success (episode terminates)
   init_height: 0.03            # m, initial peg-tip height above the rim
   init_xy_radius: 0.012        # m, initial xy offset uniform in a disc of this radius (open: expert fine, blind search ~10x T)
-  init_yaw_range: 0.3          # rad, initial yaw offset uniform in [-this, this] (open: > the ~4 deg the clearance allows)
+  init_yaw_range: 1.047        # rad, initial yaw offset uniform in [-this, this] (open: +-60 deg so the nearest fitting yaw differs per shape -- square +-90 beyond 45, hexagon +-60 beyond 30, triangle 0, circle any: this is what makes the shapes' tasks differ; just under pi/3 so the triangle's is never 120)
   reward_dist_scale: 10.0      # reward per step = -scale * |tip - goal| (m); goal = hole axis at success_depth
   success_bonus: 10.0          # reward added on the success step
 
@@ -112,6 +112,7 @@ rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and fla
   policy_init: prior         # prior | random: pi(z|s) starts as a copy of a skill prior (SPiRL does; mprrl: the case's pooled prior, spirl: pooled, oracle: its own) or fresh weights of the same architecture
   init_alpha: 1.0            # initial alpha of both learners (log alpha = 0, as SPiRL and SB3; 0.1 let the KL run away early)
   target_divergence: 5.0     # delta: alpha is tuned so that sum_i w_i KL(pi || p_i) approaches this (nats; SPiRL's value)
+  max_alpha: 10.0            # upper bound on alpha of the skill-space methods (log alpha clamped after each update). A safeguard, not in SPiRL: its auto-alpha is unbounded and diverges when delta is unreachable for pi(z|s), as in mprrl (pi does not see the weights; the weighted KL floor with 3 disagreeing priors sat above 5: alpha reached ~509 in 400 hexagon episodes). spirl/spirl_oracle settle at alpha ~1, so 10 never binds there
   target_entropy: -8.0       # flat SAC target entropy (-|A|)
   warmup_episodes: 5         # episodes before the first update; actions meanwhile from the (prior-initialised) policy, uniform random for sac (open)
   skill_updates_per_step: 5  # updates per high-level (skill) transition (open: only T/H = 10 decisions per episode, so > 1 to learn in the budget)
@@ -133,7 +134,7 @@ profiles:
     artifacts_dir: artifacts_smoke
     results_dir: artifacts_smoke/results
     env:
-      episode_steps: 80        # shorter episodes; the expert still finishes in time
+      episode_steps: 80        # shorter episodes; the expert still finishes in time in 90-98% per shape (stage 01 keeps the successes)
     demos:
       per_shape: 4             # a few demos per shape: stage 01 in seconds
       max_attempts: 20

@@ -240,6 +240,7 @@ RL_SCHEMA = {
     "policy_init": Choice("prior", "random"),
     "init_alpha": Float(1e-8, 1e4),
     "target_divergence": Float(0.0, 1e4),
+    "max_alpha": Float(1e-8, 1e8),
     "target_entropy": Float(-1e3, 1e3),
     "warmup_episodes": Int(0, 10**6),
     "skill_updates_per_step": Int(0, 1000),

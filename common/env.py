@@ -22,8 +22,8 @@ from common.sim import PandaSim, quat_yaw
 
 # Fixed physical scales of the observation (networks divide by these to see O(1) inputs):
 # joint angles ~1 rad, joint speeds ~0.5 rad/s, tip offset ~2 cm (the initial offsets),
-# yaw offset ~0.3 rad (the initial range), contact force ~20 N.
-OBS_SCALE = np.array([1.0] * 7 + [0.5] * 7 + [0.02, 0.02, 0.02] + [0.3] + [20.0], dtype=np.float32)
+# yaw offset ~1 rad (the initial range, +-60 deg; aligned square +-90 deg), contact force ~20 N.
+OBS_SCALE = np.array([1.0] * 7 + [0.5] * 7 + [0.02, 0.02, 0.02] + [1.0] + [20.0], dtype=np.float32)
 OBS_DIM, ACT_DIM = 19, 8
 
 

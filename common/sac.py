@@ -179,7 +179,7 @@ def make_optimizer(critic, actor, log_alpha, critic_lr, actor_lr, alpha_lr):
 
 
 class SkillSAC:
-    """Skill-space SAC with the weighted multi-prior KL (m = 1: SPiRL).
+    """Skill-space SAC with the weighted multi-prior KL (m = 1: SPiRL); alpha is clamped to max_alpha.
 
     Batch fields: obs, z, reward (summed over the skill), next_obs, done, w, next_w and the priors'
     Gaussians at s and s' (prior_mean, prior_log_std, next_prior_mean, next_prior_log_std, each
@@ -187,13 +187,17 @@ class SkillSAC:
     """
 
     def __init__(self, policy, obs_dim, latent_dim, critic_hidden, in_scale, gamma, tau, critic_lr,
-                 actor_lr, alpha_lr, init_alpha, target_divergence):
+                 actor_lr, alpha_lr, init_alpha, target_divergence, max_alpha=math.inf):
         self.policy = policy
         self.critic = TwinQ(obs_dim, latent_dim, critic_hidden, in_scale)
         self.critic_target = make_target(self.critic)
         self.log_alpha = torch.tensor(math.log(init_alpha), requires_grad=True)
         self.optimizer = make_optimizer(self.critic, policy, self.log_alpha, critic_lr, actor_lr, alpha_lr)
         self.gamma, self.tau, self.target_divergence = gamma, tau, target_divergence
+        # Safeguard: SPiRL's auto-alpha has no bound, so alpha grows without limit when the policy
+        # class cannot reach delta (pi(z|s) does not see the history-dependent weights, and
+        # sum_i w_i KL(pi || p_i) has a positive floor when the priors disagree).
+        self.log_max_alpha = math.log(max_alpha)
 
     @staticmethod
     def buffer_fields(obs_dim, latent_dim, m):
@@ -216,6 +220,8 @@ class SkillSAC:
         self.optimizer.zero_grad(set_to_none=True)
         (q_loss + pi_loss + a_loss).backward()
         self.optimizer.step()
+        with torch.no_grad():  # alpha <= max_alpha (projected step; a no-op for max_alpha = inf)
+            self.log_alpha.clamp_(max=self.log_max_alpha)
         polyak_update(self.critic_target, self.critic, self.tau)
         return {"critic_loss": q_loss.detach(), "actor_loss": pi_loss.detach(), "kl": wkl.detach().mean()}
 

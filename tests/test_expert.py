@@ -42,6 +42,28 @@ def test_expert_succeeds_within_the_episode(shape):
     env.close()
 
 
+def test_expert_turns_to_its_own_shapes_nearest_fit():
+    """From a 50 deg offset each shape's expert turns elsewhere (square 90, hexagon 60, triangle 0,
+    circle stays) and inserts: the initial yaw range is what makes the shapes' tasks differ."""
+    start = math.radians(50)
+    goals = {"square": math.pi / 2, "hexagon": math.pi / 3, "triangle": 0.0, "circle": start}
+    for shape, goal in goals.items():
+        env = PegInHoleEnv(shape)
+        expert = ScriptedExpert(env, CFG.demos)
+        env.reset(seed=0)
+        env.sim.reset(env.sim.hole_pos + [0.005, 0.0, CFG.env.init_height], start)
+        obs = env._obs()
+        expert.reset(np.random.default_rng(0))
+        for _ in range(CFG.env.episode_steps):
+            obs, _, terminated, truncated, info = env.step(expert.act(obs))
+            if terminated or truncated:
+                break
+        assert info["success"], shape
+        assert expert.yaw_goal == pytest.approx(goal, abs=1e-3)
+        assert obs[17] == pytest.approx(goal, abs=0.1), shape     # inserted at that yaw
+        env.close()
+
+
 def test_expert_searches_when_its_estimate_is_off_and_varies_stiffness():
     """With a large hole-position error it gets stuck on the rim, spirals, and still inserts."""
     demos = config.load(overrides={"demos": {"estimate_error": 0.005, "action_noise": 0.0,

@@ -221,6 +221,29 @@ def test_skill_sac_update_equals_separate_steps():
     torch.testing.assert_close(agent.log_alpha.detach(), log_alpha.detach())
 
 
+def test_skill_sac_alpha_never_exceeds_max_alpha():
+    """Updates whose KL stays far above delta push alpha up; the bound stops it (and only it)."""
+    obs_dim, nz, m = 4, 3, 2
+    b = tiny_skill_batch(obs_dim=obs_dim, nz=nz, m=m)
+    b["prior_mean"] = b["prior_mean"] + 20.0  # priors far from pi: sum_i w_i KL >> delta for every update
+    alphas = {}
+    for max_alpha in (math.inf, 1.2):
+        torch.manual_seed(0)
+        agent = sac.SkillSAC(nets.GaussianMLP(obs_dim, nz, [8]), obs_dim, nz, [8], None, gamma=0.9, tau=0.1,
+                             critic_lr=1e-3, actor_lr=1e-3, alpha_lr=0.05, init_alpha=1.0, target_divergence=1.0,
+                             max_alpha=max_alpha)
+        seen = []
+        for _ in range(10):
+            out = agent.update(b)
+            assert out["kl"] > 1.0  # the target is not reached: the alpha loss keeps pushing up
+            seen.append(agent.log_alpha.detach().exp().item())
+        alphas[max_alpha] = seen
+    unbounded, bounded = alphas[math.inf], alphas[1.2]
+    assert unbounded[-1] > 1.5 and all(a2 > a1 for a1, a2 in zip(unbounded, unbounded[1:]))  # the runaway
+    assert max(bounded) <= 1.2 * (1 + 1e-6) and bounded[-1] == pytest.approx(1.2)  # held at the bound
+    assert bounded[0] == pytest.approx(unbounded[0])  # below the bound the update is unchanged
+
+
 def test_flat_sac_update_runs_and_moves_every_network():
     torch.manual_seed(0)
     agent = sac.FlatSAC(nets.SquashedGaussianActor(4, 2, [8]), 4, 2, [8], None, 0.99, 0.5, 1e-2, 1e-2, 1e-2, 0.2, -2.0)

@@ -12,6 +12,7 @@ import pytest
 
 from common import config, shapes, sim
 from common.env import PegInHoleEnv
+from common.expert import nearest_symmetric_yaw
 
 CFG = config.load()
 PRESS = np.array([0, 0, -1, 0, 1, 1, 1, 1], np.float32)    # push down, maximum stiffness
@@ -28,8 +29,10 @@ def envs():
 # ---- physical honesty ----
 @pytest.mark.parametrize("shape, yaw_deg, enters", [
     ("square", 45, False), ("hexagon", 30, False), ("triangle", 60, False),
+    ("square", 60, False),                            # the hexagon's alignment does not fit the square
     ("square", 0, True), ("hexagon", 0, True), ("triangle", 0, True), ("circle", 0, True),
-    ("hexagon", 60, True), ("hexagon", -60, True)])   # another symmetric angle (inside workspace_yaw) fits
+    # the other symmetric angles the expert turns to from the +-60 deg initial range fit too
+    ("hexagon", 60, True), ("square", 90, True), ("square", -90, True)])
 def test_misaligned_peg_stays_out_aligned_goes_in(envs, shape, yaw_deg, enters):
     env = envs[shape]
     env.reset(seed=0)
@@ -90,6 +93,22 @@ def test_pybullet_margins_are_what_shapes_assumes():
         assert abs(gap_mesh - (0.003 - shapes.MARGIN)) < 1e-5
     finally:
         p.disconnect(cid)
+
+
+def test_every_needed_yaw_is_reachable_inside_the_joint_limits(envs):
+    """Each initial yaw (IK reset) and each yaw an expert turns to (up to the square's +-90 deg) lies
+    inside workspace_yaw and is reached with joint 7 (~0.785 - yaw) well inside the Panda's limits."""
+    c = CFG.env
+    needed = max(abs(nearest_symmetric_yaw(sign * c.init_yaw_range, shape))
+                 for shape in shapes.SHAPES if shape != "circle" for sign in (1, -1))
+    assert needed == pytest.approx(math.pi / 2, abs=1e-6)      # the square at the range's ends
+    assert max(needed, c.init_yaw_range) + 0.1 < c.workspace_yaw  # + room for noise, never clamped
+    s = envs["square"].sim
+    for yaw in (-c.workspace_yaw, -math.pi / 2, -c.init_yaw_range, c.init_yaw_range, math.pi / 2, c.workspace_yaw):
+        s.reset(s.hole_pos + [c.init_xy_radius, 0.0, c.init_height], yaw)
+        q, _ = s.joint_state()
+        assert sim.quat_yaw(s.tip_pose()[1]) == pytest.approx(yaw, abs=2e-3)
+        assert np.all(q > s.q_low + 0.3) and np.all(q < s.q_high - 0.3), (yaw, q)
 
 
 # ---- stability ----
