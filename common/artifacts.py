@@ -71,6 +71,12 @@ def atomic_write(path, write):
 
 
 def write_bytes(path, data: bytes):
+    """Atomically write `data`; an existing file with the same bytes is left untouched, so its
+    modification time stays and `make` does not rerun the stages after it."""
+    path = Path(path)
+    if path.exists() and path.stat().st_size == len(data) and path.read_bytes() == data:
+        return path
+
     def _w(tmp):
         with open(tmp, "wb") as f:
             f.write(data)

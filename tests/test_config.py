@@ -106,3 +106,14 @@ def test_require_names_the_artifact_and_its_stage(tmp_path):
     with pytest.raises(SystemExit) as err:
         artifacts.require(missing)
     assert str(missing) in str(err.value) and "02_train_vae_priors.py" in str(err.value)
+
+
+def test_rewriting_identical_bytes_keeps_the_file_time(tmp_path):
+    # make reruns later stages when a file's time changes; a stage that rewrites the same table
+    # (because an unrelated parameter changed) must not trigger that.
+    path = artifacts.write_text(tmp_path / "summary.csv", "a,b\n1,2\n")
+    os.utime(path, ns=(1, 1))
+    artifacts.write_text(path, "a,b\n1,2\n")
+    assert path.stat().st_mtime_ns == 1
+    artifacts.write_text(path, "a,b\n1,3\n")
+    assert path.stat().st_mtime_ns > 1 and path.read_text() == "a,b\n1,3\n"
