@@ -98,7 +98,7 @@ discriminator:               # stage 03: task discriminator D(s, a, s') over a c
 
 rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and flat SAC (common/sac.py)
   seeds: 3                   # seeds per (case, method): runs seed0..seed{seeds-1}
-  episodes: 400              # training episodes per run (budget, <= 40k env steps at T=100); measured: the 42-run grid takes ~1.5 h on 2 cores (README)
+  episodes: 400              # training episodes per run (budget, <= 40k env steps at T=100). Measured 12:00-12:12 on the +-60 deg env (hexagon, seed 0, 150 episodes, 1 process): 95/75/91/72/84/172/162 s for mprrl_adaptive/hardmax/uniform/spirl/spirl_oracle/sac/bc_sac = 751 s; x400/150 x 2 cases x 3 seeds / 2 processes = ~6000 s = ~1.7 h for the 42-run grid with make -j2 (linear in episodes; square assumed like hexagon; ~1.9 h if the flat runs fail every episode)
   methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac]  # methods run by default (a profile may drop some)
   gamma: 0.99                # discount per decision: per skill (H actions) for skill-space methods, per action for flat SAC (open: SPiRL's high-level setting)
   tau: 0.005                 # Polyak rate of the target critics per update
@@ -112,7 +112,7 @@ rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and fla
   policy_init: prior         # prior | random: pi(z|s) starts as a copy of a skill prior (SPiRL does; mprrl: the case's pooled prior, spirl: pooled, oracle: its own) or fresh weights of the same architecture
   init_alpha: 1.0            # initial alpha of both learners (log alpha = 0, as SPiRL and SB3; 0.1 let the KL run away early)
   target_divergence: 5.0     # delta: alpha is tuned so that sum_i w_i KL(pi || p_i) approaches this (nats; SPiRL's value)
-  max_alpha: 10.0            # upper bound on alpha of the skill-space methods (log alpha clamped after each update). A safeguard, not in SPiRL: its auto-alpha is unbounded and diverges when delta is unreachable for pi(z|s), as in mprrl (pi does not see the weights; the weighted KL floor with 3 disagreeing priors sat above 5: alpha reached ~509 in 400 hexagon episodes). spirl/spirl_oracle settle at alpha ~1, so 10 never binds there
+  max_alpha: 10.0            # upper bound on alpha of the skill-space methods (log alpha clamped after each update). A safeguard, not in SPiRL: its auto-alpha is unbounded and diverges when delta is unreachable for pi(z|s) (mprrl: pi does not see the history-dependent weights, and sum_i w_i KL(pi || p_i) has a positive floor where the priors disagree; alpha reached ~509 in 400 hexagon episodes, ~15000 in 100 on the +-60 deg env). 10 = an order above the alpha ~1 where spirl/spirl_oracle hold delta (0.3-3.5 over 150 episodes); 1.0 helped mprrl but hurt spirl_oracle (1 seed)
   target_entropy: -8.0       # flat SAC target entropy (-|A|)
   warmup_episodes: 5         # episodes before the first update; actions meanwhile from the (prior-initialised) policy, uniform random for sac (open)
   skill_updates_per_step: 5  # updates per high-level (skill) transition (open: only T/H = 10 decisions per episode, so > 1 to learn in the budget)
