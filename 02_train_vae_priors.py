@@ -127,7 +127,8 @@ for name in selected:
     prior_data = {shape: train[shape] for shape in shapes}
     if not is_oracle:
         prior_data["pooled"] = {k: torch.cat([train[s][k] for s in shapes]) for k in ("obs", "q_mean", "q_log_std")}
-    priors = {p: nets.GaussianMLP(obs_dim, sk.latent_dim, sk.prior_hidden, in_scale=OBS_SCALE) for p in prior_data}
+    priors = {p: nets.GaussianMLP(obs_dim, sk.latent_dim, sk.prior_hidden, in_scale=OBS_SCALE,
+                                  min_log_std=sk.prior_min_log_std) for p in prior_data}
     # One Adam over all priors: their losses touch disjoint parameters, so this equals one Adam each.
     opt = torch.optim.Adam([w for p in priors.values() for w in p.parameters()], lr=sk.lr)
     for p in priors:

@@ -70,12 +70,28 @@ def select_runs(cfg, args):
     return [(c, m, k) for c in cases for m in methods for k in seeds]
 
 
-def seed_of(*keys):
-    """A 32-bit seed derived from a tuple of non-negative ints (independent streams per key)."""
-    return int(np.random.SeedSequence(list(keys)).generate_state(1)[0])
-
-
 # ---- what each method loads (and only that: SPEC section 1's data-use table) ----
+def method_inputs(cfg, case, method):
+    """The artifact files a method reads."""
+    art = Path(cfg.artifacts_dir)
+    return {"sac": [], "bc_sac": [art / "skills" / case / "bc_policy.pt"],
+            "spirl_oracle": [art / "skills" / f"oracle_{case}" / "skill_model.pt"],
+            "spirl": [art / "skills" / case / "skill_model.pt"]}.get(
+        method, [art / "skills" / case / "skill_model.pt", art / "discriminator" / case / "discriminator.pt"])
+
+
+def run_fingerprint(cfg, case, method, k):
+    """Hash of what a run's numbers depend on: settings, the models it reads, the code.
+
+    rl.seeds and rl.methods only choose runs, so they are left out; plots, skills etc. reach a run
+    only through the model files, whose bytes are hashed."""
+    rl = {key: v for key, v in cfg.rl.items() if key not in ("seeds", "methods")}
+    settings = {"seed": cfg.seed, "case": case, "priors": cfg.cases[case], "method": method, "k": k,
+                "env": cfg.env.to_dict(), "rl": rl}
+    code = [__file__] + [f"{config.ROOT}/common/{f}.py" for f in ("sac", "nets", "weights", "env", "sim", "shapes")]
+    return artifacts.fingerprint(settings, code + [artifacts.require(p) for p in method_inputs(cfg, case, method)])
+
+
 def load_method(cfg, case, method):
     """The frozen models a method acts with. Nothing else is opened (tests run each method with
     only its allowed artifacts present)."""
@@ -123,7 +139,8 @@ def make_agent(cfg, method, models):
         return agent, sac.FlatSAC.buffer_fields(OBS_DIM, ACT_DIM)
     # pi(z|s) has the prior's architecture; SPiRL initialises it from the prior.
     init = models["init_prior"]
-    policy = nets.GaussianMLP(init.in_dim, init.out_dim, init.hidden, in_scale=OBS_SCALE)
+    policy = nets.GaussianMLP(init.in_dim, init.out_dim, init.hidden, in_scale=OBS_SCALE,
+                              min_log_std=init.min_log_std)  # an exact copy of the prior, floor included
     if r.policy_init == "prior":
         policy.load_state_dict(init.state_dict())
     policy.requires_grad_(True).train()
@@ -218,7 +235,7 @@ def evaluate(cfg, env, agent, method, models):
     """Deterministic policy on the fixed evaluation seeds: (success rate, mean return)."""
     results = []
     for j in range(cfg.rl.eval_episodes):
-        reset_seed = seed_of(cfg.seed, EVAL_SEED_KEY, j)
+        reset_seed = artifacts.derive_seed(cfg.seed, EVAL_SEED_KEY, j)
         if method in FLAT_METHODS:
             results.append(flat_episode(env, agent, reset_seed, deterministic=True))
         else:
@@ -227,8 +244,8 @@ def evaluate(cfg, env, agent, method, models):
 
 
 # ---- checkpoints: everything a resumed run needs to continue exactly ----
-def save_checkpoint(path, agent, buffer, state, cfg_text):
-    artifacts.save_torch(path, {"agent": agent.state_dict(), "buffer": buffer.state_dict(), **state, "config": cfg_text,
+def save_checkpoint(path, agent, buffer, state, stamp):
+    artifacts.save_torch(path, {"agent": agent.state_dict(), "buffer": buffer.state_dict(), **state, "fingerprint": stamp,
                                 "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(),
                                         "python": random.getstate()}})
 
@@ -254,15 +271,17 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     r = cfg.rl
     run_dir = artifacts.stage_dir(cfg, "rl", case, method, f"seed{k}")
     summary_path, ckpt_path = run_dir / "summary.json", run_dir / "checkpoint.pt"
+    stamp = run_fingerprint(cfg, case, method, k)
     if summary_path.exists():
-        if not force:
-            print(f"[{case}/{method}/seed{k}] complete (summary.json present); skipped (--force to rerun)")
+        if not force and artifacts.is_up_to_date(run_dir, stamp):
+            print(f"[{case}/{method}/seed{k}] complete and up to date; skipped (--force to rerun)")
             return json.loads(summary_path.read_text())
-        summary_path.unlink()  # --force on a complete run: start it afresh (summary first, so no stale target)
+        # forced, or made with other settings, models or code: start afresh (summary first, so no stale target)
+        summary_path.unlink()
         ckpt_path.unlink(missing_ok=True)
 
     # -- models, agent, replay (seeded: network init identical for a seed across reruns) --
-    artifacts.seed_everything(seed_of(cfg.seed, k))
+    artifacts.seed_everything(artifacts.derive_seed(cfg.seed, k))
     models = load_method(cfg, case, method)
     artifacts.save_config(cfg, run_dir)
     agent, fields = make_agent(cfg, method, models)
@@ -271,11 +290,11 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     prior_shapes = list(cfg.cases[case])
     state = {"episode": 0, "env_steps": 0, "updates": 0, "progress": [], "evals": [], "wall_time": 0.0}
     if ckpt_path.exists():  # an incomplete run (killed or stopped) continues where it left off
-        if artifacts.load_torch(ckpt_path)["config"] == config.dump(cfg):
+        if artifacts.load_torch(ckpt_path)["fingerprint"] == stamp:
             state = load_checkpoint(ckpt_path, agent, buffer)
             print(f"[{case}/{method}/seed{k}] resuming from checkpoint at episode {state['episode']}")
         else:  # a checkpoint of other parameters cannot continue this run
-            print(f"[{case}/{method}/seed{k}] checkpoint.pt was made with another config; starting afresh")
+            print(f"[{case}/{method}/seed{k}] checkpoint.pt was made with other settings; starting afresh")
 
     skill = method in SKILL_METHODS
     updates_per = r.skill_updates_per_step if skill else r.flat_updates_per_step
@@ -294,7 +313,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
                dynamic_ncols=True, file=sys.stdout)
     while state["episode"] < r.episodes:
         e = state["episode"]
-        reset_seed = seed_of(cfg.seed, k, e)  # each episode's start depends on (seed, episode) only
+        reset_seed = artifacts.derive_seed(cfg.seed, k, e)  # each episode's start depends on (seed, episode) only
         if skill:
             ep = skill_episode(env, agent, models, reset_seed, buffer, on_step=on_step)
         else:
@@ -315,7 +334,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
                                    "eval_return": ret})
         if state["episode"] % r.checkpoint_period == 0 or state["episode"] == r.episodes:
             state["wall_time"] = time.perf_counter() - t0
-            save_checkpoint(ckpt_path, agent, buffer, state, config.dump(cfg))
+            save_checkpoint(ckpt_path, agent, buffer, state, stamp)
             write_tables(run_dir, state["progress"], state["evals"])
         recent_success = np.mean([p["success"] for p in state["progress"][-20:]])
         steps_per_s = (state["env_steps"] - steps0) / max(time.perf_counter() - t_start, 1e-9)
@@ -339,6 +358,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
                "final_eval_return": state["evals"][-1]["eval_return"],
                "last10pct_success_rate": float(last["success"].mean()), "last10pct_return": float(last["return"].mean()),
                "wall_time_s": wall, "env_steps_per_s": state["env_steps"] / max(wall, 1e-9)}
+    artifacts.mark_complete(run_dir, stamp)
     artifacts.write_text(summary_path, json.dumps(summary, indent=2) + "\n")
     print(f"[{case}/{method}/seed{k}] {summary['episodes']} episodes, {summary['env_steps']} env steps, "
           f"final eval success {summary['final_eval_success_rate']:.2f}, last-10% success "

@@ -82,11 +82,11 @@ $(DISC): 03_train_discriminator.py common/weights.py $(DEMOS) $(NET_CODE)
 	$(PY) 03_train_discriminator.py $(STAGE_ARGS)
 
 # One RL run per target: $* is <case>/<method>/seed<k>, so `make -j2` runs two at a time.
-# make reruns a run only when its inputs are newer, so --force: redo a complete run (an incomplete
-# one resumes from its checkpoint either way).
+# The stage itself skips a run whose fingerprint (settings, models, code) is unchanged, so touching
+# params.yaml for another stage does not retrain; an incomplete run resumes from its checkpoint.
 $(ART)/rl/%/summary.json: 04_train_mprrl.py common/sac.py common/weights.py $(SKILLS) $(DISC) \
                           $(SIM_CODE) $(NET_CODE)
-	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --force --case $(word 1,$(subst /, ,$*)) \
+	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --case $(word 1,$(subst /, ,$*)) \
 	  --method $(word 2,$(subst /, ,$*)) --seed $(patsubst seed%,%,$(word 3,$(subst /, ,$*)))
 
 $(PLOTS): 05_eval_plots.py $(RL_RUNS) $(SIM_CODE) $(NET_CODE)

@@ -79,6 +79,7 @@ skills:                      # stage 02: skill VAE, skill priors, oracle, BC pol
   beta: 5.0e-4               # KL weight of the VAE; as in SPiRL's code both terms are means (MSE per action entry, KL per latent dim)
   vae_hidden: [256, 256]     # encoder and decoder MLP hidden sizes (open: MLP on the flattened H x 8 sequence, not SPiRL's LSTM; faster on CPU, H fixed)
   prior_hidden: [256, 256]   # skill prior p_i(z|s) MLP hidden sizes (raw obs in, scaled by OBS_SCALE inside)
+  prior_min_log_std: -2.0     # floor of each skill prior's log std (std >= 0.135). Open: with the shared floor of -5 the priors collapsed to std 0.0067 where demos are near-deterministic, the priors of different shapes disagree there by KL 10^2-10^3, and the weighted KL of MPR-RL could not approach delta = 5 (alpha pinned at max_alpha, KL ~2700 on hexagon). -2 sits just above the VAE posteriors' typical std (~0.1), so a prior is never sharper than the skill code it predicts
   bc_hidden: [256, 256]      # BC policy hidden sizes: MUST equal the flat SAC actor's (rl section) so bc_sac loads it unchanged
   vae_steps: 3000            # VAE gradient steps per skill model (open: held-out rec. MSE 0.0133 at 3000 vs 0.0127 at 6000 on default demos)
   prior_steps: 3000          # gradient steps, all priors of one model together (on the frozen VAE's encodings; held-out NLL flat from ~3000)

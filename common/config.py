@@ -199,6 +199,7 @@ DEMOS_SCHEMA = {
 }
 # --- skills: stage 02 (02_train_vae_priors.py, common/nets.py) ---
 SKILLS_SCHEMA = {
+    "prior_min_log_std": Float(-10.0, 1.0),
     "horizon": Int(1, 100),
     "latent_dim": Int(1, 64),
     "beta": Float(0.0, 10.0),

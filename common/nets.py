@@ -59,14 +59,15 @@ class GaussianMLP(nn.Module):
     `in_scale` (e.g. env.OBS_SCALE) divides the input first, so callers pass raw observations.
     """
 
-    def __init__(self, in_dim, out_dim, hidden, in_scale=None):
+    def __init__(self, in_dim, out_dim, hidden, in_scale=None, min_log_std=LOG_STD_MIN):
         super().__init__()
         self.in_dim, self.out_dim, self.hidden = in_dim, out_dim, list(hidden)
+        self.min_log_std = float(min_log_std)  # skill priors use a higher floor (skills.prior_min_log_std)
         self.net = Scaled(mlp(in_dim, 2 * out_dim, hidden), in_scale, in_dim)
 
     def forward(self, x):
         mean, log_std = self.net(x).chunk(2, dim=-1)
-        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+        return mean, log_std.clamp(self.min_log_std, LOG_STD_MAX)
 
     def sample(self, x):
         """A reparameterised sample, with the mean and log_std it came from."""
@@ -194,7 +195,7 @@ def packed(net):
     if isinstance(net, SkillVAE):
         kwargs = dict(horizon=net.horizon, act_dim=net.act_dim, latent_dim=net.latent_dim, hidden=net.hidden)
     elif isinstance(net, GaussianMLP):
-        kwargs = dict(in_dim=net.in_dim, out_dim=net.out_dim, hidden=net.hidden)
+        kwargs = dict(in_dim=net.in_dim, out_dim=net.out_dim, hidden=net.hidden, min_log_std=net.min_log_std)
     elif isinstance(net, SquashedGaussianActor):
         kwargs = dict(obs_dim=net.obs_dim, act_dim=net.act_dim, hidden=net.hidden)
     elif isinstance(net, Discriminator):

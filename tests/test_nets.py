@@ -144,3 +144,14 @@ def test_loader_names_the_stage_when_file_missing(tmp_path):
         nets.load_skill_model(tmp_path / "nope" / "skill_model.pt")
     with pytest.raises(SystemExit, match="03_train_discriminator.py"):
         nets.load_discriminator(tmp_path / "nope" / "discriminator.pt")
+
+
+def test_prior_log_std_floor_is_kept_and_survives_saving():
+    prior = nets.GaussianMLP(19, 10, [16], min_log_std=-2.0)
+    with torch.no_grad():
+        prior.net.net[-1].bias[10:] = -9.0  # raw log std far below the floor
+    _, log_std = prior(torch.zeros(3, 19))
+    assert torch.all(log_std == -2.0)
+    again = nets.unpacked(nets.GaussianMLP, nets.packed(prior))
+    assert again.min_log_std == -2.0 and torch.equal(again(torch.zeros(3, 19))[1], log_std)
+    assert torch.all(nets.GaussianMLP(19, 10, [16])(torch.zeros(1, 19))[1] >= nets.LOG_STD_MIN)

@@ -154,3 +154,17 @@ def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, metho
     # ... and --force reruns it from scratch to the same numbers
     stage04(art, *args, "--force", overrides=overrides)
     assert (run / "progress.csv").read_bytes() == full["progress.csv"]
+
+
+def test_rerun_redoes_a_run_only_when_its_settings_change(smoke_chain, tmp_path):
+    # make hands a run back to the stage whenever params.yaml is newer; the run's fingerprint decides.
+    art = isolated_artifacts(smoke_chain.upto(3), tmp_path, ALLOWED["sac"])
+    args = ["--case", CASE, "--method", "sac", "--seed", "0"]
+    summary = art / "rl" / CASE / "sac" / "seed0" / "summary.json"
+    stage04(art, *args, overrides=["rl.episodes=2"])
+    mtime = summary.stat().st_mtime_ns
+    out = stage04(art, *args, overrides=["rl.episodes=2", "plots.dpi=60", "rl.seeds=2"]).stdout
+    assert "up to date; skipped" in out and summary.stat().st_mtime_ns == mtime  # not the run's settings
+    out = stage04(art, *args, overrides=["rl.episodes=2", "rl.tau=0.01"]).stdout
+    assert "skipped" not in out and summary.stat().st_mtime_ns != mtime  # the run's own settings
+    assert json.loads(summary.read_text())["episodes"] == 2
