@@ -58,9 +58,11 @@ def test_rerun_skips_complete_shapes_and_force_recollects(smoke_chain, tmp_path)
     assert before == {s: (tmp_path / "demos" / f"{s}.npz").stat().st_mtime_ns for s in SHAPES}
     out = run_stage("01_collect_demos.py", *args, "--force", "--shape", "square").stdout
     after = {s: (tmp_path / "demos" / f"{s}.npz").stat().st_mtime_ns for s in SHAPES}
-    assert after["square"] != before["square"]
+    assert "[square] complete, skipped" not in out and f"[square] {SMOKE.demos.per_shape} demos" in out
     assert all(after[s] == before[s] for s in SHAPES if s != "square")
-    # same seed, same demos: the recollected file is identical to the first one
+    # same seed, same demos: the recollected file is identical to the first one (and, being byte
+    # for byte the same, it is not rewritten, so make sees nothing new downstream)
+    assert after["square"] == before["square"]
     with np.load(src / "square.npz") as a, np.load(tmp_path / "demos" / "square.npz") as b:
         assert all(np.array_equal(a[k], b[k]) for k in a.files)
     # a changed setting makes a shape stale (no skip)
