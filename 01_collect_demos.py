@@ -45,11 +45,6 @@ settings = {"seed": cfg.seed, "env": cfg.env.to_dict(), "demos": cfg.demos.to_di
 fingerprint = artifacts.fingerprint(settings, code)
 
 
-def episode_seed(shape, attempt):
-    """A reset seed per (master seed, shape, attempt), far from the small seeds tests use."""
-    return int(np.random.SeedSequence([cfg.seed, SHAPES.index(shape), attempt]).generate_state(1)[0])
-
-
 def is_complete(shape):
     stats_path, npz_path = out / f"{shape}.json", out / f"{shape}.npz"
     if not (stats_path.exists() and npz_path.exists()):
@@ -89,7 +84,7 @@ for shape in todo:
     start = time.time()
     bar = tqdm(total=cfg.demos.per_shape, desc=f"demos {shape}", unit="demo")
     while len(kept) < cfg.demos.per_shape and attempts < cfg.demos.max_attempts:
-        seed = episode_seed(shape, attempts)
+        seed = artifacts.derive_seed(cfg.seed, shape, attempts)  # per (master seed, shape, attempt)
         rec, success = run_episode(env, expert, seed)
         attempts += 1
         if success:

@@ -39,7 +39,7 @@ from common.env import OBS_SCALE, PegInHoleEnv
 SKILL_METHODS = ("mprrl_adaptive", "mprrl_hardmax", "mprrl_uniform", "spirl", "spirl_oracle")
 FLAT_METHODS = ("sac", "bc_sac")
 OBS_DIM, ACT_DIM = 19, 8
-EVAL_SEED_KEY = 10**6  # eval episodes use SeedSequence([seed, EVAL_SEED_KEY, j]): one fixed set for all runs
+EVAL_SEED_KEY = 10**6  # eval episodes reset with derive_seed(seed, EVAL_SEED_KEY, j): one fixed set for all runs
 
 
 # ---- command line ----
