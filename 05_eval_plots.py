@@ -146,8 +146,8 @@ def main():
         for ax in (ax_ret, ax_succ):
             ax.grid(alpha=0.3)
             ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
-        ax_succ.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=9,
-                       title=f"mean ± std over seeds (ddof=0)", title_fontsize=8)
+        spread = "mean ± std over seeds (ddof=0)" if n_seeds > 1 else "1 seed: no spread"
+        ax_succ.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=9, title=spread, title_fontsize=8)
         artifacts.save_figure(results_dir / f"{case}_curves.png", fig, dpi=plots.dpi)
         plt.close(fig)
     artifacts.save_csv(results_dir / "curves.csv", curves)
@@ -282,8 +282,8 @@ def waypoint_figure(cfg, case, results_dir, rows):
     ax_xy.plot(0, 0, marker="o", color="red", markersize=8, linestyle="none", label="hole centre")
     ax_xy.plot(*(start[:2] * 1000), marker="*", color="black", markersize=13, linestyle="none",
                label="peg tip start", zorder=5)
-    # zoom on the waypoints and the hole centre (the opening is drawn only in part)
-    xy = np.vstack([np.zeros((1, 2))] + paths_xy)
+    # frame the waypoints and the whole opening, so the hole's edge is visible
+    xy = np.vstack([outline] + paths_xy)
     centre, half = (xy.max(0) + xy.min(0)) / 2, max(1.0, 0.6 * (xy.max(0) - xy.min(0)).max())
     ax_xy.set_xlim(centre[0] - half, centre[0] + half)
     ax_xy.set_ylim(centre[1] - half, centre[1] + half)
