@@ -14,6 +14,8 @@ Writes into results_dir:
                           skipped with a warning otherwise); waypoints.csv holds the plotted points
   results.csv / .md       per case and method: final success rate, last eval success rate, episodes to
                           plots.success_threshold, area under the success curve (results.md written last)
+  diagnostics.csv         per case and method: final alpha and weighted KL, mean weight on each prior
+                          (also a table in results.md)
   config.yaml             the resolved config
 """
 import sys
@@ -188,6 +190,21 @@ def main():
         ))
     table = pd.DataFrame(rows)
     artifacts.save_csv(results_dir / "results.csv", table)
+
+    # ---- regulariser diagnostics: what the weights and alpha did (why a method learned or not) ----
+    diag_rows = []
+    for (case, method), seed_runs in runs.items():
+        if not seed_runs:
+            continue
+        tail = lambda key: [p[key].to_numpy(float)[-plots.final_episodes:].mean() for _, p, _ in seed_runs]
+        row = dict(case=case, method=method, n_seeds=len(seed_runs),
+                   **dict(zip(("final_alpha_mean", "final_alpha_std"), mean_std(tail("alpha")))),
+                   **dict(zip(("final_kl_mean", "final_kl_std"), mean_std(tail("kl")))))
+        for shape in cfg.cases[case]:  # mean weight on each prior over all training episodes and seeds
+            row[f"w_{shape}"] = mean_std([p[f"w_{shape}"].mean() for _, p, _ in seed_runs])[0]
+        diag_rows.append(row)
+    diagnostics = pd.DataFrame(diag_rows)
+    artifacts.save_csv(results_dir / "diagnostics.csv", diagnostics)
     artifacts.save_config(cfg, results_dir)
 
     thr = f"{plots.success_threshold:.0%}"
@@ -210,6 +227,18 @@ def main():
                          f"{fmt(r.eval_success_mean, r.eval_success_std)} | {to_thr} | "
                          f"{fmt(r.auc_success_mean, r.auc_success_std)} |")
         lines.append("")
+        priors = list(cfg.cases[case])
+        lines += [f"Regulariser, last {plots.final_episodes} training episodes: alpha (skill-space: KL "
+                  f"weight, bounded by rl.max_alpha; flat SAC: entropy weight) and the weighted KL "
+                  f"sum_i w_i KL(pi || p_i) in nats (target rl.target_divergence); mean weight on each "
+                  f"prior over all training episodes.", "",
+                  "| method | alpha | weighted KL | " + " | ".join(f"w {p}" for p in priors) + " |",
+                  "|---|---|---|" + "---|" * len(priors)]
+        for r in diagnostics[diagnostics.case == case].to_dict("records"):
+            weights = " | ".join("-" if not np.isfinite(r[f"w_{p}"]) else f"{r[f'w_{p}']:.2f}" for p in priors)
+            lines.append(f"| {r['method']} | {fmt(r['final_alpha_mean'], r['final_alpha_std'])} | "
+                         f"{fmt(r['final_kl_mean'], r['final_kl_std'], 1)} | {weights} |")
+        lines.append("")
         lines += [f"![{case} learning curves]({case}_curves.png)", ""]
         if case in waypoints_drawn:
             lines += [f"![{case} waypoints](waypoints_{case}.png)", ""]
@@ -219,7 +248,7 @@ def main():
     print("\n" + markdown)
     artifacts.write_text(results_dir / "results.md", markdown)  # last: the Makefile's target
     print(f"wrote {results_dir}/: " + ", ".join(f"{c}_curves.png" for c in cfg.cases)
-          + ", curves.csv, results.csv, results.md")
+          + ", curves.csv, results.csv, diagnostics.csv, results.md")
 
 
 def multi_prior(means, log_stds, weights):

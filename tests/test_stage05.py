@@ -37,9 +37,11 @@ def write_run(run_dir, case, method, seed, complete=True):
     progress = pd.DataFrame({"episode": np.arange(EPISODES), "env_steps": 150 * np.arange(1, EPISODES + 1),
                              "return": rng.normal(-50, 10, EPISODES) + 40 * success,
                              "success": success.astype(bool), "insertion_depth": 0.025 * success})
-    for shape in CASES[case]:
-        progress[f"w_{shape}"] = 1.0 / len(CASES[case]) if method.startswith("mprrl") else np.nan
-    progress["alpha"], progress["kl"] = 0.1, 5.0
+    weights = rng.dirichlet(np.ones(len(CASES[case])), EPISODES)  # varying, so a mean is checked
+    for i, shape in enumerate(CASES[case]):
+        progress[f"w_{shape}"] = weights[:, i] if method.startswith("mprrl") else np.nan
+    progress["alpha"] = rng.uniform(0.05, 10.0, EPISODES)
+    progress["kl"] = rng.uniform(0.0, 20.0, EPISODES) if method not in ("sac", "bc_sac") else np.nan
     progress.to_csv(run_dir / "progress.csv", index=False)
     ev = np.arange(9, EPISODES, 10)
     pd.DataFrame({"episode": ev, "env_steps": 150 * (ev + 1), "eval_success_rate": success[ev],
@@ -97,7 +99,7 @@ def test_results_table(stage05):
     assert oracle.auc_success_mean == pytest.approx((EPISODES - 10) / EPISODES)
     assert not row.loc["hexagon", "sac"].threshold_reached and row.loc["hexagon", "sac"].auc_success_mean == 0
     markdown = (results / "results.md").read_text()
-    assert "not reached" in markdown and markdown.count("| spirl_oracle |") == len(CASES)
+    assert "not reached" in markdown and markdown.count("| spirl_oracle |") == 2 * len(CASES)  # results + diagnostics
 
 
 def test_missing_runs_are_reported(stage05):
@@ -211,3 +213,23 @@ def test_waypoint_figure(tmp_path):
     expected = 1000 * (obs[14:17] + np.vstack([np.zeros(3), np.cumsum(actions[:, :3], 0)]) * CFG.env.max_step_xyz)
     got = points[points.source == prior_shapes[0]].sort_values("waypoint")[["x_mm", "y_mm", "z_mm"]].to_numpy()
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-4)
+
+
+def test_diagnostics_recomputed_from_progress_csvs(stage05):
+    root, results, _ = stage05
+    diag = pd.read_csv(results / "diagnostics.csv").set_index(["case", "method"])
+    for case, method in [("hexagon", "mprrl_adaptive"), ("square", "spirl"), ("hexagon", "sac")]:
+        progress = [pd.read_csv(s.parent / "progress.csv")
+                    for s in sorted((root / "rl" / case / method).glob("seed*/summary.json"))]
+        row = diag.loc[case, method]
+        assert row.n_seeds == len(progress)
+        alpha = [p.alpha.to_numpy()[-FINAL:].mean() for p in progress]
+        assert row.final_alpha_mean == pytest.approx(np.mean(alpha)) and row.final_alpha_std == pytest.approx(np.std(alpha))
+        if method == "sac":
+            assert np.isnan(row.final_kl_mean)
+        else:
+            assert row.final_kl_mean == pytest.approx(np.mean([p.kl.to_numpy()[-FINAL:].mean() for p in progress]))
+        for shape in CASES[case]:
+            expected = np.mean([p[f"w_{shape}"].mean() for p in progress]) if method.startswith("mprrl") else np.nan
+            np.testing.assert_allclose(row[f"w_{shape}"], expected, rtol=1e-9)
+    assert "| method | alpha | weighted KL |" in (results / "results.md").read_text()
