@@ -16,6 +16,8 @@ Writes into results_dir:
                           plots.success_threshold, area under the success curve (results.md written last)
   diagnostics.csv         per case and method: final alpha and weighted KL, mean weight on each prior
                           (also a table in results.md)
+  discriminator_on_target.csv  per case: D's mean softmax and argmax shares on the target's expert demos
+                          (evaluation only; skipped with a warning without stages 01 and 03)
   config.yaml             the resolved config
 """
 import sys
@@ -165,6 +167,16 @@ def main():
     if waypoint_rows:
         artifacts.save_csv(results_dir / "waypoints.csv", pd.DataFrame(waypoint_rows))
 
+    # ---- what the discriminator says about the target's own expert demos (evaluation only) ----
+    target_d = {case: discriminator_on_target(cfg, case) for case in cfg.cases}
+    for case, found in target_d.items():
+        if isinstance(found, str):
+            print(f"WARNING: discriminator on the {case} demos skipped: {found}", file=sys.stderr)
+    target_d = {case: found for case, found in target_d.items() if not isinstance(found, str)}
+    if target_d:
+        artifacts.save_csv(results_dir / "discriminator_on_target.csv",
+                           pd.DataFrame([dict(case=c, **row) for c, rows in target_d.items() for row in rows]))
+
     # ---- results table: per case and method ----
     rows = []
     for (case, method), seed_runs in runs.items():
@@ -239,6 +251,18 @@ def main():
             lines.append(f"| {r['method']} | {fmt(r['final_alpha_mean'], r['final_alpha_std'])} | "
                          f"{fmt(r['final_kl_mean'], r['final_kl_std'], 1)} | {weights} |")
         lines.append("")
+        if case in target_d:
+            lines += [f"Discriminator D on the {case} expert's demos (never used for training; what the adaptive "
+                      f"weights would be if the agent behaved like the {case} expert): mean softmax, and the "
+                      f"share of transitions whose argmax (hard-max) is each prior.", "",
+                      "| transitions | n | " + " | ".join(f"softmax {p}" for p in priors) + " | "
+                      + " | ".join(f"argmax {p}" for p in priors) + " |",
+                      "|---|---|" + "---|" * (2 * len(priors))]
+            for r in target_d[case]:
+                lines.append(f"| {r['transitions']} | {r['n']} | "
+                             + " | ".join(f"{r[f'softmax_{p}']:.2f}" for p in priors) + " | "
+                             + " | ".join(f"{r[f'argmax_{p}']:.2f}" for p in priors) + " |")
+            lines.append("")
         lines += [f"![{case} learning curves]({case}_curves.png)", ""]
         if case in waypoints_drawn:
             lines += [f"![{case} waypoints](waypoints_{case}.png)", ""]
@@ -249,6 +273,34 @@ def main():
     artifacts.write_text(results_dir / "results.md", markdown)  # last: the Makefile's target
     print(f"wrote {results_dir}/: " + ", ".join(f"{c}_curves.png" for c in cfg.cases)
           + ", curves.csv, results.csv, diagnostics.csv, results.md")
+
+
+def discriminator_on_target(cfg, case):
+    """D's softmax on the target shape's expert transitions: rows for all, in contact and free space.
+
+    Returns a list of dicts (transitions, n, softmax_<prior>, argmax_<prior>) or a string saying what
+    is missing. Only reads the target's demos to evaluate D; nothing is trained on them here."""
+    disc_path = Path(cfg.artifacts_dir) / "discriminator" / case / "discriminator.pt"
+    demo_path = Path(cfg.artifacts_dir) / "demos" / f"{case}.npz"
+    for path, stage in ((disc_path, "discriminator"), (demo_path, "demos")):
+        if not path.exists():
+            return f"no {path} (made by {artifacts.MADE_BY[stage]})"
+    disc, priors = nets.load_discriminator(disc_path)
+    demo = artifacts.load_npz(demo_path, artifacts.MADE_BY["demos"])
+    obs, act, nobs = (torch.as_tensor(demo[k], dtype=torch.float32) for k in ("obs", "actions", "next_obs"))
+    with torch.no_grad():
+        probs = torch.softmax(disc(obs, act, nobs), dim=-1).numpy()
+    threshold = cfg.discriminator.contact_threshold  # the same contact test as stage 03's metrics
+    contact = (np.abs(demo["obs"][:, -1]) > threshold) | (np.abs(demo["next_obs"][:, -1]) > threshold)
+    rows = []
+    for name, mask in (("all", np.ones(len(probs), bool)), ("in contact", contact), ("free space", ~contact)):
+        if not mask.any():
+            continue
+        picked = np.bincount(probs[mask].argmax(1), minlength=len(priors)) / mask.sum()
+        rows.append(dict(transitions=name, n=int(mask.sum()),
+                         **{f"softmax_{p}": float(probs[mask, i].mean()) for i, p in enumerate(priors)},
+                         **{f"argmax_{p}": float(picked[i]) for i, p in enumerate(priors)}))
+    return rows
 
 
 def multi_prior(means, log_stds, weights):

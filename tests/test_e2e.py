@@ -38,3 +38,17 @@ def test_every_stage_saved_its_config(smoke_chain, smoke_results):
         saved = (smoke_chain.dir / folder / "config.yaml").read_text()
         assert "profile: smoke" in saved
     assert "profile: smoke" in (smoke_results / "config.yaml").read_text()
+
+
+def test_discriminator_on_target_demos(smoke_results):
+    cfg = config.load("smoke")
+    table = pd.read_csv(smoke_results / "discriminator_on_target.csv")
+    assert set(table["case"]) == set(cfg.cases)
+    for case, priors in cfg.cases.items():
+        rows = table[table["case"] == case].set_index("transitions")
+        assert "all" in rows.index and (rows["n"] > 0).all()
+        for kind in ("softmax", "argmax"):  # probabilities and shares over the case's priors
+            total = rows[[f"{kind}_{p}" for p in priors]].sum(axis=1)
+            assert total.between(1 - 1e-5, 1 + 1e-5).all(), (case, kind)
+        parts = [t for t in ("in contact", "free space") if t in rows.index]
+        assert sum(rows.loc[t, "n"] for t in parts) == rows.loc["all", "n"]

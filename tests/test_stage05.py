@@ -76,6 +76,7 @@ def test_figures_are_valid_pngs(stage05):
         # no skill model in this fake dir: the waypoint figure is skipped with a warning, not a crash
         assert not (results / f"waypoints_{case}.png").exists()
         assert f"waypoints_{case}.png skipped" in proc.stderr
+        assert f"discriminator on the {case} demos skipped" in proc.stderr
     assert (results / "config.yaml").exists()
 
 
