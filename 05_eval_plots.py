@@ -341,9 +341,10 @@ def waypoint_figure(cfg, case, results_dir, rows):
         actions = {name: model["vae"].decode(zz)[0].numpy() for name, zz in z.items()}  # [H, 8]
 
     # Waypoints of the commanded peg tip in the hole's frame: obs[14:17] is the tip's offset to the hole
-    # rim centre, each action moves the equilibrium pose by a[:3] * max_step_xyz (metres).
+    # rim centre, each action moves the equilibrium pose by a[:3] * max_step_xyz (metres) and its yaw
+    # by a[3] * max_step_yaw (radians; obs[17] is the peg's yaw offset to the hole).
     start = obs[14:17].astype(float)
-    fig, (ax_xy, ax_z) = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw=dict(width_ratios=[1.1, 1]))
+    fig, (ax_xy, ax_z, ax_yaw) = plt.subplots(1, 3, figsize=(17, 5), gridspec_kw=dict(width_ratios=[1.1, 1, 1]))
     styles = dict(zip(shapes, ({"color": c} for c in ("#e6550d", "#31a354", "#756bb1"))))
     styles["pooled (SPiRL)"] = dict(color="#636363", linestyle="--")
     styles["multi-prior (uniform w)"] = dict(color="#08306b", linewidth=2.6)
@@ -351,12 +352,14 @@ def waypoint_figure(cfg, case, results_dir, rows):
     paths_xy = []
     for name, a in actions.items():
         path = np.vstack([start, start + np.cumsum(a[:, :3] * cfg.env.max_step_xyz, axis=0)]) * 1000  # mm
-        rows += [dict(case=case, source=name, waypoint=k, x_mm=x, y_mm=y, z_mm=zz)
-                 for k, (x, y, zz) in enumerate(path)]
+        yaw = np.degrees(np.concatenate([[obs[17]], obs[17] + np.cumsum(a[:, 3] * cfg.env.max_step_yaw)]))
+        rows += [dict(case=case, source=name, waypoint=k, x_mm=x, y_mm=y, z_mm=zz, yaw_deg=yy)
+                 for k, ((x, y, zz), yy) in enumerate(zip(path, yaw))]
         st = dict(linewidth=1.5, marker="o", markersize=3.5) | styles.get(name, {})
         ax_xy.plot(path[:, 0], path[:, 1], label=name, **st)
         paths_xy.append(path[:, :2])
         ax_z.plot(np.arange(len(path)), path[:, 2], **st)
+        ax_yaw.plot(np.arange(len(path)), yaw, **st)
     outline = 1000 * shapes_lib.polygon(shapes_lib.sides(case, cfg.env.circle_sides),
                                         shapes_lib.hole_inradius(case, cfg.env))
     ax_xy.fill(outline[:, 0], outline[:, 1], facecolor="#fee0d2", edgecolor="red", linewidth=1, label="hole opening")
@@ -372,7 +375,16 @@ def waypoint_figure(cfg, case, results_dir, rows):
               title=f"{case}: {len(a)} decoded waypoints (top view)")
     ax_z.axhline(0, color="red", linewidth=1)
     ax_z.set(xlabel="waypoint", ylabel="z offset to hole rim (mm)", title="height above the rim")
-    for ax in (ax_xy, ax_z):
+    # the target's aligned yaws (k * symmetry), the nearest below and above the curves included
+    symmetry = 360 / shapes_lib.sides(case, cfg.env.circle_sides)
+    lo, hi = ax_yaw.get_ylim()
+    k_lo, k_hi = int(np.floor(lo / symmetry)), int(np.ceil(hi / symmetry))
+    for k in range(k_lo, k_hi + 1):
+        ax_yaw.axhline(k * symmetry, color="red", linewidth=1, linestyle="--")
+    ax_yaw.set_ylim(k_lo * symmetry - 0.05 * symmetry, k_hi * symmetry + 0.05 * symmetry)
+    ax_yaw.set(xlabel="waypoint", ylabel="yaw offset to hole (deg)",
+               title=f"commanded yaw (red: {case} aligned, every {symmetry:g} deg)")
+    for ax in (ax_xy, ax_z, ax_yaw):
         ax.grid(alpha=0.3)
     ax_xy.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.suptitle(f"{case} target, one initial state (reset seed {cfg.plots.waypoint_seed}, tip "
