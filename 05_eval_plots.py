@@ -18,6 +18,8 @@ Writes into results_dir:
                           (also a table in results.md)
   discriminator_on_target.csv  per case: D's mean softmax and argmax shares on the target's expert demos
                           (evaluation only; skipped with a warning without stages 01 and 03)
+  weights_by_misalignment.csv  per case: mprrl_adaptive's weights against the peg's yaw misalignment
+                          (from the runs' replay buffers in checkpoint.pt)
   config.yaml             the resolved config
 """
 import sys
@@ -176,6 +178,14 @@ def main():
     if target_d:
         artifacts.save_csv(results_dir / "discriminator_on_target.csv",
                            pd.DataFrame([dict(case=c, **row) for c, rows in target_d.items() for row in rows]))
+    by_misalignment = {case: weights_by_misalignment(cfg, case) for case in cfg.cases}
+    for case, found in by_misalignment.items():
+        if isinstance(found, str):
+            print(f"WARNING: adaptive weights by yaw misalignment ({case}) skipped: {found}", file=sys.stderr)
+    by_misalignment = {case: found for case, found in by_misalignment.items() if not isinstance(found, str)}
+    if by_misalignment:
+        artifacts.save_csv(results_dir / "weights_by_misalignment.csv",
+                           pd.DataFrame([dict(case=c, **row) for c, rows in by_misalignment.items() for row in rows]))
 
     # ---- results table: per case and method ----
     rows = []
@@ -262,6 +272,16 @@ def main():
                 lines.append(f"| {r['transitions']} | {r['n']} | "
                              + " | ".join(f"{r[f'softmax_{p}']:.2f}" for p in priors) + " | "
                              + " | ".join(f"{r[f'argmax_{p}']:.2f}" for p in priors) + " |")
+            lines.append("")
+        if case in by_misalignment:
+            lines += [f"Adaptive weights during RL (mprrl_adaptive, every seed's replay buffer, skills after "
+                      f"an episode's first) against the peg's yaw misalignment at the skill's start (degrees "
+                      f"to the nearest {case} alignment).", "",
+                      "| misalignment (deg) | skills | " + " | ".join(f"w {p}" for p in priors) + " |",
+                      "|---|---|" + "---|" * len(priors)]
+            for r in by_misalignment[case]:
+                lines.append(f"| {r['misalignment_deg']} | {r['n']} | " + " | ".join(
+                    "-" if not np.isfinite(r[f"w_{p}"]) else f"{r[f'w_{p}']:.2f}" for p in priors) + " |")
             lines.append("")
         lines += [f"![{case} learning curves]({case}_curves.png)", ""]
         if case in waypoints_drawn:
@@ -397,33 +417,53 @@ def waypoint_figure(cfg, case, results_dir, rows):
     return None
 
 
+def adaptive_checkpoints(cfg, case):
+    """Checkpoints of the complete mprrl_adaptive runs of a case (stage 04's layout: ckpt["agent"]
+    holds the learner's state_dicts, ckpt["buffer"]["data"] the replay fields), seed order."""
+    run_root = Path(cfg.artifacts_dir) / "rl" / case / "mprrl_adaptive"
+    return [artifacts.load_torch(d / "checkpoint.pt") for d in sorted(run_root.glob("seed*"))
+            if (d / "summary.json").exists() and (d / "checkpoint.pt").exists()]
+
+
 def adaptive_policy_mean(cfg, case, obs_t):
-    """Mean z of the trained mprrl_adaptive policy (seed 0) at obs, or None if there is no complete run.
-
-    The policy is a GaussianMLP; its state_dict is found in the checkpoint under a key "policy" and
-    rebuilt from its own weight shapes, so this does not depend on stage 04's other checkpoint fields."""
-    run_dir = Path(cfg.artifacts_dir) / "rl" / case / "mprrl_adaptive" / "seed0"
-    if not (run_dir / "summary.json").exists() or not (run_dir / "checkpoint.pt").exists():
+    """Mean z of the trained mprrl_adaptive policy (the first complete seed) at obs, or None."""
+    checkpoints = adaptive_checkpoints(cfg, case)
+    if not checkpoints:
         return None
-
-    def find_policy(node):
-        if isinstance(node, dict):
-            if isinstance(node.get("policy"), dict) and "net.in_scale" in node["policy"]:
-                return node["policy"]
-            for value in node.values():
-                found = find_policy(value)
-                if found is not None:
-                    return found
-        return None
-
-    state = find_policy(artifacts.load_torch(run_dir / "checkpoint.pt"))
-    if state is None:
-        print(f"WARNING: no policy state_dict found in {run_dir / 'checkpoint.pt'}", file=sys.stderr)
-        return None
+    state = checkpoints[0]["agent"]["policy"]
     weights = [v for k, v in state.items() if k.endswith(".weight")]  # Linear layers in order
     policy = nets.GaussianMLP(weights[0].shape[1], weights[-1].shape[0] // 2, [w.shape[0] for w in weights[:-1]])
     policy.load_state_dict(state)
     return policy.eval()(obs_t)[0]
+
+
+MISALIGNMENT_BINS_DEG = [0, 5, 10, 20, 180]  # |yaw offset to the nearest aligned angle of the target|
+
+
+def weights_by_misalignment(cfg, case):
+    """The adaptive weights the agent saw against how far its peg was from a yaw alignment.
+
+    From the replay buffers of the complete mprrl_adaptive runs: each skill transition stores the
+    weights w used for it and the observation at its start (obs[17] = yaw offset to the hole). A
+    skill whose weights are exactly uniform is the first of its episode (no transition seen yet)
+    and is left out. Returns rows (misalignment bin, n, mean w per prior) or a string if no run."""
+    checkpoints = adaptive_checkpoints(cfg, case)
+    if not checkpoints:
+        return "no complete mprrl_adaptive run with a checkpoint.pt"
+    priors = list(cfg.cases[case])
+    obs = np.concatenate([c["buffer"]["data"]["obs"].numpy() for c in checkpoints])
+    w = np.concatenate([c["buffer"]["data"]["w"].numpy() for c in checkpoints])
+    symmetry = 2 * np.pi / shapes_lib.sides(case, cfg.env.circle_sides)
+    misalignment = np.degrees(np.abs((obs[:, 17] + symmetry / 2) % symmetry - symmetry / 2))
+    informed = ~np.all(np.isclose(w, 1.0 / len(priors), rtol=0, atol=1e-6), axis=1)
+    rows = []
+    for lo, hi in zip(MISALIGNMENT_BINS_DEG[:-1], MISALIGNMENT_BINS_DEG[1:]):
+        mask = informed & (misalignment >= lo) & (misalignment < hi)
+        label = f"{lo}-{hi}" if hi < MISALIGNMENT_BINS_DEG[-1] else f"{lo}+"
+        rows.append(dict(misalignment_deg=label, n=int(mask.sum()), seeds=len(checkpoints),
+                         **{f"w_{p}": float(w[mask, i].mean()) if mask.any() else np.nan
+                            for i, p in enumerate(priors)}))
+    return rows
 
 if __name__ == "__main__":
     main()

@@ -52,3 +52,17 @@ def test_discriminator_on_target_demos(smoke_results):
             assert total.between(1 - 1e-5, 1 + 1e-5).all(), (case, kind)
         parts = [t for t in ("in contact", "free space") if t in rows.index]
         assert sum(rows.loc[t, "n"] for t in parts) == rows.loc["all", "n"]
+
+
+def test_adaptive_weights_by_misalignment(smoke_chain, smoke_results):
+    cfg = config.load("smoke")
+    table = pd.read_csv(smoke_results / "weights_by_misalignment.csv")
+    assert set(table["case"]) == set(cfg.cases)
+    for case, priors in cfg.cases.items():
+        rows = table[table["case"] == case]
+        used = rows[rows["n"] > 0]
+        assert len(used), case  # the smoke run's buffer has skills after an episode's first
+        total = used[[f"w_{p}" for p in priors]].sum(axis=1)
+        assert total.between(1 - 1e-5, 1 + 1e-5).all(), case
+        # no more skills than the run stored: episodes x (steps / H) per seed
+        assert rows["n"].sum() <= cfg.rl.seeds * cfg.rl.episodes * cfg.env.episode_steps // cfg.skills.horizon

@@ -77,6 +77,7 @@ def test_figures_are_valid_pngs(stage05):
         assert not (results / f"waypoints_{case}.png").exists()
         assert f"waypoints_{case}.png skipped" in proc.stderr
         assert f"discriminator on the {case} demos skipped" in proc.stderr
+        assert f"adaptive weights by yaw misalignment ({case}) skipped" in proc.stderr
     assert (results / "config.yaml").exists()
 
 
@@ -195,7 +196,14 @@ def test_waypoint_figure(tmp_path):
     run_dir = tmp_path / "rl" / case / "mprrl_adaptive" / "seed0"
     write_run(run_dir, case, "mprrl_adaptive", 0)
     policy = nets.GaussianMLP(19, 4, [8, 8], in_scale=OBS_SCALE)
-    artifacts.save_torch(run_dir / "checkpoint.pt", {"agent": {"policy": policy.state_dict()}, "episode": 3})
+    # replay rows (yaw offset obs[17], weights): two within 5 deg of a hexagon alignment (1 deg; 63 deg
+    # is 3 deg from 60), one at 7 deg, and an episode's first skill (uniform weights: left out)
+    yaw = np.radians([1.0, 7.0, 63.0, 25.0])
+    w = torch.tensor([[0.6, 0.2, 0.2], [0.2, 0.6, 0.2], [0.2, 0.2, 0.6], [1 / 3, 1 / 3, 1 / 3]])
+    obs = torch.zeros(4, 19)
+    obs[:, 17] = torch.as_tensor(yaw, dtype=torch.float32)
+    artifacts.save_torch(run_dir / "checkpoint.pt", {"agent": {"policy": policy.state_dict()},
+                                                     "buffer": {"data": {"obs": obs, "w": w}}, "episode": 3})
     run_stage("05_eval_plots.py", f"artifacts_dir={tmp_path}", f"results_dir={tmp_path / 'results'}",
               f"cases={{{case}: [{', '.join(prior_shapes)}]}}")
 
@@ -214,6 +222,12 @@ def test_waypoint_figure(tmp_path):
     expected = 1000 * (obs[14:17] + np.vstack([np.zeros(3), np.cumsum(actions[:, :3], 0)]) * CFG.env.max_step_xyz)
     got = points[points.source == prior_shapes[0]].sort_values("waypoint")[["x_mm", "y_mm", "z_mm"]].to_numpy()
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-4)
+
+    by_yaw = pd.read_csv(tmp_path / "results" / "weights_by_misalignment.csv").set_index("misalignment_deg")
+    assert list(by_yaw.n) == [2, 1, 0, 0]
+    np.testing.assert_allclose(by_yaw.loc["0-5", [f"w_{p}" for p in prior_shapes]], [0.4, 0.2, 0.4], rtol=1e-6)
+    np.testing.assert_allclose(by_yaw.loc["5-10", [f"w_{p}" for p in prior_shapes]], [0.2, 0.6, 0.2], rtol=1e-6)
+    assert by_yaw.loc["10-20", [f"w_{p}" for p in prior_shapes]].isna().all()
 
 
 def test_diagnostics_recomputed_from_progress_csvs(stage05):
