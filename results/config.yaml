@@ -100,7 +100,7 @@ discriminator:
   held_out_fraction: 0.2
   contact_threshold: 1.0
 rl:
-  seeds: 2
+  seeds: 3
   episodes: 400
   methods:
   - mprrl_adaptive
