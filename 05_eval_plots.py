@@ -169,23 +169,12 @@ def main():
     if waypoint_rows:
         artifacts.save_csv(results_dir / "waypoints.csv", pd.DataFrame(waypoint_rows))
 
-    # ---- what the discriminator says about the target's own expert demos (evaluation only) ----
-    target_d = {case: discriminator_on_target(cfg, case) for case in cfg.cases}
-    for case, found in target_d.items():
-        if isinstance(found, str):
-            print(f"WARNING: discriminator on the {case} demos skipped: {found}", file=sys.stderr)
-    target_d = {case: found for case, found in target_d.items() if not isinstance(found, str)}
-    if target_d:
-        artifacts.save_csv(results_dir / "discriminator_on_target.csv",
-                           pd.DataFrame([dict(case=c, **row) for c, rows in target_d.items() for row in rows]))
-    by_misalignment = {case: weights_by_misalignment(cfg, case) for case in cfg.cases}
-    for case, found in by_misalignment.items():
-        if isinstance(found, str):
-            print(f"WARNING: adaptive weights by yaw misalignment ({case}) skipped: {found}", file=sys.stderr)
-    by_misalignment = {case: found for case, found in by_misalignment.items() if not isinstance(found, str)}
-    if by_misalignment:
-        artifacts.save_csv(results_dir / "weights_by_misalignment.csv",
-                           pd.DataFrame([dict(case=c, **row) for c, rows in by_misalignment.items() for row in rows]))
+    # ---- what the discriminator says about the target's own expert demos (evaluation only), and the
+    # ---- adaptive weights the agent saw against its yaw misalignment (from the replay buffers)
+    target_d = table_per_case(cfg, discriminator_on_target, results_dir / "discriminator_on_target.csv",
+                              "discriminator on the {case} demos")
+    by_misalignment = table_per_case(cfg, weights_by_misalignment, results_dir / "weights_by_misalignment.csv",
+                                     "adaptive weights by yaw misalignment ({case})")
 
     # ---- results table: per case and method ----
     rows = []
@@ -292,7 +281,20 @@ def main():
     print("\n" + markdown)
     artifacts.write_text(results_dir / "results.md", markdown)  # last: the Makefile's target
     print(f"wrote {results_dir}/: " + ", ".join(f"{c}_curves.png" for c in cfg.cases)
-          + ", curves.csv, results.csv, diagnostics.csv, results.md")
+          + ", curves.csv, results.csv, diagnostics.csv, results.md and the other tables")
+
+
+def table_per_case(cfg, make_rows, csv_path, what):
+    """{case: rows} of make_rows(cfg, case) for every case that has its inputs, saved as one CSV with a
+    case column; a case whose make_rows returns a string (what is missing) is skipped with a warning."""
+    tables = {case: make_rows(cfg, case) for case in cfg.cases}
+    for case, found in tables.items():
+        if isinstance(found, str):
+            print(f"WARNING: {what.format(case=case)} skipped: {found}", file=sys.stderr)
+    tables = {case: found for case, found in tables.items() if not isinstance(found, str)}
+    if tables:
+        artifacts.save_csv(csv_path, pd.DataFrame([dict(case=c, **row) for c, rows in tables.items() for row in rows]))
+    return tables
 
 
 def discriminator_on_target(cfg, case):
