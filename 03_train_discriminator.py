@@ -122,8 +122,7 @@ for case in selected:
             pred = probs.argmax(-1).numpy()
             np.add.at(confusion, (label, pred), 1)
             correct.append(pred == label)
-            in_contact.append(((obs[:, -1].abs() > dc.contact_threshold)
-                               | (nobs[:, -1].abs() > dc.contact_threshold)).numpy())
+            in_contact.append(demo_data.in_contact(obs, nobs, dc.contact_threshold).numpy())
             shape = shapes[label]
             add("accuracy", (pred == label).mean(), shape)
             contact = in_contact[-1]

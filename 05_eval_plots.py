@@ -33,7 +33,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from common import artifacts, config, nets
+from common import artifacts, config, demo_data, nets
 from common import shapes as shapes_lib
 from common.env import PegInHoleEnv
 
@@ -64,8 +64,11 @@ def mean_std(values):
     return (float(values.mean()), float(values.std(ddof=0))) if len(values) else (np.nan, np.nan)
 
 
-def fmt(mean, std, digits=2):
-    return "-" if not np.isfinite(mean) else f"{mean:.{digits}f} ± {std:.{digits}f}"
+def fmt(mean, std=None, digits=2):
+    """A table cell: "mean ± std", or just the value without std; "-" for a missing (NaN) value."""
+    if not np.isfinite(mean):
+        return "-"
+    return f"{mean:.{digits}f}" if std is None else f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
 def main():
@@ -246,7 +249,7 @@ def main():
                   "| method | alpha | weighted KL | " + " | ".join(f"w {p}" for p in priors) + " |",
                   "|---|---|---|" + "---|" * len(priors)]
         for r in diagnostics[diagnostics.case == case].to_dict("records"):
-            weights = " | ".join("-" if not np.isfinite(r[f"w_{p}"]) else f"{r[f'w_{p}']:.2f}" for p in priors)
+            weights = " | ".join(fmt(r[f"w_{p}"]) for p in priors)
             lines.append(f"| {r['method']} | {fmt(r['final_alpha_mean'], r['final_alpha_std'])} | "
                          f"{fmt(r['final_kl_mean'], r['final_kl_std'], 1)} | {weights} |")
         lines.append("")
@@ -259,8 +262,8 @@ def main():
                       "|---|---|" + "---|" * (2 * len(priors))]
             for r in target_d[case]:
                 lines.append(f"| {r['transitions']} | {r['n']} | "
-                             + " | ".join(f"{r[f'softmax_{p}']:.2f}" for p in priors) + " | "
-                             + " | ".join(f"{r[f'argmax_{p}']:.2f}" for p in priors) + " |")
+                             + " | ".join(fmt(r[f"softmax_{p}"]) for p in priors) + " | "
+                             + " | ".join(fmt(r[f"argmax_{p}"]) for p in priors) + " |")
             lines.append("")
         if case in by_misalignment:
             lines += [f"Adaptive weights during RL (mprrl_adaptive, every seed's replay buffer, skills after "
@@ -269,8 +272,7 @@ def main():
                       "| misalignment (deg) | skills | " + " | ".join(f"w {p}" for p in priors) + " |",
                       "|---|---|" + "---|" * len(priors)]
             for r in by_misalignment[case]:
-                lines.append(f"| {r['misalignment_deg']} | {r['n']} | " + " | ".join(
-                    "-" if not np.isfinite(r[f"w_{p}"]) else f"{r[f'w_{p}']:.2f}" for p in priors) + " |")
+                lines.append(f"| {r['misalignment_deg']} | {r['n']} | " + " | ".join(fmt(r[f"w_{p}"]) for p in priors) + " |")
             lines.append("")
         lines += [f"![{case} learning curves]({case}_curves.png)", ""]
         if case in waypoints_drawn:
@@ -303,17 +305,16 @@ def discriminator_on_target(cfg, case):
     Returns a list of dicts (transitions, n, softmax_<prior>, argmax_<prior>) or a string saying what
     is missing. Only reads the target's demos to evaluate D; nothing is trained on them here."""
     disc_path = Path(cfg.artifacts_dir) / "discriminator" / case / "discriminator.pt"
-    demo_path = Path(cfg.artifacts_dir) / "demos" / f"{case}.npz"
+    demo_path = demo_data.demo_path(cfg, case)
     for path, stage in ((disc_path, "discriminator"), (demo_path, "demos")):
         if not path.exists():
             return f"no {path} (made by {artifacts.MADE_BY[stage]})"
     disc, priors = nets.load_discriminator(disc_path)
-    demo = artifacts.load_npz(demo_path, artifacts.MADE_BY["demos"])
+    demo = demo_data.load_demos(cfg, case)
     obs, act, nobs = (torch.as_tensor(demo[k], dtype=torch.float32) for k in ("obs", "actions", "next_obs"))
     with torch.no_grad():
         probs = torch.softmax(disc(obs, act, nobs), dim=-1).numpy()
-    threshold = cfg.discriminator.contact_threshold  # the same contact test as stage 03's metrics
-    contact = (np.abs(demo["obs"][:, -1]) > threshold) | (np.abs(demo["next_obs"][:, -1]) > threshold)
+    contact = demo_data.in_contact(demo["obs"], demo["next_obs"], cfg.discriminator.contact_threshold)
     rows = []
     for name, mask in (("all", np.ones(len(probs), bool)), ("in contact", contact), ("free space", ~contact)):
         if not mask.any():
@@ -420,19 +421,19 @@ def waypoint_figure(cfg, case, results_dir, rows):
 
 
 def adaptive_checkpoints(cfg, case):
-    """Checkpoints of the complete mprrl_adaptive runs of a case (stage 04's layout: ckpt["agent"]
-    holds the learner's state_dicts, ckpt["buffer"]["data"] the replay fields), seed order."""
+    """checkpoint.pt paths of the complete mprrl_adaptive runs of a case, in seed order (stage 04's
+    layout: ckpt["agent"] holds the learner's state_dicts, ckpt["buffer"]["data"] the replay fields)."""
     run_root = Path(cfg.artifacts_dir) / "rl" / case / "mprrl_adaptive"
-    return [artifacts.load_torch(d / "checkpoint.pt") for d in sorted(run_root.glob("seed*"))
+    return [d / "checkpoint.pt" for d in sorted(run_root.glob("seed*"))
             if (d / "summary.json").exists() and (d / "checkpoint.pt").exists()]
 
 
 def adaptive_policy_mean(cfg, case, obs_t):
     """Mean z of the trained mprrl_adaptive policy (the first complete seed) at obs, or None."""
-    checkpoints = adaptive_checkpoints(cfg, case)
-    if not checkpoints:
+    paths = adaptive_checkpoints(cfg, case)
+    if not paths:
         return None
-    state = checkpoints[0]["agent"]["policy"]
+    state = artifacts.load_torch(paths[0])["agent"]["policy"]
     weights = [v for k, v in state.items() if k.endswith(".weight")]  # Linear layers in order
     policy = nets.GaussianMLP(weights[0].shape[1], weights[-1].shape[0] // 2, [w.shape[0] for w in weights[:-1]])
     policy.load_state_dict(state)
@@ -449,12 +450,13 @@ def weights_by_misalignment(cfg, case):
     weights w used for it and the observation at its start (obs[17] = yaw offset to the hole). A
     skill whose weights are exactly uniform is the first of its episode (no transition seen yet)
     and is left out. Returns rows (misalignment bin, n, mean w per prior) or a string if no run."""
-    checkpoints = adaptive_checkpoints(cfg, case)
-    if not checkpoints:
+    paths = adaptive_checkpoints(cfg, case)
+    if not paths:
         return "no complete mprrl_adaptive run with a checkpoint.pt"
     priors = list(cfg.cases[case])
-    obs = np.concatenate([c["buffer"]["data"]["obs"].numpy() for c in checkpoints])
-    w = np.concatenate([c["buffer"]["data"]["w"].numpy() for c in checkpoints])
+    replays = [artifacts.load_torch(path)["buffer"]["data"] for path in paths]
+    obs = np.concatenate([r["obs"].numpy() for r in replays])
+    w = np.concatenate([r["w"].numpy() for r in replays])
     symmetry = 2 * np.pi / shapes_lib.sides(case, cfg.env.circle_sides)
     misalignment = np.degrees(np.abs((obs[:, 17] + symmetry / 2) % symmetry - symmetry / 2))
     informed = ~np.all(np.isclose(w, 1.0 / len(priors), rtol=0, atol=1e-6), axis=1)
@@ -462,7 +464,7 @@ def weights_by_misalignment(cfg, case):
     for lo, hi in zip(MISALIGNMENT_BINS_DEG[:-1], MISALIGNMENT_BINS_DEG[1:]):
         mask = informed & (misalignment >= lo) & (misalignment < hi)
         label = f"{lo}-{hi}" if hi < MISALIGNMENT_BINS_DEG[-1] else f"{lo}+"
-        rows.append(dict(misalignment_deg=label, n=int(mask.sum()), seeds=len(checkpoints),
+        rows.append(dict(misalignment_deg=label, n=int(mask.sum()), seeds=len(paths),
                          **{f"w_{p}": float(w[mask, i].mean()) if mask.any() else np.nan
                             for i, p in enumerate(priors)}))
     return rows

@@ -99,7 +99,7 @@ discriminator:               # stage 03: task discriminator D(s, a, s') over a c
 
 rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and flat SAC (common/sac.py)
   seeds: 3                   # seeds per (case, method): runs seed0..seed{seeds-1}
-  episodes: 400              # training episodes per run (budget, <= 40k env steps at T=100). Measured 12:00-12:12 on the +-60 deg env (hexagon, seed 0, 150 episodes, 1 process): 95/75/91/72/84/172/162 s for mprrl_adaptive/hardmax/uniform/spirl/spirl_oracle/sac/bc_sac = 751 s; x400/150 x 2 cases x 3 seeds / 2 processes = ~6000 s = ~1.7 h for the 42-run grid with make -j2 (linear in episodes; square assumed like hexagon; ~1.9 h if the flat runs fail every episode)
+  episodes: 400              # training episodes per run (budget, <= 40k env steps at T=100). Measured: `make all` with the 42-run grid took 1 h 28 min on 2 cores from a fresh clone (runs 157-446 s each; README)
   methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac]  # methods run by default (a profile may drop some)
   gamma: 0.99                # discount per decision: per skill (H actions) for skill-space methods, per action for flat SAC (open: SPiRL's high-level setting)
   tau: 0.005                 # Polyak rate of the target critics per update

@@ -40,6 +40,12 @@ def transitions(demo, episodes):
     return demo["obs"][rows], demo["actions"][rows], demo["next_obs"][rows]
 
 
+def in_contact(obs, next_obs, threshold):
+    """Transitions in contact: |f_z| (the observation's last entry) above threshold at s or s'.
+    numpy arrays or torch tensors [n, obs_dim] -> bool [n] of the same kind."""
+    return (abs(obs[:, -1]) > threshold) | (abs(next_obs[:, -1]) > threshold)
+
+
 def episode_rows(demo, episode):
     """Row indices of one episode, in step order."""
     rows = np.flatnonzero(demo["episode"] == episode)
