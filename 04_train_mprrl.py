@@ -152,12 +152,12 @@ def load_method(cfg, case, method):
 def make_agent(cfg, method, models):
     r = cfg.rl
     common = dict(obs_dim=OBS_DIM, critic_hidden=r.critic_hidden, in_scale=OBS_SCALE, gamma=r.gamma, tau=r.tau,
-                  critic_lr=r.critic_lr, actor_lr=r.actor_lr, alpha_lr=r.alpha_lr, init_alpha=r.init_alpha)
+                  critic_lr=r.critic_lr, actor_lr=r.actor_lr, init_alpha=r.init_alpha)
     if METHODS[method]["learner"] == "flat":
         actor = nets.SquashedGaussianActor(OBS_DIM, ACT_DIM, r.actor_hidden, in_scale=OBS_SCALE)
         if method == "bc_sac":
             actor.load_state_dict(models["bc_actor"].state_dict())
-        agent = sac.FlatSAC(actor, act_dim=ACT_DIM, target_entropy=r.target_entropy, **common)
+        agent = sac.FlatSAC(actor, act_dim=ACT_DIM, target_entropy=r.target_entropy, alpha_lr=r.alpha_lr, **common)
         return agent, sac.FlatSAC.buffer_fields(OBS_DIM, ACT_DIM)
     # pi(z|s) has the prior's architecture; SPiRL initialises it from the prior.
     init = models["init_prior"]
@@ -168,7 +168,7 @@ def make_agent(cfg, method, models):
     policy.requires_grad_(True).train()
     agent = sac.SkillSAC(policy, latent_dim=models["latent_dim"], target_divergence=r.target_divergence,
                          max_alpha=math.inf if r.max_alpha is None else r.max_alpha,
-                         regularizer=METHODS[method]["regularizer"], **common)
+                         regularizer=METHODS[method]["regularizer"], alpha_lr=r.skill_alpha_lr, **common)
     return agent, sac.SkillSAC.buffer_fields(OBS_DIM, models["latent_dim"], len(models["priors"]))
 
 
@@ -385,21 +385,8 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     env.close()
 
     # -- summary, written last (the Makefile's target for the run) --
-    progress = pd.DataFrame(state["progress"])
-    last = progress.tail(max(1, len(progress) // 10))
-    wall = time.perf_counter() - t0
-    summary = {"case": case, "method": method, "seed": k, "episodes": len(progress),
-               "env_steps": state["env_steps"], "updates": state["updates"],
-               "final_eval_success_rate": state["evals"][-1]["eval_success_rate"],
-               "final_eval_return": state["evals"][-1]["eval_return"],
-               "last10pct_success_rate": float(last["success"].mean()), "last10pct_return": float(last["return"].mean()),
-               "wall_time_s": wall, "env_steps_per_s": state["env_steps"] / max(wall, 1e-9)}
-    artifacts.mark_complete(run_dir, stamp)
-    artifacts.write_text(summary_path, json.dumps(summary, indent=2) + "\n")
-    print(f"[{case}/{method}/seed{k}] {summary['episodes']} episodes, {summary['env_steps']} env steps, "
-          f"final eval success {summary['final_eval_success_rate']:.2f}, last-10% success "
-          f"{summary['last10pct_success_rate']:.2f}, {wall:.0f} s ({summary['env_steps_per_s']:.0f} env steps/s)")
-    return summary
+    return artifacts.finish_run(run_dir, stamp, (case, method, k), pd.DataFrame(state["progress"]), state["evals"],
+                                time.perf_counter() - t0, updates=state["updates"])
 
 
 def main():

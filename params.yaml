@@ -107,7 +107,8 @@ rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and fla
   tau: 0.005                 # Polyak rate of the target critics per update
   critic_lr: 3.0e-4          # Adam learning rate of the twin critic
   actor_lr: 3.0e-4           # Adam learning rate of pi(z|s) / the flat actor
-  alpha_lr: 3.0e-4           # Adam learning rate of log alpha: SPiRL's and standard SAC's (v1: 3e-3, chosen on v1's runs)
+  alpha_lr: 3.0e-4           # flat SAC's Adam learning rate of log alpha: standard SAC's and SB3's (v1: 3e-3, shared with the skill learner)
+  skill_alpha_lr: 3.0e-3     # skill-space log-alpha learning rate. Measured: at SPiRL's 3e-4, log alpha moves <= ~1 over ~3,500 updates; v2 grid @fc204d3 ended with alpha still falling and divergence 2.2-2.5 < delta/2 (README)
   batch_size: 256            # transitions per update
   buffer_size: 100000        # replay capacity (transitions); holds every transition of a default run
   critic_hidden: [256, 256]  # hidden sizes of each of the two Q networks (input: obs / OBS_SCALE and z or a)
@@ -159,5 +160,5 @@ profiles:
     env: {hole_estimate_error: 0.0}
     demos: {estimate_error: 0.005}
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac], alpha_lr: 3.0e-3,
-         max_alpha: 10.0, skill_time_limit_done: false, policy_min_log_std: -2.0, warmup_episodes: 5,
-         skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5}
+         skill_alpha_lr: 3.0e-3, max_alpha: 10.0, skill_time_limit_done: false, policy_min_log_std: -2.0,
+         warmup_episodes: 5, skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5}

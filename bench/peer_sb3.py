@@ -146,25 +146,12 @@ def train_run(cfg, case, k, force=False):
     buf = io.BytesIO()
     model.save(buf)
     artifacts.write_bytes(run_dir / "model.zip", buf.getvalue())
-    progress = pd.DataFrame(tables.progress)
-    last = progress.tail(max(1, len(progress) // 10))
-    steps = int(progress["env_steps"].iloc[-1])
-    summary = {"case": case, "method": METHOD, "seed": k, "episodes": len(progress), "env_steps": steps,
-               "final_eval_success_rate": tables.evals[-1]["eval_success_rate"],
-               "final_eval_return": tables.evals[-1]["eval_return"],
-               "last10pct_success_rate": float(last["success"].mean()),
-               "last10pct_return": float(last["return"].mean()),
-               "wall_time_s": wall, "env_steps_per_s": steps / max(wall, 1e-9),
-               "stable_baselines3": stable_baselines3.__version__,
-               "sb3_hyperparameters": {name: str(getattr(model, name)) for name in (
-                   "learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq",
-                   "gradient_steps", "ent_coef", "target_entropy")} | {"net_arch": str(model.policy.net_arch)}}
-    artifacts.mark_complete(run_dir, stamp)
-    artifacts.write_text(summary_path, json.dumps(summary, indent=2) + "\n")
-    print(f"[{case}/{METHOD}/seed{k}] {len(progress)} episodes, {steps} env steps, final eval success "
-          f"{summary['final_eval_success_rate']:.2f}, last-10% success {summary['last10pct_success_rate']:.2f}, "
-          f"{wall:.0f} s ({summary['env_steps_per_s']:.0f} env steps/s)")
-    return summary
+    hyperparameters = {name: str(getattr(model, name)) for name in (
+        "learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq",
+        "gradient_steps", "ent_coef", "target_entropy")} | {"net_arch": str(model.policy.net_arch)}
+    return artifacts.finish_run(run_dir, stamp, (case, METHOD, k), pd.DataFrame(tables.progress), tables.evals,
+                                wall, stable_baselines3=stable_baselines3.__version__,
+                                sb3_hyperparameters=hyperparameters)
 
 
 def main():

@@ -198,6 +198,25 @@ def mark_complete(folder, stamp):
     return write_text(Path(folder) / "fingerprint.txt", stamp)
 
 
+def finish_run(run_dir, stamp, run, progress, evals, wall, **extra):
+    """End an RL run (stage 04's or the SB3 peer's): mark it complete, write summary.json last (the Makefile's
+    target for the run), print one line and return the summary. `run` is (case, method, seed), `progress`
+    the per-episode table (env_steps, success, return), `evals` the evaluation rows."""
+    case, method, k = run
+    last = progress.tail(max(1, len(progress) // 10))
+    steps = int(progress["env_steps"].iloc[-1])
+    summary = {"case": case, "method": method, "seed": k, "episodes": len(progress), "env_steps": steps} | extra | {
+        "final_eval_success_rate": evals[-1]["eval_success_rate"], "final_eval_return": evals[-1]["eval_return"],
+        "last10pct_success_rate": float(last["success"].mean()), "last10pct_return": float(last["return"].mean()),
+        "wall_time_s": wall, "env_steps_per_s": steps / max(wall, 1e-9)}
+    mark_complete(run_dir, stamp)
+    write_text(Path(run_dir) / "summary.json", json.dumps(summary, indent=2) + "\n")
+    print(f"[{case}/{method}/seed{k}] {summary['episodes']} episodes, {steps} env steps, final eval success "
+          f"{summary['final_eval_success_rate']:.2f}, last-10% success {summary['last10pct_success_rate']:.2f}, "
+          f"{wall:.0f} s ({summary['env_steps_per_s']:.0f} env steps/s)")
+    return summary
+
+
 def seed_everything(seed):
     """Seed Python, numpy and torch (the simulator is seeded through the env's reset(seed=...))."""
     import torch

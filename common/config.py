@@ -277,6 +277,7 @@ RL_SCHEMA = {
     "critic_lr": Float(1e-7, 1.0),
     "actor_lr": Float(1e-7, 1.0),
     "alpha_lr": Float(1e-7, 1.0),
+    "skill_alpha_lr": Float(1e-7, 1.0),
     "batch_size": Int(1, 65536),
     "buffer_size": Int(1, 10**8),
     "critic_hidden": List(Int(1, 4096), 1, 8),
