@@ -135,6 +135,8 @@ def load_runs(cfg):
                     state = "incomplete (no summary.json)" if run_dir.exists() else "missing"
                     warnings.append(f"{case}/{method}/seed{seed}: {state}")
                     continue
+                if (run_dir / "checkpoint.pt").exists():  # read later (videos, weights): checked before any write
+                    rollout.load_checkpoint(run_dir / "checkpoint.pt", verify_only=True)
                 progress = pd.read_csv(run_dir / "progress.csv").sort_values("episode")
                 runs[case, method].append((seed, progress, pd.read_csv(run_dir / "eval.csv")))
     if not any(runs.values()):
@@ -535,8 +537,7 @@ def waypoint_figure(cfg, case, results_dir, rows):
 
 
 def adaptive_checkpoints(cfg, case, method="mprrl_adaptive"):
-    """checkpoint.pt paths of the complete runs of a method of a case, in seed order (stage 04's
-    layout: ckpt["agent"] holds the learner's state_dicts, ckpt["buffer"]["data"] the replay fields)."""
+    """checkpoint.pt paths of the complete runs of a method of a case, in seed order."""
     run_root = Path(cfg.artifacts_dir) / "rl" / case / method
     return [d / "checkpoint.pt" for d in sorted(run_root.glob("seed*"))
             if (d / "summary.json").exists() and (d / "checkpoint.pt").exists()]
@@ -547,7 +548,7 @@ def adaptive_policy_mean(cfg, case, obs_t):
     paths = adaptive_checkpoints(cfg, case)
     if not paths:
         return None
-    return rollout.policy_from_state(artifacts.load_torch(paths[0])["agent"]["policy"], flat=False)(obs_t)[0]
+    return rollout.policy_from_state(rollout.load_checkpoint(paths[0])["agent"]["policy"], flat=False)(obs_t)[0]
 
 
 MISALIGNMENT_BINS_DEG = [0, 5, 10, 20, 180]  # |yaw offset to the nearest aligned angle of the target|
@@ -570,7 +571,7 @@ def method_weights_by_misalignment(cfg, case, method):
     if not paths:
         return None
     priors = list(cfg.cases[case])
-    replays = [artifacts.load_torch(path)["buffer"]["data"] for path in paths]
+    replays = [rollout.load_checkpoint(path)["buffer"]["data"] for path in paths]
     obs = np.concatenate([r["obs"].numpy() for r in replays])
     w = np.concatenate([r["w"].numpy() for r in replays])
     symmetry = 2 * np.pi / shapes_lib.sides(case, cfg.env.circle_sides)
@@ -659,7 +660,7 @@ def rollout_video(cfg, case, runs, results_dir, rows):
             if path not in skill_models:
                 skill_models[path] = nets.load_skill_model(path)
             skill_model = skill_models[path]
-        act = rollout.deterministic_actor(artifacts.load_torch(ckpt_path), method, skill_model)
+        act = rollout.deterministic_actor(rollout.load_checkpoint(ckpt_path), method, skill_model)
         shots = []
 
         def grab(t, info):

@@ -131,15 +131,21 @@ def save_torch_checked(path, obj):
     return path
 
 
-def load_torch_checked(path):
-    """The object saved by save_torch_checked; CorruptArtifact if the file is truncated, altered,
-    unreadable or has no digest (a node died mid-write, a disk flipped bits)."""
-    import torch
+def checked_bytes(path):
+    """The bytes of a file saved by save_torch_checked; CorruptArtifact if they do not match its digest."""
     data, digest = Path(path).read_bytes(), digest_path(path)
     if not digest.exists():
         raise CorruptArtifact(f"{path}: no digest {digest.name} beside it")
     if hashlib.sha256(data).hexdigest() != digest.read_text().strip():
         raise CorruptArtifact(f"{path}: contents do not match {digest.name} (truncated or corrupt)")
+    return data
+
+
+def load_torch_checked(path):
+    """The object saved by save_torch_checked; CorruptArtifact if the file is truncated, altered,
+    unreadable or has no digest (a node died mid-write, a disk flipped bits)."""
+    import torch
+    data = checked_bytes(path)
     try:
         return torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)
     except Exception as e:  # a matching digest of a file torch cannot read: made by other code

@@ -1,6 +1,6 @@
 """The deterministic policy of a stage-04 run, rebuilt from its checkpoint, and one episode of it.
 
-Stage 05 uses it for the rollout videos. An episode here is stage 04's evaluation episode: flat
+Stage 05 uses it for the rollout videos and the weights the agent saw. An episode here is stage 04's evaluation episode: flat
 methods act with tanh(mean) every step; skill-space methods take the mean z of pi(z|s), decode it
 into H actions with the case's skill VAE and run them open loop (a skill ends early if the episode
 does). The task weights do not change the mean z, so the discriminator is not needed.
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import torch
 
-from common import nets
+from common import artifacts, nets
 from common.config import METHODS
 
 
@@ -17,6 +17,20 @@ def skill_model_path(cfg, case, method):
     """The skill model whose decoder a skill-space method acts through (as stage 04's method_inputs)."""
     folder = f"oracle_{case}" if METHODS[method]["priors"] == "oracle" else case
     return Path(cfg.artifacts_dir) / "skills" / folder / "skill_model.pt"
+
+
+def load_checkpoint(path, verify_only=False):
+    """A complete stage-04 run's checkpoint.pt, its digest checked (stage 04's layout: ckpt["agent"] holds
+    the learner's state_dicts, ckpt["buffer"]["data"] the replay fields); a bad file stops the stage."""
+    try:
+        if verify_only:
+            artifacts.checked_bytes(path)
+            return None
+        return artifacts.load_torch_checked(path)
+    except artifacts.CorruptArtifact as e:
+        case, method, seed = Path(path).parts[-4:-1]  # artifacts_dir/rl/<case>/<method>/seed<k>/checkpoint.pt
+        artifacts.fail(f"{e}; rerun that run: 04_train_mprrl.py --case {case} --method {method} "
+                       f"--seed {seed.removeprefix('seed')} --force")
 
 
 def policy_from_state(state, flat):

@@ -159,6 +159,20 @@ def test_no_runs_fails_naming_stage04(tmp_path):
     assert not (tmp_path / "results" / "results.md").exists()
 
 
+def test_corrupt_checkpoint_fails_naming_the_run_and_writes_nothing(tmp_path):
+    """05 reads complete runs' checkpoints (videos, weights): a truncated one is found before any write."""
+    from common import artifacts
+    run = tmp_path / "rl" / "hexagon" / "spirl" / "seed1"
+    write_run(run, "hexagon", "spirl", 1)
+    artifacts.save_torch_checked(run / "checkpoint.pt", {"agent": {}})
+    (run / "checkpoint.pt").write_bytes((run / "checkpoint.pt").read_bytes()[:-8])  # a node died mid-copy
+    proc = run_stage("05_eval_plots.py", f"artifacts_dir={tmp_path}", f"results_dir={tmp_path / 'results'}",
+                     check=False)
+    assert proc.returncode != 0 and "do not match" in proc.stderr
+    assert "--case hexagon --method spirl --seed 1 --force" in proc.stderr
+    assert not (tmp_path / "results").exists()
+
+
 def test_product_prior_minimises_the_weighted_kl():
     """The waypoint figure's multi-prior (common/sac.product_prior) is argmin_q sum_i w_i KL(q || p_i)."""
     import torch
