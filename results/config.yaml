@@ -121,6 +121,7 @@ rl:
   critic_lr: 0.0003
   actor_lr: 0.0003
   alpha_lr: 0.0003
+  skill_alpha_lr: 0.003
   batch_size: 256
   buffer_size: 100000
   critic_hidden:
