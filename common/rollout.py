@@ -1,9 +1,9 @@
 """The deterministic policy of a stage-04 run, rebuilt from its checkpoint, and one episode of it.
 
-Stage 05 uses it for the rollout videos and the weights the agent saw. An episode here is stage 04's evaluation episode: flat
-methods act with tanh(mean) every step; skill-space methods take the mean z of pi(z|s), decode it
-into H actions with the case's skill VAE and run them open loop (a skill ends early if the episode
-does). The task weights do not change the mean z, so the discriminator is not needed.
+Stage 05 uses it for the rollout videos and the weights the agent saw. An episode here is stage 04's
+evaluation episode: flat methods act with tanh(mean) every step; skill-space methods take the mean z of
+pi(z|s), decode it into H actions with the case's skill VAE and run them open loop (a skill ends early
+if the episode does). The task weights do not change the mean z, so the discriminator is not needed.
 """
 from pathlib import Path
 
