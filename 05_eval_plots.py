@@ -414,7 +414,8 @@ def prior_rollouts(cfg, case):
         act = torch.no_grad()(lambda obs: vae.decode(prior(torch.as_tensor(obs)[None])[0])[0].numpy())
         results = [rollout.episode(env, act, seed) for seed in seeds]  # the high-level policy at the prior's mean
         label = f"{name} (oracle)" if name == case else name
-        rows.append(dict(prior=label, episodes=len(seeds), success_rate=float(np.mean([r["success"] for r in results])),
+        rows.append(dict(prior=label, episodes=len(seeds),
+                         success_rate=float(np.mean([r["success"] for r in results])),
                          mean_return=float(np.mean([r["return"] for r in results]))))
     env.close()
     return rows

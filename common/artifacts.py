@@ -211,10 +211,13 @@ def finish_run(run_dir, stamp, run, progress, evals, wall, **extra):
     case, method, k = run
     last = progress.tail(max(1, len(progress) // 10))
     steps = int(progress["env_steps"].iloc[-1])
-    summary = {"case": case, "method": method, "seed": k, "episodes": len(progress), "env_steps": steps} | extra | {
-        "final_eval_success_rate": evals[-1]["eval_success_rate"], "final_eval_return": evals[-1]["eval_return"],
-        "last10pct_success_rate": float(last["success"].mean()), "last10pct_return": float(last["return"].mean()),
-        "wall_time_s": wall, "env_steps_per_s": steps / max(wall, 1e-9)}
+    summary = {"case": case, "method": method, "seed": k, "episodes": len(progress), "env_steps": steps,
+               **extra,
+               "final_eval_success_rate": evals[-1]["eval_success_rate"],
+               "final_eval_return": evals[-1]["eval_return"],
+               "last10pct_success_rate": float(last["success"].mean()),
+               "last10pct_return": float(last["return"].mean()),
+               "wall_time_s": wall, "env_steps_per_s": steps / max(wall, 1e-9)}
     mark_complete(run_dir, stamp)
     write_text(Path(run_dir) / "summary.json", json.dumps(summary, indent=2) + "\n")
     print(f"[{case}/{method}/seed{k}] {summary['episodes']} episodes, {steps} env steps, final eval success "

@@ -218,8 +218,8 @@ def test_waypoint_figure(tmp_path):
     w = torch.tensor([[0.6, 0.2, 0.2], [0.2, 0.6, 0.2], [0.2, 0.2, 0.6], [1 / 3, 1 / 3, 1 / 3]])
     obs = torch.zeros(4, 19)
     obs[:, 17] = torch.as_tensor(yaw, dtype=torch.float32)
-    artifacts.save_torch_checked(run_dir / "checkpoint.pt", {"agent": {"policy": policy.state_dict()},
-                                                             "buffer": {"data": {"obs": obs, "w": w}}, "episode": 3})
+    checkpoint = {"agent": {"policy": policy.state_dict()}, "buffer": {"data": {"obs": obs, "w": w}}, "episode": 3}
+    artifacts.save_torch_checked(run_dir / "checkpoint.pt", checkpoint)
     run_stage("05_eval_plots.py", f"artifacts_dir={tmp_path}", f"results_dir={tmp_path / 'results'}",
               f"cases={{{case}: [{', '.join(prior_shapes)}]}}")
 
