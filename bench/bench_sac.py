@@ -11,7 +11,9 @@ the update's time on a CPU and misattributes it): large matmuls (every dimension
 matmuls (input and output layers), the optimiser (fused Adam + Polyak), sampling (the replay gather),
 and small ops (the rest: elementwise steps, Python). The floor is the same matmul calls (recorded
 from one update), each repeated back to back on copies of its inputs, best time summed: the least an
-update with this math can cost.
+update with this math can cost. Last, the budget: the time per update that 1.75x and 2x SB3 allow, what
+of it the update's matmuls take as they run inside it, and what is left for everything else (its other
+aten calls, counted, the optimiser and Python), so the remaining gap is visible.
 
   .venv/bin/python bench/bench_sac.py [--updates 50] [--rounds 10] [--clock wall|cpu]
 """
@@ -27,6 +29,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from common import fastmlp, sac  # noqa: E402
 from common.nets import GaussianMLP, SquashedGaussianActor  # noqa: E402
+from torch.utils._python_dispatch import TorchDispatchMode  # noqa: E402
 
 OBS, ACT, NZ, M, HIDDEN, BATCH = 19, 8, 10, 3, [256, 256], 256
 LR, GAMMA, TAU = 3e-4, 0.99, 0.005
@@ -200,13 +203,55 @@ def breakdowns(learners, n_updates, rounds):
     return out
 
 
+class CountCalls(TorchDispatchMode):
+    """Counts the aten calls made inside it (matmul ones apart)."""
+
+    MATMULS = ("aten.mm", "aten.addmm", "aten.bmm", "aten.baddbmm")
+
+    def __init__(self):
+        super().__init__()
+        self.matmuls = self.others = 0
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        if str(func).startswith(self.MATMULS):
+            self.matmuls += 1
+        else:
+            self.others += 1
+        return func(*args, **(kwargs or {}))
+
+
+def aten_calls(learner):
+    """(matmul calls, other aten calls) of one update."""
+    agent, buffer = learner
+    batch = buffer.sample(BATCH)
+    with CountCalls() as counter:
+        agent.update(batch)
+    return counter.matmuls, counter.others
+
+
+def print_budget(breakdown, rates, sb3_rate, calls):
+    """What 1.75x and 2x SB3 allow per update against what the update's matmuls take inside it."""
+    print(f"\n# The budget (fp32, ms per update; SB3 {1e3 / sb3_rate:.2f}): matmuls as timed inside the update "
+          "(large + small); the rest = ms/update above - matmuls; left = budget - matmuls, for the rest")
+    print(f"{'learner':<34}{'matmuls':>9}{'the rest':>10}{'aten calls':>12}" + "".join(
+        f"{f'{x}x: budget':>14}{'left':>7}" for x in (1.75, 2.0)))
+    for name, (ms, _, _, _) in breakdown.items():
+        mm = ms.get("large matmuls", 0.0) + ms.get("small matmuls", 0.0)
+        n_mm, n_other = calls[name]
+        print(f"{name:<34}{mm:>9.2f}{1e3 / rates[name] - mm:>10.2f}{f'{n_other} + {n_mm}':>12}" + "".join(
+            f"{1e3 / (x * sb3_rate):>14.2f}{1e3 / (x * sb3_rate) - mm:>7.2f}" for x in (1.75, 2.0)))
+    print("aten calls: the update's other calls + its matmul calls; the rest is those other calls, the "
+          "optimiser and Python")
+
+
 def main():
     global clock
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--updates", type=int, default=50, help="updates per timed round and learner")
     parser.add_argument("--rounds", type=int, default=10, help="interleaved rounds (the best is reported)")
     parser.add_argument("--clock", choices=["wall", "cpu"], default="wall",
-                        help="wall: perf_counter (default); cpu: this thread's CPU time (less noisy on a loaded machine)")
+                        help="wall: perf_counter (default); cpu: this thread's CPU time "
+                             "(less noisy on a loaded machine)")
     args = parser.parse_args()
     clock = time.perf_counter if args.clock == "wall" else time.thread_time
     torch.set_num_threads(1)
@@ -235,13 +280,15 @@ def main():
     print(f"\n# Where an update's time goes (fp32, ms per update, best of {args.rounds} rounds of {args.updates})")
     sections = ["large matmuls", "small matmuls", "optimizer", "sampling", "small ops", "total"]
     print(f"{'learner':<34}" + "".join(f"{s:>15}" for s in sections) + f"{'floor':>10}{'floor all':>11}")
-    for name, (ms, floors, n_large, n_all) in breakdowns({k: make() for k, make in kit.items()},
-                                                         args.updates, args.rounds).items():
+    breakdown = breakdowns({k: make() for k, make in kit.items()}, args.updates, args.rounds)
+    for name, (ms, floors, n_large, n_all) in breakdown.items():
         print(f"{name:<34}" + "".join(f"{ms.get(s, 0.0):>15.2f}" for s in sections)
               + f"{floors['large matmuls']:>10.2f}{floors['all matmuls']:>11.2f}")
     print(f"floor: the update's {n_large} large matmul calls alone, each repeated back to back, best times summed "
           f"(floor all: its {n_all} matmul calls); optimizer: fused Adam + Polyak; small ops: the rest "
           f"(elementwise, Python)")
+    if ref:
+        print_budget(breakdown, rates, ref, {name: aten_calls(make()) for name, make in kit.items()})
 
 
 if __name__ == "__main__":

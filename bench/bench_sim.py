@@ -7,7 +7,11 @@ setpoint (controller + environment), then PandaSim.control_step alone, and insid
 are short and interleaved over shapes and situations, and the best round of each is kept (the
 machine may be shared). Printed per physics step: bare us, controller us, controller+env us, the
 ratio controller+env / bare and the overhead above bare in us (and the env's part of it). Then env
-steps/s of random actions from reset (episodes as an agent sees them).
+steps/s of random actions from reset (episodes as an agent sees them). Last, where the controller's time
+goes in contact: PandaSim.control_step again with every pybullet call it makes timed by name (per physics
+step: the state read, inverse dynamics, the torque command; per control step, shown per physics step:
+Jacobian, mass matrix, forward kinematics), the rest being numpy and Python, against the budget that
+1.3x bare physics leaves (0.3 x bare for controller and env together).
 
   python bench/bench_sim.py [--steps 20] [--rounds 15] [--env-steps 300] [key=value ...]   (make bench)
 """
@@ -78,6 +82,71 @@ def best_of_rounds(envs, steps, rounds):
     return best
 
 
+# ---- the controller's breakdown: every pybullet call of control_step timed by name ----
+CONTROLLER_CALLS = {"getJointStates": "state read", "calculateInverseDynamics": "inv. dynamics",
+                    "setJointMotorControlArray": "torque set", "calculateJacobian": "Jacobian",
+                    "calculateMassMatrix": "mass matrix", "getLinkState": "fwd kinematics"}
+
+
+def time_calls(run):
+    """({pybullet call: seconds}, whole seconds) of run(), its pybullet calls wrapped in timers meanwhile."""
+    spent = dict.fromkeys(["stepSimulation", *CONTROLLER_CALLS], 0.0)
+    originals = {name: getattr(pybullet, name) for name in spent}
+
+    def timer(name, call):
+        def timed_call(*a, **kw):
+            t = _clock()
+            out = call(*a, **kw)
+            spent[name] += _clock() - t
+            return out
+        return timed_call
+    for name, call in originals.items():
+        setattr(pybullet, name, timer(name, call))
+    try:
+        t = _clock()
+        run()
+        whole = _clock() - t
+    finally:
+        for name, call in originals.items():
+            setattr(pybullet, name, call)
+    return spent, whole
+
+
+def controller_breakdown(envs, steps, rounds):
+    """{(shape, situation): ({call: us}, whole us) per physics step} of control_step in contact, best round."""
+    best = {}
+    for _ in range(rounds):
+        for shape, env in envs.items():
+            sim, n = env.sim, env.cfg.action_repeat
+            for name, start, yaw, push in SITUATIONS[1:]:
+                sim.reset(sim.hole_pos + start, yaw)
+                for _ in range(10):
+                    sim.control_step(sim.setpoint + push, yaw, K_TRANS, K_YAW, n)
+                spent, whole = time_calls(lambda: [sim.control_step(sim.setpoint, yaw, K_TRANS, K_YAW, n)
+                                                   for _ in range(steps)])
+                per_step = 1e6 / (steps * n)
+                new = ({k: v * per_step for k, v in spent.items()}, whole * per_step)
+                best[(shape, name)] = min(best.get((shape, name), new), new, key=lambda x: x[1])
+    return best
+
+
+def print_breakdown(best, table):
+    """The controller's time per physics step by call, and what 1.3x bare physics leaves for it and the env."""
+    print("\n# Where the controller's time goes in contact (control_step, us per physics step, best round; "
+          "the timers add ~0.3 us per call)")
+    head = "".join(f"{label:>15}" for label in CONTROLLER_CALLS.values())
+    print(f"{'':>18} | {'bare':>6}{head}{'numpy+Python':>14} | {'ctrl':>6}{'1.3x allows':>12}{'env':>6}")
+    for (shape, name), (spent, whole) in best.items():
+        calls = "".join(f"{spent[k]:>15.1f}" for k in CONTROLLER_CALLS)
+        rest = whole - sum(spent.values())
+        (bare, with_env), (c_bare, ctrl) = table[(shape, name)]
+        env = with_env - bare - (ctrl - c_bare)
+        print(f"{shape + ', ' + name:>18} | {spent['stepSimulation']:>6.1f}{calls}{rest:>14.1f} | "
+              f"{whole - spent['stepSimulation']:>6.1f}{0.3 * bare:>12.1f}{env:>6.1f}")
+    print("ctrl: control_step above its stepSimulation calls; 1.3x allows: 0.3 x bare, for ctrl and env "
+          "together; env: env.step above control_step (from the table above)")
+
+
 def env_steps_per_second(env, steps):
     rng = np.random.default_rng(0)
     env.reset(seed=0)
@@ -120,6 +189,8 @@ def main():
                       f"({cfg.env.action_repeat} physics steps each)")
     print("\nenv steps/s, random actions from reset: " + ", ".join(
         f"{shape} {env_steps_per_second(env, args.env_steps):.0f}" for shape, env in envs.items()))
+    pybullet.stepSimulation = _step
+    print_breakdown(controller_breakdown(envs, args.steps, args.rounds), best)
     for env in envs.values():
         env.close()
 
