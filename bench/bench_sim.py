@@ -33,33 +33,57 @@ SITUATIONS = [("free", [0.0, 0.0, 0.05], 0.0, [0.0, 0.0, 0.0]),
               ("in hole", [0.0, 0.0, -0.010], 0.0, [0.003, 0.0, -0.002])]   # pushed against a wall
 K_TRANS, K_YAW = [800.0] * 3, 15.0
 
-# ---- a timing wrapper around stepSimulation (common/sim.py calls it as p.stepSimulation) ----
-bare = {"seconds": 0.0}
-_step, _clock = pybullet.stepSimulation, time.perf_counter
+# ---- timing wrappers around pybullet calls (common/sim.py calls them as p.<name>) ----
+_clock = time.perf_counter
+CONTROLLER_CALLS = {"getJointStates": "state read", "calculateInverseDynamics": "inv. dynamics",
+                    "setJointMotorControlArray": "torque set", "calculateJacobian": "Jacobian",
+                    "calculateMassMatrix": "mass matrix", "getLinkState": "fwd kinematics"}
 
 
-def timed_step(*a, **kw):
-    t = _clock()
-    _step(*a, **kw)
-    bare["seconds"] += _clock() - t
+def time_calls(run, names=("stepSimulation",)):
+    """({name: seconds}, whole seconds) of run(), the pybullet calls `names` wrapped in timers meanwhile."""
+    spent = dict.fromkeys(names, 0.0)
+    originals = {name: getattr(pybullet, name) for name in names}
+
+    def timer(name, call):
+        def timed_call(*a, **kw):
+            t = _clock()
+            out = call(*a, **kw)
+            spent[name] += _clock() - t
+            return out
+        return timed_call
+    for name, call in originals.items():
+        setattr(pybullet, name, timer(name, call))
+    try:
+        t = _clock()
+        run()
+        whole = _clock() - t
+    finally:
+        for name, call in originals.items():
+            setattr(pybullet, name, call)
+    return spent, whole
 
 
 def timed(run):
     """(bare, whole) seconds of run(): the stepSimulation calls inside it, and all of it."""
-    bare["seconds"] = 0.0
-    t = time.perf_counter()
-    run()
-    return bare["seconds"], time.perf_counter() - t
+    spent, whole = time_calls(run)
+    return spent["stepSimulation"], whole
+
+
+def settle(sim, situation, n):
+    """Reset into `situation` and settle there (10 control steps, not timed); returns its yaw."""
+    _, start, yaw, push = situation
+    sim.reset(sim.hole_pos + start, yaw)
+    for _ in range(10):
+        sim.control_step(sim.setpoint + push, yaw, K_TRANS, K_YAW, n)
+    return yaw
 
 
 def time_situation(env, situation, steps):
     """(bare, whole) us per physics step of `steps` env.steps holding `situation`, and the same of as many
     PandaSim.control_steps alone, from where they left off."""
-    _, start, yaw, push = situation
     sim, n = env.sim, env.cfg.action_repeat
-    sim.reset(sim.hole_pos + start, yaw)
-    for _ in range(10):      # settle into the situation (not timed)
-        sim.control_step(sim.setpoint + push, yaw, K_TRANS, K_YAW, n)
+    yaw = settle(sim, situation, n)
     hold = np.zeros(8, np.float32)
     hold[4:] = env.stiffness_action(K_TRANS, K_YAW)
     with_env = timed(lambda: [env.step(hold) for _ in range(steps)])
@@ -83,47 +107,16 @@ def best_of_rounds(envs, steps, rounds):
 
 
 # ---- the controller's breakdown: every pybullet call of control_step timed by name ----
-CONTROLLER_CALLS = {"getJointStates": "state read", "calculateInverseDynamics": "inv. dynamics",
-                    "setJointMotorControlArray": "torque set", "calculateJacobian": "Jacobian",
-                    "calculateMassMatrix": "mass matrix", "getLinkState": "fwd kinematics"}
-
-
-def time_calls(run):
-    """({pybullet call: seconds}, whole seconds) of run(), its pybullet calls wrapped in timers meanwhile."""
-    spent = dict.fromkeys(["stepSimulation", *CONTROLLER_CALLS], 0.0)
-    originals = {name: getattr(pybullet, name) for name in spent}
-
-    def timer(name, call):
-        def timed_call(*a, **kw):
-            t = _clock()
-            out = call(*a, **kw)
-            spent[name] += _clock() - t
-            return out
-        return timed_call
-    for name, call in originals.items():
-        setattr(pybullet, name, timer(name, call))
-    try:
-        t = _clock()
-        run()
-        whole = _clock() - t
-    finally:
-        for name, call in originals.items():
-            setattr(pybullet, name, call)
-    return spent, whole
-
-
 def controller_breakdown(envs, steps, rounds):
     """{(shape, situation): ({call: us}, whole us) per physics step} of control_step in contact, best round."""
     best = {}
     for _ in range(rounds):
         for shape, env in envs.items():
             sim, n = env.sim, env.cfg.action_repeat
-            for name, start, yaw, push in SITUATIONS[1:]:
-                sim.reset(sim.hole_pos + start, yaw)
-                for _ in range(10):
-                    sim.control_step(sim.setpoint + push, yaw, K_TRANS, K_YAW, n)
-                spent, whole = time_calls(lambda: [sim.control_step(sim.setpoint, yaw, K_TRANS, K_YAW, n)
-                                                   for _ in range(steps)])
+            for situation in SITUATIONS[1:]:
+                name, yaw = situation[0], settle(sim, situation, n)
+                hold = lambda: [sim.control_step(sim.setpoint, yaw, K_TRANS, K_YAW, n) for _ in range(steps)]
+                spent, whole = time_calls(hold, ["stepSimulation", *CONTROLLER_CALLS])
                 per_step = 1e6 / (steps * n)
                 new = ({k: v * per_step for k, v in spent.items()}, whole * per_step)
                 best[(shape, name)] = min(best.get((shape, name), new), new, key=lambda x: x[1])
@@ -182,14 +175,12 @@ def main():
     parser.add_argument("--rounds", type=int, default=15, help="interleaved rounds; the best is kept")
     parser.add_argument("--env-steps", type=int, default=300, help="random-action env steps timed per shape")
     args, cfg = config.from_cli(parser)
-    pybullet.stepSimulation = timed_step
     envs = {shape: PegInHoleEnv(shape, **cfg.env) for shape in SHAPES}
     best = best_of_rounds(envs, args.steps, args.rounds)
     print_table(best, f"best of {args.rounds} interleaved rounds of {args.steps} env steps "
                       f"({cfg.env.action_repeat} physics steps each)")
     print("\nenv steps/s, random actions from reset: " + ", ".join(
         f"{shape} {env_steps_per_second(env, args.env_steps):.0f}" for shape, env in envs.items()))
-    pybullet.stepSimulation = _step
     print_breakdown(controller_breakdown(envs, args.steps, args.rounds), best)
     for env in envs.values():
         env.close()
