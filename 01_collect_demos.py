@@ -1,21 +1,20 @@
-"""Stage 01: scripted-expert demonstrations of peg-in-hole for every shape.
+"""Stage 01: scripted-expert demonstrations of every task of the domain (peg tasks, maze layouts).
 
-For each shape, run the scripted expert (common/expert.py, with action noise) on the shape's
-PegInHoleEnv until `demos.per_shape` episodes succeed; failed episodes are dropped and counted.
-Then, for the dynamics discriminator, `demos.probe_episodes` episodes of the shared probe policy
-(the expert script with a shape-agnostic yaw goal) per shape, from the SAME reset seeds for every
-shape, all kept (probe_<shape>.npz / .json, same format; success is recorded, not required).
-Writes, under artifacts_dir/demos/:
-  <shape>.npz       obs, next_obs, actions, rewards, episode, step (per transition), lengths,
+For each task, run the domain's scripted expert (with action noise) on the task's env, from the
+domain's demo starts, until `demos.per_task` episodes succeed; failed episodes are dropped and
+counted. Then, for the dynamics discriminator, `demos.probe_episodes` episodes of the domain's shared
+probe policy per task, from the SAME reset seeds for every task, all kept (probe_<task>.npz / .json,
+same format; success is recorded, not required). Writes, under artifacts_dir/demos/:
+  <task>.npz        obs, next_obs, actions, rewards, episode, step (per transition), lengths,
                     success, seeds (per kept episode); written atomically, so it exists only complete
-  <shape>.json      attempts, failures and the settings the npz was made with; written after the
-                    npz, it marks the shape complete (a rerun skips it unless a setting changed)
-  <shape>.png       the shape's scene at the start of its first demo (peg above its hole)
-  summary.csv       shape, demos, attempts, failed, success_rate, mean_length, max_length
-                    (written last, and only once every shape is complete)
+  <task>.json       attempts, failures and the settings the npz was made with; written after the
+                    npz, it marks the task complete (a rerun skips it unless a setting changed)
+  <task>.png        the task's scene at the start of its first demo
+  summary.csv       task, kind, demos, attempts, failed, success_rate, mean_length, max_length
+                    (written last, and only once every task is complete)
   config.yaml       the resolved config
 
-  python 01_collect_demos.py [--profile smoke] [--shape square] [--force] [key=value ...]
+  python 01_collect_demos.py [--profile smoke] [--task square] [--force] [key=value ...]
 """
 import json
 import time
@@ -29,21 +28,23 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from tqdm import tqdm
 
-from common import artifacts, config
-from common.env import PegInHoleEnv
-from common.expert import ScriptedExpert
-from common.shapes import SHAPES
+import domains
+from infra import artifacts, config
 
 parser = config.make_parser(__doc__)
-parser.add_argument("--force", action="store_true", help="recollect shapes that are already complete")
-parser.add_argument("--shape", choices=SHAPES, default=None, help="collect only this shape")
+parser.add_argument("--force", action="store_true", help="recollect tasks that are already complete")
+parser.add_argument("--task", "--task", default=None, help="collect only this task (a peg task, a maze)")
 args, cfg = config.from_cli(parser)
+domain = domains.get(cfg.domain)
+TASKS = domains.domain_tasks(cfg)
+if args.task is not None and args.task not in TASKS:
+    artifacts.fail(f"--task {args.task}: not a task of domain {cfg.domain} (tasks: {', '.join(TASKS)})")
 torch.set_num_threads(cfg.torch_threads)
 artifacts.seed_everything(cfg.seed)
 out = artifacts.stage_dir(cfg, "demos")
 artifacts.save_config(cfg, out)
-# What a shape's demos depend on (settings and simulation code): if any changed, a rerun recollects.
-code = [__file__] + [f"{config.ROOT}/common/{f}.py" for f in ("shapes", "sim", "env", "expert")]
+# What a task's demos depend on (settings and simulation code): if any changed, a rerun recollects.
+code = [__file__] + domain.CODE["env"] + domain.CODE["expert"]
 settings = {"seed": cfg.seed, "env": cfg.env.to_dict(), "demos": cfg.demos.to_dict()}
 fingerprint = artifacts.fingerprint(settings, code)
 
@@ -72,16 +73,16 @@ def run_episode(env, expert, seed):
     return rec, bool(info["success"])
 
 
-def collect(shape, probe):
+def collect(task, probe):
     """(kept episodes, their seeds, attempts, failures) of the expert (probe=False) or the probe."""
-    env = PegInHoleEnv(shape, **cfg.env)
-    expert = ScriptedExpert(env, cfg.demos, probe=probe)
-    wanted = cfg.demos.probe_episodes if probe else cfg.demos.per_shape
+    env = domain.make_env(task, cfg.env, starts="probe" if probe else "demos")
+    expert = domain.make_expert(env, cfg.demos, probe=probe)
+    wanted = cfg.demos.probe_episodes if probe else cfg.demos.per_task
     kept, seeds, attempts, failed = [], [], 0, 0
-    bar = tqdm(total=wanted, desc=f"{'probes' if probe else 'demos'} {shape}", unit="ep")
+    bar = tqdm(total=wanted, desc=f"{'probes' if probe else 'demos'} {task}", unit="ep")
     while len(kept) < wanted and (probe or attempts < cfg.demos.max_attempts):
-        # demos: per (master seed, shape, attempt); probes: one seed list shared by every shape
-        seed = artifacts.derive_seed(cfg.seed, "probe" if probe else shape, attempts)
+        # demos: per (master seed, task, attempt); probes: one seed list shared by every task
+        seed = artifacts.derive_seed(cfg.seed, "probe" if probe else task, attempts)
         rec, success = run_episode(env, expert, seed)
         attempts += 1
         failed += not success
@@ -92,26 +93,26 @@ def collect(shape, probe):
         bar.set_postfix(failed=failed)
     bar.close()
     if len(kept) < wanted:
-        artifacts.fail(f"[{shape}] only {len(kept)} of {wanted} demos succeeded in "
-                       f"{attempts} attempts (demos.max_attempts); the expert is failing on this shape")
+        artifacts.fail(f"[{task}] only {len(kept)} of {wanted} demos succeeded in "
+                       f"{attempts} attempts (demos.max_attempts); the expert is failing on this task")
     if not probe:  # picture of the scene at the start of the first demo
         env.reset(seed=seeds[0])
         fig, ax = plt.subplots(figsize=(4, 3))
         ax.imshow(env.render())
-        ax.set_title(f"{shape}: peg above its hole (demo 0)")
+        ax.set_title(f"{task}: the start of demo 0")
         ax.axis("off")
-        artifacts.save_figure(out / f"{shape}.png", fig)
+        artifacts.save_figure(out / f"{task}.png", fig)
         plt.close(fig)
     env.close()
     return kept, seeds, attempts, failed
 
 
-def save_episodes(name, shape, kept, seeds, attempts, failed, seconds):
-    """One npz per shape and kind in the shared format, then its stats json (the completion marker)."""
+def save_episodes(name, task, kept, seeds, attempts, failed, seconds):
+    """One npz per task and kind in the shared format, then its stats json (the completion marker)."""
     (out / f"{name}.json").unlink(missing_ok=True)    # incomplete until the new npz is in place
     lengths = np.array([len(r["rewards"]) for r in kept], dtype=np.int32)
     cat = lambda key, dtype: np.concatenate([np.asarray(r[key], dtype=dtype) for r in kept])
-    stats = {"shape": shape, "demos": len(kept), "attempts": attempts, "failed": failed,
+    stats = {"task": task, "demos": len(kept), "attempts": attempts, "failed": failed,
              "success_rate": (attempts - failed) / attempts, "mean_length": float(lengths.mean()),
              "max_length": int(lengths.max()), "seconds": round(seconds, 1),
              "settings": settings, "fingerprint": fingerprint}
@@ -128,29 +129,29 @@ def save_episodes(name, shape, kept, seeds, attempts, failed, seconds):
           f"({stats['success_rate']:.1%} success), mean length {lengths.mean():.1f}, {stats['seconds']} s")
 
 
-# ---- collect, shape by shape: the expert's demos, then the shared probe's episodes ----
-requested = [args.shape] if args.shape else list(SHAPES)
-jobs = [(name, shape, probe) for shape in requested for name, probe in ((shape, False), (f"probe_{shape}", True))]
+# ---- collect, task by task: the expert's demos, then the shared probe's episodes ----
+requested = [args.task] if args.task else list(TASKS)
+jobs = [(name, task, probe) for task in requested for name, probe in ((task, False), (f"probe_{task}", True))]
 todo = [job for job in jobs if args.force or not is_complete(job[0])]
 for name, _, _ in jobs:
     if not any(name == t[0] for t in todo):
         print(f"[{name}] complete, skipped (use --force to recollect)")
-if todo:   # the summary stands for all shapes: it is rewritten at the end once they are complete
+if todo:   # the summary stands for all tasks: it is rewritten at the end once they are complete
     (out / "summary.csv").unlink(missing_ok=True)
-for name, shape, probe in todo:
+for name, task, probe in todo:
     start = time.time()
-    save_episodes(name, shape, *collect(shape, probe), time.time() - start)
+    save_episodes(name, task, *collect(task, probe), time.time() - start)
 
-# ---- summary (last; only when every shape is complete, as make takes it for the whole stage) ----
-names = [n for s in SHAPES for n in (s, f"probe_{s}")]
+# ---- summary (last; only when every task is complete, as make takes it for the whole stage) ----
+names = [n for s in TASKS for n in (s, f"probe_{s}")]
 rows = [json.loads((out / f"{n}.json").read_text()) | {"kind": "probe" if n.startswith("probe_") else "demos"}
         for n in names if is_complete(n)]
-table = pd.DataFrame(rows, columns=["shape", "kind", "demos", "attempts", "failed", "success_rate",
+table = pd.DataFrame(rows, columns=["task", "kind", "demos", "attempts", "failed", "success_rate",
                                     "mean_length", "max_length"])
 print(table.to_string(index=False))
 missing = [n for n in names if not is_complete(n)]
 if missing:
-    print(f"summary.csv not written: shapes still to collect: {', '.join(missing)}")
+    print(f"summary.csv not written: tasks still to collect: {', '.join(missing)}")
 else:
     artifacts.save_csv(out / "summary.csv", table)
     print(f"wrote {out / 'summary.csv'}")

@@ -25,9 +25,10 @@ import pandas as pd
 import torch
 from tqdm import tqdm
 
-from common import artifacts, config, demo_data, nets
-from common.demo_data import action_windows, demo_path, load_demos, split_episodes, transitions
-from common.env import OBS_SCALE
+import domains
+from infra import artifacts, config
+from learners import demo_data, nets
+from learners.demo_data import action_windows, demo_path, load_demos, split_episodes, transitions
 
 # ---- arguments ----
 parser = config.make_parser(__doc__)
@@ -36,6 +37,7 @@ parser.add_argument("--case", default="all",
 parser.add_argument("--force", action="store_true", help="retrain models whose inputs and settings are unchanged")
 args, cfg = config.from_cli(parser)
 sk = cfg.skills
+OBS_SCALE, TASKS = domains.get(cfg.domain).OBS_SCALE, domains.domain_tasks(cfg)
 torch.set_num_threads(cfg.torch_threads)
 if args.case != "all" and args.case not in cfg.cases:
     artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")
@@ -84,7 +86,7 @@ for name in selected:
     train, held = {}, {}  # shape -> dict(obs [W,19], actions [W,H,8], t_obs [N,19], t_act [N,8])
     for shape in shapes:
         demo = load_demos(cfg, shape)
-        train_eps, held_eps = split_episodes(demo, sk.held_out_fraction, cfg.seed, shape)
+        train_eps, held_eps = split_episodes(demo, sk.held_out_fraction, cfg.seed, shape, TASKS)
         for part, eps in ((train, train_eps), (held, held_eps)):
             obs, acts = action_windows(demo, eps, sk.horizon)
             t_obs, t_act, _ = transitions(demo, eps)

@@ -2,7 +2,7 @@
 
 For every case, a classifier over its m prior shapes, trained by cross-entropy on their demo
 transitions (never the target's; class-balanced batches), split into train / held-out by episode
-(per shape, the same split as stage 02). During RL, `common.weights` turns its output into the task
+(per shape, the same split as stage 02). During RL, `learners.weights` turns its output into the task
 weights of MPR-RL (adaptive = softmax, hardmax = one-hot of the argmax, uniform = 1/m).
 
 Two discriminators per case, each over the same prior shapes:
@@ -11,10 +11,10 @@ Two discriminators per case, each over the same prior shapes:
   <case>_dynamics  trained on the shared probe policy's episodes (stage 01's probe_<shape>.npz: one
                    policy, the same reset seeds in every shape's env), so its transitions differ only
                    through the contact dynamics (SPEC section 9).
-Free-space motion looks alike for every shape, so D can tell the shapes apart only in contact:
-the held-out accuracy is reported overall, per class, for transitions in contact (|f_z| above
-`discriminator.contact_threshold` at s or s') and in free space, and per skill (the argmax of the
-softmax averaged over H consecutive transitions, the rule `common.weights` uses during RL).
+The tasks differ only in part of the state space (peg: in contact; maze: near a wall that differs),
+so the held-out accuracy is reported overall, per class, on the two sides of the domain's split
+(domain.split: peg in contact or in free space; maze near a differing wall or not), and per skill (the argmax of the
+softmax averaged over H consecutive transitions, the rule `learners.weights` uses during RL).
 Outputs in artifacts_dir/discriminator/, for <model> = <case> and <case>_dynamics:
   <model>/discriminator.pt, <model>/confusion.csv, <model>/confusion.png, <model>/metrics.csv,
   and metrics.csv (all models, written last).
@@ -31,9 +31,10 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from common import artifacts, config, demo_data, nets
-from common.demo_data import demo_path, episode_rows, load_demos, split_episodes
-from common.env import OBS_SCALE
+import domains
+from infra import artifacts, config
+from learners import demo_data, nets
+from learners.demo_data import demo_path, episode_rows, load_demos, split_episodes
 
 # ---- arguments ----
 parser = config.make_parser(__doc__)
@@ -41,6 +42,8 @@ parser.add_argument("--case", default="all", help="train only this case's discri
 parser.add_argument("--force", action="store_true", help="retrain discriminators whose inputs and settings are unchanged")
 args, cfg = config.from_cli(parser)
 dc = cfg.discriminator
+domain = domains.get(cfg.domain)
+OBS_SCALE, TASKS = domain.OBS_SCALE, domains.domain_tasks(cfg)
 torch.set_num_threads(cfg.torch_threads)
 if args.case != "all" and args.case not in cfg.cases:
     artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")
@@ -81,7 +84,7 @@ for name in selected:
     train, held, held_chunks = [], [], []  # per class: (obs, act, next_obs) tensors; chunks: [C, H] row ids
     for shape in shapes:
         demo = load_demos(cfg, prefix + shape)
-        train_eps, held_eps = split_episodes(demo, dc.held_out_fraction, cfg.seed, shape)
+        train_eps, held_eps = split_episodes(demo, dc.held_out_fraction, cfg.seed, shape, TASKS)
         for part, eps in ((train, train_eps), (held, held_eps)):
             rows = np.concatenate([episode_rows(demo, e) for e in eps])
             part.append(tuple(torch.as_tensor(demo[k][rows]) for k in ("obs", "actions", "next_obs")))
@@ -122,35 +125,36 @@ for name in selected:
     nets.frozen(disc)
     artifacts.save_torch(case_dir / "discriminator.pt", {"discriminator": nets.packed(disc), "prior_shapes": shapes})
 
-    # ---- held-out evaluation: per class, contact vs free space, per skill, confusion matrix ----
+    # ---- held-out evaluation: per class, the domain's split (peg: contact / free), per skill, confusion ----
     rows = []
     add = lambda metric, value, data="": rows.append(dict(model=name, case=case, metric=metric, data=data,
                                                          value=float(value)))
     confusion = np.zeros((m, m), dtype=np.int64)  # [true, predicted]
-    correct, in_contact, skill_correct = [], [], []
+    correct, in_split, skill_correct = [], [], []  # in_split: the domain's (peg: in contact)
     with torch.no_grad():
         for label, ((obs, act, nobs), chunks) in enumerate(zip(held, held_chunks)):
             probs = torch.softmax(disc(obs, act, nobs), dim=-1)
             pred = probs.argmax(-1).numpy()
             np.add.at(confusion, (label, pred), 1)
             correct.append(pred == label)
-            in_contact.append(demo_data.in_contact(obs, nobs, dc.contact_threshold).numpy())
+            split, (name_in, name_out) = domain.split(cfg, shapes, obs, nobs)
+            in_split.append(np.asarray(split))
             shape = shapes[label]
             add("accuracy", (pred == label).mean(), shape)
-            contact = in_contact[-1]
-            add("accuracy_contact", (pred == label)[contact].mean() if contact.any() else np.nan, shape)
-            add("accuracy_free", (pred == label)[~contact].mean() if (~contact).any() else np.nan, shape)
+            inside = in_split[-1]
+            add(f"accuracy_{name_in}", (pred == label)[inside].mean() if inside.any() else np.nan, shape)
+            add(f"accuracy_{name_out}", (pred == label)[~inside].mean() if (~inside).any() else np.nan, shape)
             skill_pred = probs.numpy()[chunks].mean(1).argmax(-1) if len(chunks) else np.zeros(0, int)
             skill_correct.append(skill_pred == label)
             add("skill_accuracy", (skill_pred == label).mean() if len(chunks) else np.nan, shape)
-    correct, in_contact = np.concatenate(correct), np.concatenate(in_contact)
+    correct, in_split = np.concatenate(correct), np.concatenate(in_split)
     add("accuracy", correct.mean(), "all")
     add("balanced_accuracy", np.mean([c.mean() for c in np.split(correct, np.cumsum(confusion.sum(1))[:-1])]), "all")
-    add("accuracy", correct[in_contact].mean() if in_contact.any() else np.nan, "contact")
-    add("accuracy", correct[~in_contact].mean() if (~in_contact).any() else np.nan, "free")
+    add("accuracy", correct[in_split].mean() if in_split.any() else np.nan, name_in)
+    add("accuracy", correct[~in_split].mean() if (~in_split).any() else np.nan, name_out)
     add("skill_accuracy", np.concatenate(skill_correct).mean(), "all")
     add("chance", 1.0 / m, "all")
-    add("contact_fraction", in_contact.mean(), "all")
+    add(f"{name_in}_fraction", in_split.mean(), "all")
     add("held_out_transitions", len(correct), "all")
     add("train_transitions", sum(len(t[0]) for t in train), "all")
     add("final_train_ce", np.mean(curve[-100:]), "all")
@@ -190,7 +194,7 @@ for t in tables:
     name, case = t["model"].iloc[0], t["case"].iloc[0]
     print(f"\n== {name}: held-out accuracy (chance {1 / len(cfg.cases[case]):.3f}) ==")
     wide = t.pivot(index="metric", columns="data", values="value")
-    print(wide[[c for c in ["all", "contact", "free", *cfg.cases[case]] if c in wide]].to_string(
+    print(wide[[c for c in wide.columns if c not in cfg.cases[case]] + list(cfg.cases[case])].to_string(
         float_format="%.3f", na_rep=""))
     print(pd.read_csv(out_dir / name / "confusion.csv").to_string(index=False))
 if missing:

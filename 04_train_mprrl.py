@@ -1,7 +1,7 @@
 """Stage 04: RL on each case's target shape with every method (MPR-RL and its baselines).
 
 For each case (target shape, with its three prior shapes), method and seed. The methods are listed,
-with what each one is, in common/config.py METHODS:
+with what each one is, in infra/config.py METHODS:
   mprrl_*         skill-space SAC regularised towards each prior shape's skill prior with task
                   weights (adaptive softmax / hard-max one-hot of a discriminator, or uniform 1/m),
                   by the paper's weighted KL or (_pp) the KL to the weighted product prior; the
@@ -25,7 +25,7 @@ it restarts from scratch).
   python 04_train_mprrl.py                                   # every case, method, seed
   python 04_train_mprrl.py --case hexagon --method mprrl_adaptive --seed 0
   python 04_train_mprrl.py --list-runs                       # case/method/seedK per line (Makefile)
-  python 04_train_mprrl.py --launcher ray [--address ADDR]   # one Ray task per run (common/cluster.py)
+  python 04_train_mprrl.py --launcher ray [--address ADDR]   # one Ray task per run (infra/cluster.py)
 """
 import argparse
 import json
@@ -40,8 +40,9 @@ import pandas as pd
 import torch
 from tqdm import tqdm
 
-from common import artifacts, config, nets, sac, weights
-from common.env import ACT_DIM, OBS_DIM, OBS_SCALE, PegInHoleEnv
+import domains
+from infra import artifacts, config
+from learners import fastmlp, nets, sac, weights
 
 METHODS = config.METHODS
 # What each learner's update() returns that progress.csv logs (episode means over its updates).
@@ -108,7 +109,8 @@ def run_fingerprint(cfg, case, method, k):
     rl = {key: v for key, v in cfg.rl.items() if key not in ("seeds", "methods")}
     settings = {"seed": cfg.seed, "case": case, "priors": cfg.cases[case], "method": method, "k": k,
                 "env": cfg.env.to_dict(), "rl": rl}
-    code = [__file__] + [f"{config.ROOT}/common/{f}.py" for f in ("sac", "fastmlp", "nets", "weights", "env", "sim", "shapes")]
+    code = [__file__, sac.__file__, fastmlp.__file__, nets.__file__, weights.__file__]
+    code += domains.get(cfg.domain).CODE["env"]
     return artifacts.fingerprint(settings, code + [artifacts.require(p) for p in method_inputs(cfg, case, method)])
 
 
@@ -150,7 +152,8 @@ def load_method(cfg, case, method):
 
 
 def make_agent(cfg, method, models):
-    r = cfg.rl
+    r, domain = cfg.rl, domains.get(cfg.domain)
+    OBS_DIM, ACT_DIM, OBS_SCALE = domain.OBS_DIM, domain.ACT_DIM, domain.OBS_SCALE
     common = dict(obs_dim=OBS_DIM, critic_hidden=r.critic_hidden, in_scale=OBS_SCALE, gamma=r.gamma, tau=r.tau,
                   critic_lr=r.critic_lr, actor_lr=r.actor_lr, init_alpha=r.init_alpha)
     if METHODS[method]["learner"] == "flat":
@@ -173,6 +176,11 @@ def make_agent(cfg, method, models):
 
 
 # ---- one episode of each kind ----
+def episode_info(env, info):
+    """What stage 04 logs of an episode's last step besides success (env.EPISODE_INFO, e.g. the peg's depth)."""
+    return {key: float(info[key]) for key in env.EPISODE_INFO}
+
+
 def as_batch(obs):
     return torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0)
 
@@ -231,8 +239,8 @@ def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=Fal
                 on_step(1)
         ep_return += skill_return
         obs, w, p_mean, p_log_std = next_obs, next_w, next_p_mean, next_p_log_std
-    return {"return": ep_return, "steps": ep_steps, "success": bool(info["success"]),
-            "insertion_depth": float(info["insertion_depth"]), "w": np.mean(ws, axis=0), "kl": float(np.mean(kls))}
+    return {"return": ep_return, "steps": ep_steps, "success": bool(info["success"]), **episode_info(env, info),
+            "w": np.mean(ws, axis=0), "kl": float(np.mean(kls))}
 
 
 @torch.no_grad()
@@ -242,7 +250,7 @@ def flat_episode(env, agent, reset_seed, buffer=None, deterministic=False, rando
     ep_return, ep_steps, done = 0.0, 0, False
     while not done:
         if random_actions:
-            a = torch.rand(ACT_DIM) * 2 - 1  # torch's RNG: saved in checkpoints like the rest
+            a = torch.rand(env.action_space.shape[0]) * 2 - 1  # torch's RNG: saved in checkpoints like the rest
         elif deterministic:
             a = agent.actor.act(as_batch(obs))[0]
         else:
@@ -254,8 +262,8 @@ def flat_episode(env, agent, reset_seed, buffer=None, deterministic=False, rando
                 on_step(1)
         obs, ep_return, ep_steps = next_obs, ep_return + reward, ep_steps + 1
         done = terminated or truncated
-    return {"return": ep_return, "steps": ep_steps, "success": bool(info["success"]),
-            "insertion_depth": float(info["insertion_depth"]), "w": None, "kl": math.nan}
+    return {"return": ep_return, "steps": ep_steps, "success": bool(info["success"]), **episode_info(env, info),
+            "w": None, "kl": math.nan}
 
 
 def evaluate(cfg, env, agent, method, models):
@@ -312,7 +320,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     artifacts.save_config(cfg, run_dir)
     agent, fields = make_agent(cfg, method, models)
     buffer = sac.ReplayBuffer(r.buffer_size, fields)
-    env = PegInHoleEnv(case, **cfg.env)
+    env = domains.get(cfg.domain).make_env(case, cfg.env)
     prior_shapes = list(cfg.cases[case])
     state = {"episode": 0, "env_steps": 0, "updates": 0, "progress": [], "evals": [], "wall_time": 0.0}
     if ckpt_path.exists():  # an incomplete run (killed or stopped) continues where it left off
@@ -355,7 +363,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
                               random_actions=(method == "sac" and e < r.warmup_episodes))
         state["env_steps"] += ep["steps"]
         row = {"episode": e, "env_steps": state["env_steps"], "return": ep["return"], "success": int(ep["success"]),
-               "insertion_depth": ep["insertion_depth"]}
+               **{key: ep[key] for key in env.EPISODE_INFO}}
         for i, s in enumerate(prior_shapes):  # mean weight of each prior shape over the episode's skills
             row[f"w_{s}"] = float(ep["w"][i]) if method.startswith("mprrl") else math.nan
         row["alpha"], row["kl"] = float(agent.log_alpha.detach().exp()), ep["kl"]
@@ -409,7 +417,7 @@ def main():
     for path in dict.fromkeys(p for case, method, _ in runs for p in method_inputs(cfg, case, method)):
         artifacts.require(path)  # every run's inputs before any run writes (a failing stage writes nothing)
     if args.launcher == "ray":
-        from common import cluster  # Ray is optional: imported only on this path
+        from infra import cluster  # Ray is optional: imported only on this path
         sys.exit(cluster.run_grid(cfg, runs, args))
     for case, method, k in runs:
         train_run(cfg, case, method, k, force=args.force, stop_after=args.stop_after_episodes)

@@ -39,9 +39,10 @@ import pandas as pd
 import torch
 from PIL import Image, ImageDraw, ImageFont
 
-from common import artifacts, config, demo_data, nets, rollout, sac
-from common import shapes as shapes_lib
-from common.env import PegInHoleEnv
+from infra import artifacts, config
+from learners import demo_data, nets, rollout, sac
+from domains.peg import shapes as shapes_lib
+from domains.peg.env import PegInHoleEnv
 
 # Told apart in print: MPR-RL variants share blues and solid lines (product prior: dash-dot; dynamics
 # discriminator: reds), SPiRL variants dashes, flat SAC dots.

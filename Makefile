@@ -57,19 +57,19 @@ $(VENV)/.bench-installed: bench/requirements-bench.txt $(STAMP)
 
 # ---- the pipeline (evaluated once .venv exists, so the paths come from params.yaml) -------------
 ifneq ($(wildcard $(PY)),)
-ART     := $(shell $(PY) -c 'from common.config import load; print(load("$(PROFILE)", "$(ARGS)".split()).artifacts_dir)' 2>/dev/null)
-RESULTS := $(shell $(PY) -c 'from common.config import load; print(load("$(PROFILE)", "$(ARGS)".split()).results_dir)' 2>/dev/null)
+ART     := $(shell $(PY) -c 'from infra.config import load; print(load("$(PROFILE)", "$(ARGS)".split()).artifacts_dir)' 2>/dev/null)
+RESULTS := $(shell $(PY) -c 'from infra.config import load; print(load("$(PROFILE)", "$(ARGS)".split()).results_dir)' 2>/dev/null)
 RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(ARGS) 2>/dev/null)
 ifneq ($(filter peer,$(MAKECMDGOALS)),)
-PEER_SEEDS := $(shell $(PY) -c 'from common.config import load; \
+PEER_SEEDS := $(shell $(PY) -c 'from infra.config import load; \
                 print(*range(load("$(PROFILE)", "$(ARGS)".split()).rl.seeds))' 2>/dev/null)
 endif
 endif
 STAGE_ARGS := --profile $(PROFILE) $(ARGS)
 # What each stage's code depends on (a change reruns that stage and everything after it).
-SIM_CODE   := common/config.py common/artifacts.py common/shapes.py common/sim.py common/env.py \
-              $(wildcard common/assets/*) params.yaml
-NET_CODE   := common/config.py common/artifacts.py common/nets.py common/demo_data.py params.yaml
+SIM_CODE   := infra/config.py infra/artifacts.py domains/peg/shapes.py domains/peg/sim.py domains/peg/env.py \
+              $(wildcard domains/peg/assets/*) params.yaml
+NET_CODE   := infra/config.py infra/artifacts.py learners/nets.py learners/demo_data.py params.yaml
 
 DEMOS   := $(ART)/demos/summary.csv
 SKILLS  := $(ART)/skills/metrics.csv
@@ -80,7 +80,7 @@ PEER_RUNS := $(foreach k,$(PEER_SEEDS),$(ART)/peer/$(PEER_CASE)/sb3_sac/seed$(k)
 
 pipeline: $(STAMP)
 	@test -n "$(ART)" || { echo "error: cannot resolve params.yaml for PROFILE=$(PROFILE)"; \
-	  $(PY) -c 'from common.config import load; load("$(PROFILE)", "$(ARGS)".split())'; exit 2; }
+	  $(PY) -c 'from infra.config import load; load("$(PROFILE)", "$(ARGS)".split())'; exit 2; }
 	$(MAKE) --no-print-directory $(PLOTS)
 
 demos: $(STAMP) ; $(MAKE) --no-print-directory $(DEMOS)
@@ -96,19 +96,19 @@ endif
 plots: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(PLOTS)
 peer: $(STAMP) $(VENV)/.bench-installed ; $(MAKE) --no-print-directory -j$(JOBS) $(PEER_RUNS)
 
-$(DEMOS): 01_collect_demos.py common/expert.py $(SIM_CODE)
+$(DEMOS): 01_collect_demos.py domains/peg/expert.py $(SIM_CODE)
 	$(PY) 01_collect_demos.py $(STAGE_ARGS)
 
 $(SKILLS): 02_train_vae_priors.py $(DEMOS) $(NET_CODE)
 	$(PY) 02_train_vae_priors.py $(STAGE_ARGS)
 
-$(DISC): 03_train_discriminator.py common/weights.py $(DEMOS) $(NET_CODE)
+$(DISC): 03_train_discriminator.py learners/weights.py $(DEMOS) $(NET_CODE)
 	$(PY) 03_train_discriminator.py $(STAGE_ARGS)
 
 # One RL run per target: $* is <case>/<method>/seed<k>, so `make -j2` runs two at a time.
 # The stage itself skips a run whose fingerprint (settings, models, code) is unchanged, so touching
 # params.yaml for another stage does not retrain; an incomplete run resumes from its checkpoint.
-$(ART)/rl/%/summary.json: 04_train_mprrl.py common/sac.py common/weights.py $(SKILLS) $(DISC) \
+$(ART)/rl/%/summary.json: 04_train_mprrl.py learners/sac.py learners/weights.py $(SKILLS) $(DISC) \
                           $(SIM_CODE) $(NET_CODE)
 	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --case $(word 1,$(subst /, ,$*)) \
 	  --method $(word 2,$(subst /, ,$*)) --seed $(patsubst seed%,%,$(word 3,$(subst /, ,$*)))
@@ -118,7 +118,7 @@ $(ART)/peer/%/summary.json: bench/peer_sb3.py $(SIM_CODE)
 	$(PY) bench/peer_sb3.py $(STAGE_ARGS) --case $(word 1,$(subst /, ,$*)) \
 	  --seed $(patsubst seed%,%,$(word 3,$(subst /, ,$*)))
 
-$(PLOTS): 05_eval_plots.py common/rollout.py $(RL_RUNS) $(wildcard $(ART)/peer/*/sb3_sac/seed*/summary.json) \
+$(PLOTS): 05_eval_plots.py learners/rollout.py $(RL_RUNS) $(wildcard $(ART)/peer/*/sb3_sac/seed*/summary.json) \
           $(SIM_CODE) $(NET_CODE)
 	$(PY) 05_eval_plots.py $(STAGE_ARGS)
 

@@ -1,79 +1,10 @@
 # mprrl-kit parameters: the one source of every hyperparameter and size.
-# Types and ranges are declared in common/config.py (SCHEMA); a bad value stops a stage before work.
-# Override on the command line:  python 01_collect_demos.py --profile smoke demos.per_shape=5 seed=7
+# Types and ranges are declared in infra/config.py (SCHEMA; a domain's own keys in domains/<name>/schema.py); a bad value stops a stage before work.
+# Override on the command line:  python 01_collect_demos.py --profile smoke demos.per_task=5 seed=7
 
+domain: peg                  # peg | maze: the family the stages run (a section below each; `make all` runs both)
 seed: 0                      # master seed; every stage derives its seeds from it
-artifacts_dir: artifacts     # where every stage writes (one folder per stage)
-results_dir: results         # where stage 05 writes the figures and tables committed in the repo
 torch_threads: 1             # threads per process; `make -j2` runs two processes on 2 cores
-
-# Transfer cases: target shape -> prior shapes (demos of the target are used only by spirl_oracle).
-cases:
-  hexagon: [circle, square, triangle]
-  square: [circle, hexagon, triangle]
-
-env:
-  # ---- physics and control step (common/sim.py) ----
-  physics_hz: 240              # physics steps per second (PyBullet time step 1/240 s; SPEC: the damping law is validated here)
-  action_repeat: 10            # physics steps per action (one control step = 1/24 s)
-  solver_iterations: 50        # PyBullet constraint-solver iterations per physics step (its default)
-  episode_steps: 100           # T: actions per episode (open: the expert needs 24-94, mean 45-53, search and up to 26 actions of turning included; random actions never succeed)
-  # ---- action scaling: the equilibrium pose moves at most this much per action (this is the setpoint rate limit) ----
-  max_step_xyz: 0.004          # m per action at |a| = 1 (0.1 m/s; keeps joint speeds far below the Panda's limits)
-  max_step_yaw: 0.04           # rad per action at |a| = 1 (~1 rad/s)
-  # ---- impedance: stiffness from the action mapped affinely into these ranges; constants otherwise ----
-  stiffness_trans: [300.0, 1500.0]  # N/m, k_x k_y k_z (open: inside the measured stable 300-2000 at zeta 0.7)
-  stiffness_yaw: [5.0, 30.0]   # Nm/rad, k_thz (open: SPEC's example range; both ends are tested for stability)
-  stiffness_rot_xy: 30.0       # Nm/rad, constant k_rx = k_ry that keeps the peg vertical
-  stiffness_null: 10.0         # Nm/rad, joint-space spring to the rest posture in the null space
-  damping_ratio: 0.7           # zeta of D_i = 2 zeta sqrt(K_i Lambda_ii) (SPEC: 1.0 excites a joint-6 limit cycle at 240 Hz)
-  friction: 0.3                # Coulomb friction peg-hole (open: dry metal/plastic order)
-  # ---- workspace box around the hole (clamps the equilibrium pose), relative to the hole's rim centre ----
-  workspace_xy: 0.04           # m, |x|, |y| of the setpoint from the hole axis
-  workspace_z: [-0.05, 0.10]   # m, setpoint height range (5 mm below the hole floor .. 10 cm above the rim)
-  workspace_yaw: 1.75          # rad, |yaw| of the setpoint from the hole's frame (100 deg: the square's +-90 deg alignments plus noise; joint 7 = 0.785 - yaw stays 0.4 rad inside its limit)
-  # ---- peg and hole geometry (common/shapes.py) ----
-  peg_size: 0.025              # m, circumscribed diameter of every peg (circle: its diameter)
-  peg_length: 0.12             # m, peg length
-  peg_protrusion: 0.065        # m, peg tip below the fingertips (SPEC: at ~40 mm the fingers touch the rim)
-  clearance: 0.001             # m per side between peg flats and hole walls (measured in tests/test_sim.py)
-  hole_depth: 0.045            # m
-  hole_wall: 0.05              # m, wall thickness (the block's top face reaches this far past the hole)
-  hole_floor: 0.02             # m, thickness of the floor box
-  circle_sides: 32             # polygon sides of the round hole (the round peg is an exact cylinder)
-  hole_x: 0.5                  # m, hole rim centre in the robot base frame
-  hole_y: 0.0                  # m
-  hole_top_z: 0.1              # m, rim height
-  # ---- task ----
-  success_depth: 0.025         # m, insertion depth of success (episode terminates)
-  init_height: 0.03            # m, initial peg-tip height above the rim
-  init_xy_radius: 0.012        # m, initial xy offset uniform in a disc of this radius (open: expert fine, blind search ~10x T)
-  init_yaw_range: 1.047        # rad, initial yaw offset uniform in [-this, this] (open: +-60 deg so the nearest fitting yaw differs per shape -- square +-90 beyond 45, hexagon +-60 beyond 30, triangle 0, circle any: this is what makes the shapes' tasks differ; just under pi/3 so the triangle's is never 120)
-  hole_estimate_error: 0.005   # m, v2 information parity: the robot's hole estimate = true rim centre + error uniform in a disc of this radius, drawn at reset; the observed tip offset and the reward are relative to it (the expert's 5 mm of v1; real robots: error > clearance)
-  reward_dist_scale: 10.0      # reward per step = -scale * |tip - estimated goal| (m); goal = estimated hole axis at success_depth
-  success_bonus: 10.0          # reward added on the success step
-
-demos:
-  per_shape: 100               # successful demos kept per shape
-  max_attempts: 300            # attempts per shape before stage 01 gives up (fails loudly)
-  action_noise: 0.1            # std of Gaussian noise added to the expert's motion actions (then clipped to [-1, 1])
-  stiffness_noise: 0.1         # std of Gaussian noise added to the expert's stiffness actions
-  # ---- the scripted expert (common/expert.py) ----
-  estimate_error: 0.0          # m, a private hole-position error of the expert on top of the observation's (v2: none, the expert reads only the observation, whose estimate is env.hole_estimate_error; v1: 0.005)
-  probe_episodes: 100          # episodes per shape of the shared probe policy (dynamics discriminator), same reset seeds for every shape, all kept
-  approach_height: 0.004       # m, tip height above the rim while moving over the hole and aligning yaw
-  xy_tolerance: 0.0015         # m, approach done when within this of the estimated hole centre
-  yaw_tolerance: 0.03          # rad, and the yaw within this of the nearest symmetric angle
-  descend_force: 8.0           # N, how hard the expert presses down (setpoint below the tip by force / k_z)
-  stuck_depth: 0.003           # m, still above this depth after stuck_steps of pressing -> search
-  stuck_steps: 3               # actions
-  spiral_pitch: 0.002          # m, radius growth per turn of the search spiral (below the ~3 mm capture range)
-  spiral_step: 0.002           # m, arc length per action along the spiral
-  stiff_trans: 1200.0          # N/m, stiffness while approaching (stiff)
-  compliant_trans: 350.0       # N/m, lateral stiffness while searching and inserting (compliant)
-  insert_trans_z: 800.0        # N/m, vertical stiffness while descending and inserting
-  stiff_yaw: 25.0              # Nm/rad, yaw stiffness while aligning
-  compliant_yaw: 8.0           # Nm/rad, yaw stiffness while searching and inserting
 
 skills:                      # stage 02: skill VAE, skill priors, oracle, BC policy (SPEC section 4)
   horizon: 10                # H, actions per skill (SPEC, firm)
@@ -97,9 +28,8 @@ discriminator:               # stage 03: task discriminator D(s, a, s') over a c
   batch_size: 256            # transitions per gradient step (an equal share from each prior shape)
   lr: 1.0e-3                 # Adam learning rate
   held_out_fraction: 0.2     # fraction of each shape's demo episodes held out (same seed-derived split as stage 02 when equal)
-  contact_threshold: 1.0     # N; a transition counts as "in contact" for the accuracy split when |f_z| of s or s' exceeds this (open: above sensor noise, below any real touch)
 
-rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and flat SAC (common/sac.py)
+rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and flat SAC (learners/sac.py)
   seeds: 3                   # seeds per (case, method): runs seed0..seed{seeds-1}
   episodes: 400              # training episodes per run (budget, <= 40k env steps at T=100; unchanged from v1)
   methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp, mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac]  # the v2 grid, 66 runs (common/config.py METHODS says what each is; mprrl_adaptive_dyn_pp is left out to fit the grid in ~90 min)
@@ -132,33 +62,115 @@ plots:
   smooth_episodes: 20        # trailing moving-average window (episodes) applied per seed before mean/std over seeds
   final_episodes: 20         # "final success rate" = mean success over each run's last N training episodes
   success_threshold: 0.8     # episodes to reach this smoothed mean success rate (issue 5: 80%)
-  waypoint_seed: 1           # reset seed of the target env giving the one state of the 10-waypoint figure (open: any fixed seed; this one starts the peg 8.5 mm off the hole axis and 0.21 rad off in yaw on the default env, near the mean offset of 8 mm of the 12 mm disc)
   prior_rollout_episodes: 50  # episodes per prior of "what the priors do alone" (stage 05; the evaluation seeds and more): +-0.07 at a rate of 0.5
   dpi: 120                   # resolution of the saved PNGs (small files, committed under results/)
   video_every: 2             # rollout GIFs: a frame every this many env steps (12 frames/s at 24 actions/s, played in real time)
   video_width: 256           # rollout GIFs: pixels per method's panel, height 3/4 of it (smoke: 12 panels, 41 frames = 0.23 MB per case)
 
+# ==== the peg family (domains/peg/): peg-in-hole on a Franka Panda, four shapes (the paper's) ====
+peg:
+  artifacts_dir: artifacts/peg   # where every stage writes (one folder per stage)
+  results_dir: results/peg       # where stage 05 writes the figures and tables committed in the repo
+  # Transfer cases: target shape -> prior shapes (demos of the target are used only by spirl_oracle).
+  cases:
+    hexagon: [circle, square, triangle]
+    square: [circle, hexagon, triangle]
+  env:
+    # ---- physics and control step (sim.py) ----
+    physics_hz: 240              # physics steps per second (PyBullet time step 1/240 s; SPEC: the damping law is validated here)
+    action_repeat: 10            # physics steps per action (one control step = 1/24 s)
+    solver_iterations: 50        # PyBullet constraint-solver iterations per physics step (its default)
+    episode_steps: 100           # T: actions per episode (open: the expert needs 24-94, mean 45-53, search and up to 26 actions of turning included; random actions never succeed)
+    # ---- action scaling: the equilibrium pose moves at most this much per action (this is the setpoint rate limit) ----
+    max_step_xyz: 0.004          # m per action at |a| = 1 (0.1 m/s; keeps joint speeds far below the Panda's limits)
+    max_step_yaw: 0.04           # rad per action at |a| = 1 (~1 rad/s)
+    # ---- impedance: stiffness from the action mapped affinely into these ranges; constants otherwise ----
+    stiffness_trans: [300.0, 1500.0]  # N/m, k_x k_y k_z (open: inside the measured stable 300-2000 at zeta 0.7)
+    stiffness_yaw: [5.0, 30.0]   # Nm/rad, k_thz (open: SPEC's example range; both ends are tested for stability)
+    stiffness_rot_xy: 30.0       # Nm/rad, constant k_rx = k_ry that keeps the peg vertical
+    stiffness_null: 10.0         # Nm/rad, joint-space spring to the rest posture in the null space
+    damping_ratio: 0.7           # zeta of D_i = 2 zeta sqrt(K_i Lambda_ii) (SPEC: 1.0 excites a joint-6 limit cycle at 240 Hz)
+    friction: 0.3                # Coulomb friction peg-hole (open: dry metal/plastic order)
+    # ---- workspace box around the hole (clamps the equilibrium pose), relative to the hole's rim centre ----
+    workspace_xy: 0.04           # m, |x|, |y| of the setpoint from the hole axis
+    workspace_z: [-0.05, 0.10]   # m, setpoint height range (5 mm below the hole floor .. 10 cm above the rim)
+    workspace_yaw: 1.75          # rad, |yaw| of the setpoint from the hole's frame (100 deg: the square's +-90 deg alignments plus noise; joint 7 = 0.785 - yaw stays 0.4 rad inside its limit)
+    # ---- peg and hole geometry (shapes.py) ----
+    peg_size: 0.025              # m, circumscribed diameter of every peg (circle: its diameter)
+    peg_length: 0.12             # m, peg length
+    peg_protrusion: 0.065        # m, peg tip below the fingertips (SPEC: at ~40 mm the fingers touch the rim)
+    clearance: 0.001             # m per side between peg flats and hole walls (measured in tests/test_sim.py)
+    hole_depth: 0.045            # m
+    hole_wall: 0.05              # m, wall thickness (the block's top face reaches this far past the hole)
+    hole_floor: 0.02             # m, thickness of the floor box
+    circle_sides: 32             # polygon sides of the round hole (the round peg is an exact cylinder)
+    hole_x: 0.5                  # m, hole rim centre in the robot base frame
+    hole_y: 0.0                  # m
+    hole_top_z: 0.1              # m, rim height
+    # ---- task ----
+    success_depth: 0.025         # m, insertion depth of success (episode terminates)
+    init_height: 0.03            # m, initial peg-tip height above the rim
+    init_xy_radius: 0.012        # m, initial xy offset uniform in a disc of this radius (open: expert fine, blind search ~10x T)
+    init_yaw_range: 1.047        # rad, initial yaw offset uniform in [-this, this] (open: +-60 deg so the nearest fitting yaw differs per shape -- square +-90 beyond 45, hexagon +-60 beyond 30, triangle 0, circle any: this is what makes the shapes' tasks differ; just under pi/3 so the triangle's is never 120)
+    hole_estimate_error: 0.005   # m, v2 information parity: the robot's hole estimate = true rim centre + error uniform in a disc of this radius, drawn at reset; the observed tip offset and the reward are relative to it (the expert's 5 mm of v1; real robots: error > clearance)
+    reward_dist_scale: 10.0      # reward per step = -scale * |tip - estimated goal| (m); goal = estimated hole axis at success_depth
+    success_bonus: 10.0          # reward added on the success step
+  demos:
+    per_task: 100                # successful demos kept per shape
+    max_attempts: 300            # attempts per shape before stage 01 gives up (fails loudly)
+    action_noise: 0.1            # std of Gaussian noise added to the expert's motion actions (then clipped to [-1, 1])
+    stiffness_noise: 0.1         # std of Gaussian noise added to the expert's stiffness actions
+    # ---- the scripted expert (expert.py) ----
+    estimate_error: 0.0          # m, a private hole-position error of the expert on top of the observation's (v2: none, the expert reads only the observation, whose estimate is env.hole_estimate_error; v1: 0.005)
+    probe_episodes: 100          # episodes per shape of the shared probe policy (dynamics discriminator), same reset seeds for every shape, all kept
+    approach_height: 0.004       # m, tip height above the rim while moving over the hole and aligning yaw
+    xy_tolerance: 0.0015         # m, approach done when within this of the estimated hole centre
+    yaw_tolerance: 0.03          # rad, and the yaw within this of the nearest symmetric angle
+    descend_force: 8.0           # N, how hard the expert presses down (setpoint below the tip by force / k_z)
+    stuck_depth: 0.003           # m, still above this depth after stuck_steps of pressing -> search
+    stuck_steps: 3               # actions
+    spiral_pitch: 0.002          # m, radius growth per turn of the search spiral (below the ~3 mm capture range)
+    spiral_step: 0.002           # m, arc length per action along the spiral
+    stiff_trans: 1200.0          # N/m, stiffness while approaching (stiff)
+    compliant_trans: 350.0       # N/m, lateral stiffness while searching and inserting (compliant)
+    insert_trans_z: 800.0        # N/m, vertical stiffness while descending and inserting
+    stiff_yaw: 25.0              # Nm/rad, yaw stiffness while aligning
+    compliant_yaw: 8.0           # Nm/rad, yaw stiffness while searching and inserting
+  discriminator:
+    contact_threshold: 1.0     # N; a transition counts as "in contact" for the accuracy split when |f_z| of s or s' exceeds this (open: above sensor noise, below any real touch)
+  plots:
+    waypoint_seed: 1           # reset seed of the target env giving the one state of the 10-waypoint figure (open: any fixed seed; this one starts the peg 8.5 mm off the hole axis and 0.21 rad off in yaw on the default env, near the mean offset of 8 mm of the 12 mm disc)
+
 profiles:
   # CI smoke test: the whole chain in a few minutes on 2 cores. Numbers shrink, code paths do not.
   smoke:
-    artifacts_dir: artifacts_smoke
-    results_dir: artifacts_smoke/results
-    env:
-      episode_steps: 80        # shorter episodes; the expert still finishes in time in 90-98% per shape (stage 01 keeps the successes)
     skills: {vae_steps: 60, prior_steps: 40, bc_steps: 40}  # gradient steps: every stage-02 code path in ~10 s (sizes unchanged, so stage 04 loads the same shapes)
     discriminator: {steps: 60}  # gradient steps: stage 03 in ~5 s
     plots: {prior_rollout_episodes: 2}
-    demos: {per_shape: 4, max_attempts: 20, probe_episodes: 3}
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                    mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, spirl, spirl_oracle, sac, bc_sac],  # every method
          seeds: 1, episodes: 3, warmup_episodes: 1, skill_updates_per_step: 2, batch_size: 32, eval_period: 2, eval_episodes: 1, checkpoint_period: 1, critic_hidden: [32, 32]}  # every method in seconds
+    peg:
+      artifacts_dir: artifacts_smoke/peg
+      results_dir: artifacts_smoke/peg/results
+      env: {episode_steps: 80}  # shorter episodes; the expert still finishes in time in 90-98% per shape (stage 01 keeps the successes)
+      demos: {per_task: 4, max_attempts: 20, probe_episodes: 3}
   # Experiment v1, as first built and run (results/v1/): the agent observed the exact hole, the expert
   # searched with a private 5 mm error, and the learner used v1's settings. `make all PROFILE=v1`.
   v1:
-    artifacts_dir: artifacts_v1
-    results_dir: results/v1
-    env: {hole_estimate_error: 0.0}
-    demos: {estimate_error: 0.005}
+    domain: peg
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac], alpha_lr: 3.0e-3,
          skill_alpha_lr: 3.0e-3, max_alpha: 10.0, skill_time_limit_done: false, policy_min_log_std: -2.0,
          warmup_episodes: 5, skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5}
+    peg:
+      artifacts_dir: artifacts_v1
+      results_dir: results/v1
+      env: {hole_estimate_error: 0.0}
+      demos: {estimate_error: 0.005}
+  # Experiment v2 (results/v2/): the peg grid of 66 runs made at 63ef83d. Today's peg defaults are v2's;
+  # peg v3 changes them, and this profile keeps v2 reproducible. `make all PROFILE=v2`.
+  v2:
+    domain: peg
+    peg:
+      artifacts_dir: artifacts_v2
+      results_dir: results/v2

@@ -27,8 +27,8 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from common import fastmlp, sac  # noqa: E402
-from common.nets import GaussianMLP, SquashedGaussianActor  # noqa: E402
+from learners import fastmlp, sac  # noqa: E402
+from learners.nets import GaussianMLP, SquashedGaussianActor  # noqa: E402
 from torch.utils._python_dispatch import TorchDispatchMode  # noqa: E402
 
 OBS, ACT, NZ, M, HIDDEN, BATCH = 19, 8, 10, 3, [256, 256], 256

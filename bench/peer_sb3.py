@@ -31,8 +31,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import torch  # noqa: E402
 
-from common import artifacts, config  # noqa: E402
-from common.env import ENV_ID  # noqa: E402  (importing common.env registers the ids)
+from infra import artifacts, config  # noqa: E402
+from domains.peg.env import ENV_ID  # noqa: E402  (importing domains.peg.env registers the ids)
 
 try:
     import stable_baselines3

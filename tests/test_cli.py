@@ -4,7 +4,7 @@ import importlib.util
 
 import pytest
 
-from common import config
+from infra import config
 from conftest import ROOT, STAGES, run_stage
 
 
@@ -63,7 +63,7 @@ def test_every_override_group_is_read(script, tmp_path):
         pytest.importorskip("stable_baselines3")
     art = tmp_path / "art"
     option = "--steps=3" if script == "bench/bench_sim.py" else "--force"
-    proc = run_stage(script, f"artifacts_dir={art}", "--profile", "smoke", "seed=5", option, "demos.per_shape=-1",
+    proc = run_stage(script, f"artifacts_dir={art}", "--profile", "smoke", "seed=5", option, "demos.per_task=-1",
                      check=False)
-    assert proc.returncode == 2 and "demos.per_shape: must be in" in proc.stderr, proc.stderr[-2000:]
+    assert proc.returncode == 2 and "demos.per_task: must be in" in proc.stderr, proc.stderr[-2000:]
     assert "unrecognized arguments" not in proc.stderr and not art.exists()

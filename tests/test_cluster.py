@@ -1,4 +1,4 @@
-"""Stage 04 through Ray (`--launcher ray`, common/cluster.py) on the smoke profile: the runs' files are
+"""Stage 04 through Ray (`--launcher ray`, infra/cluster.py) on the smoke profile: the runs' files are
 byte-identical to the stage run directly, a worker killed with SIGKILL is retried and its run resumes to
 the same numbers, a second submission runs nothing, a failed run is listed with its rerun command; and a
 corrupt or truncated checkpoint is reported and its run restarted from scratch, never resumed.
@@ -16,7 +16,7 @@ import time
 import pytest
 import torch
 
-from common import artifacts, cluster
+from infra import artifacts, cluster
 from conftest import ROOT, run_stage
 
 CASE = "hexagon"

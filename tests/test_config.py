@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from common import artifacts, config
+from infra import artifacts, config
 from conftest import ROOT, STAGES, run_stage
 
 

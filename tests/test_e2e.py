@@ -2,7 +2,7 @@
 import pandas as pd
 import pytest
 
-from common import config
+from infra import config
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -8,9 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from common import config, shapes
-from common.env import PegInHoleEnv
-from common.expert import ScriptedExpert, nearest_symmetric_yaw
+from infra import config
+from domains.peg import shapes
+from domains.peg.env import PegInHoleEnv
+from domains.peg.expert import ScriptedExpert, nearest_symmetric_yaw
 
 CFG = config.load()
 

@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from common import artifacts, config
-from common.env import ENV_ID
+from infra import artifacts, config
+from domains.peg.env import ENV_ID
 from conftest import ROOT, run_stage
 
 sb3 = pytest.importorskip("stable_baselines3")

@@ -5,9 +5,9 @@ import shutil
 import numpy as np
 import pandas as pd
 
-from common import config
-from common.artifacts import load_npz
-from common.shapes import SHAPES
+from infra import config
+from infra.artifacts import load_npz
+from domains.peg.shapes import SHAPES
 from conftest import run_stage
 
 SMOKE = config.load("smoke")
@@ -20,7 +20,7 @@ def test_demo_files_have_the_shared_format(smoke_chain):
     for shape in SHAPES:
         with np.load(demos / f"{shape}.npz") as f:
             d = {k: f[k] for k in f.files}
-        n_ep = SMOKE.demos.per_shape
+        n_ep = SMOKE.demos.per_task
         assert d["lengths"].dtype == np.int32 and d["lengths"].shape == (n_ep,)
         assert d["success"].dtype == bool and d["success"].all()
         assert d["seeds"].dtype == np.int64 and len(set(d["seeds"].tolist())) == n_ep
@@ -44,7 +44,7 @@ def test_demo_files_have_the_shared_format(smoke_chain):
                                    "mean_length", "max_length"]
     assert list(table["shape"]) == [s for s in SHAPES for _ in range(2)]
     expert, probe = table[table.kind == "demos"], table[table.kind == "probe"]
-    assert np.all(expert["demos"] == SMOKE.demos.per_shape)
+    assert np.all(expert["demos"] == SMOKE.demos.per_task)
     assert np.all(expert["attempts"] == expert["demos"] + expert["failed"])
     assert np.all(probe["demos"] == SMOKE.demos.probe_episodes) and np.all(probe["attempts"] == probe["demos"])
     # the probe's episodes start from the same reset seeds in every shape's env, and all are kept
@@ -64,7 +64,7 @@ def test_rerun_skips_complete_shapes_and_force_recollects(smoke_chain, tmp_path)
     assert before == {s: (tmp_path / "demos" / f"{s}.npz").stat().st_mtime_ns for s in SHAPES}
     out = run_stage("01_collect_demos.py", *args, "--force", "--shape", "square").stdout
     after = {s: (tmp_path / "demos" / f"{s}.npz").stat().st_mtime_ns for s in SHAPES}
-    assert "[square] complete, skipped" not in out and f"[square] {SMOKE.demos.per_shape} episodes kept" in out
+    assert "[square] complete, skipped" not in out and f"[square] {SMOKE.demos.per_task} episodes kept" in out
     assert all(after[s] == before[s] for s in SHAPES if s != "square")
     # same seed, same demos: the recollected file is identical to the first one (and, being byte
     # for byte the same, it is not rewritten, so make sees nothing new downstream)
@@ -88,6 +88,6 @@ def test_failing_expert_leaves_no_demo_file(tmp_path):
 
 def test_bad_override_exits_2_and_writes_nothing(tmp_path):
     proc = run_stage("01_collect_demos.py", "--profile", "smoke", f"artifacts_dir={tmp_path / 'a'}",
-                     "demos.per_shape=0", check=False)
-    assert proc.returncode == 2 and "demos.per_shape" in proc.stderr
+                     "demos.per_task=0", check=False)
+    assert proc.returncode == 2 and "demos.per_task" in proc.stderr
     assert not (tmp_path / "a").exists()

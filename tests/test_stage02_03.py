@@ -8,9 +8,10 @@ import pandas as pd
 import pytest
 import torch
 
-from common import config, nets
-from common.artifacts import load_npz, save_npz
-from common.weights import next_skill_weights
+from infra import config
+from learners import nets
+from infra.artifacts import load_npz, save_npz
+from learners.weights import next_skill_weights
 from conftest import run_stage
 
 CFG = config.load("smoke")

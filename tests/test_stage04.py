@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 import torch
 
-from common import config
+from infra import config
 from conftest import run_stage
 
 CASE = "hexagon"  # one case keeps the suite fast; --list-runs covers both
@@ -80,7 +80,7 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
     assert progress.loc[~updated, LEARNER_COLUMNS[learner]].isna().all().all()
     if learner == "skill":
         assert (progress.loc[updated, "floor"] >= -1e-5).all()
-        if config.METHODS[method]["priors"] != "per_shape":  # one prior: no floor
+        if config.METHODS[method]["priors"] != "per_task":  # one prior: no floor
             np.testing.assert_allclose(progress.loc[updated, "floor"], 0.0, atol=1e-5)
     summary = json.loads((run / "summary.json").read_text())
     assert len(progress) == summary["episodes"] > 0

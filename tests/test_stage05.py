@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from common import config
+from infra import config
 from conftest import run_stage
 
 EPISODES, SMOOTH, FINAL = 40, 5, 8
@@ -161,7 +161,7 @@ def test_no_runs_fails_naming_stage04(tmp_path):
 
 def test_corrupt_checkpoint_fails_naming_the_run_and_writes_nothing(tmp_path):
     """05 reads complete runs' checkpoints (videos, weights): a truncated one is found before any write."""
-    from common import artifacts
+    from infra import artifacts
     run = tmp_path / "rl" / "hexagon" / "spirl" / "seed1"
     write_run(run, "hexagon", "spirl", 1)
     artifacts.save_torch_checked(run / "checkpoint.pt", {"agent": {}})
@@ -176,8 +176,8 @@ def test_corrupt_checkpoint_fails_naming_the_run_and_writes_nothing(tmp_path):
 def test_product_prior_minimises_the_weighted_kl():
     """The waypoint figure's multi-prior (common/sac.product_prior) is argmin_q sum_i w_i KL(q || p_i)."""
     import torch
-    from common.nets import gaussian_kl
-    from common.sac import product_prior
+    from learners.nets import gaussian_kl
+    from learners.sac import product_prior
     torch.manual_seed(0)
     means, log_stds = torch.randn(3, 4, 10), 0.5 * torch.randn(3, 4, 10)
     weights = torch.tensor([0.2, 0.5, 0.3])
@@ -201,8 +201,9 @@ def test_product_prior_minimises_the_weighted_kl():
 def test_waypoint_figure(tmp_path):
     """A tiny skill model in the loader's format and a fake adaptive checkpoint on the real env."""
     import torch
-    from common import artifacts, nets
-    from common.env import OBS_SCALE, PegInHoleEnv
+    from infra import artifacts
+    from learners import nets
+    from domains.peg.env import OBS_SCALE, PegInHoleEnv
     case = "hexagon"
     prior_shapes = CASES[case]
     torch.manual_seed(0)
@@ -299,7 +300,7 @@ def test_rollout_gifs_on_the_smoke_chain(smoke_chain):
     """Per case one animated GIF, a panel per method, a frame every plots.video_every steps and the last;
     each rollout is stage 04's final evaluation episode (smoke: one evaluation episode, the first seed)."""
     from PIL import Image
-    from common import artifacts
+    from infra import artifacts
     cfg = config.load("smoke")
     assert cfg.rl.eval_episodes == 1  # so the run's last eval_return is the return of this one episode
     results = smoke_chain.upto(5) / "results"

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from common.weights import MODES, next_skill_weights, task_weights, uniform_weights
+from learners.weights import MODES, next_skill_weights, task_weights, uniform_weights
 
 
 class FixedLogits(torch.nn.Module):

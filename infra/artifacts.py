@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.config import dump
+from infra.config import dump
 
 # Which stage makes which artifact folder (for the "missing input" message).
 MADE_BY = {

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from common.shapes import SYMMETRY
+from domains.peg.shapes import SYMMETRY
 
 
 def nearest_symmetric_yaw(yaw, shape):

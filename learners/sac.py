@@ -11,7 +11,7 @@ Two learners share everything but their regulariser:
   regularised, alpha tuned towards a target entropy (Haarnoja et al. 2018).
 
 An update computes the losses (small named formulas below), then their gradients in closed form:
-the MLPs' backward is written out in common/fastmlp.py, the few elementwise steps in front of it in
+the MLPs' backward is written out in learners/fastmlp.py, the few elementwise steps in front of it in
 the update itself. It equals autograd through nn.Linear layers with the textbook losses within
 float rounding (tests/test_sac.py); bench/bench_sac.py times it against Stable-Baselines3. ONE fused
 Adam step then moves critic, actor and log-alpha (their losses touch disjoint parameters, so this
@@ -24,8 +24,8 @@ import math
 import torch
 import torch.nn as nn
 
-from common import fastmlp
-from common.nets import LOG_STD_MAX, LOG_STD_MIN, gaussian_kl, squashed_log_prob
+from learners import fastmlp
+from learners.nets import LOG_STD_MAX, LOG_STD_MIN, gaussian_kl, squashed_log_prob
 
 REGULARIZERS = ("weighted_kl", "product_prior")
 MATMUL_PRECISIONS = ("fp32", "bf16")
@@ -93,7 +93,7 @@ class ReplayBuffer:
 
 
 # ----------------------------------------------------------------------------------------------
-# Networks as lists of (W, b) for common/fastmlp.py
+# Networks as lists of (W, b) for learners/fastmlp.py
 # ----------------------------------------------------------------------------------------------
 class TwinQ(nn.Module):
     """Q_j(s, a) for j = 1..n_q (default 2), all evaluated by one batched matmul per layer.
@@ -133,7 +133,7 @@ class TwinQ(nn.Module):
 
 
 def mlp_layers(seq):
-    """[(W, b)] of a `nets.mlp` (Linear, ReLU, ..., Linear): the form common/fastmlp.py computes."""
+    """[(W, b)] of a `nets.mlp` (Linear, ReLU, ..., Linear): the form learners/fastmlp.py computes."""
     mods = list(seq)
     assert (len(mods) % 2 == 1 and all(isinstance(m, nn.Linear) for m in mods[0::2])
             and all(isinstance(m, nn.ReLU) for m in mods[1::2])), "expected nets.mlp (Linear/ReLU)"

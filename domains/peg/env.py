@@ -34,8 +34,9 @@ import gymnasium as gym
 import numpy as np
 import pybullet as p
 
-from common import config, shapes
-from common.sim import PandaSim, quat_yaw
+from infra import config
+from domains.peg import shapes
+from domains.peg.sim import PandaSim, quat_yaw
 
 # Fixed physical scales of the observation (networks divide by these to see O(1) inputs):
 # joint angles ~1 rad, joint speeds ~0.5 rad/s, tip offset ~2 cm (the initial offsets),
@@ -51,6 +52,7 @@ def env_config(overrides):
 
 class PegInHoleEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 24}
+    EPISODE_INFO = ("insertion_depth",)  # what stage 04 logs of an episode's last info besides success (m)
 
     def __init__(self, shape, render_mode=None, **overrides):
         if shape not in shapes.SHAPES:

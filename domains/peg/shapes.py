@@ -15,12 +15,12 @@ boxes (one per polygon edge, plus a floor), which makes the clearance in the sim
 params.yaml.
 
 Each geometry's files live in a folder <shape>_<hash of the geometry>/. The default geometry's
-folders are committed in common/assets/ and only read (a read-only checkout works). Any other
+folders are committed in domains/peg/assets/ and only read (a read-only checkout works). Any other
 geometry (e.g. env.clearance=0.0005) is generated into a cache outside the repository, CACHE
 ($MPRRL_ASSET_CACHE, else $XDG_CACHE_HOME/mprrl-kit/assets, else ~/.cache/mprrl-kit/assets), with
 its own copy of the Panda meshes beside it. Files are written once, atomically (temp file then
 rename): parallel workers that load the same assets never see a half-written file.
-`python -m common.shapes` writes the default geometry's folders into ASSETS (after a change of the
+`python -m domains.peg.shapes` writes the default geometry's folders into ASSETS (after a change of the
 generator or of ASSET_VERSION; then commit them).
 """
 import hashlib
@@ -208,6 +208,6 @@ def asset_dir(shape, env_cfg, root=None):
 
 
 if __name__ == "__main__":  # maintainers: write the default geometry's folders into ASSETS (committed)
-    from common.config import load
+    from infra.config import load
     for name in SHAPES:
         print(asset_dir(name, load().env, root=ASSETS))

@@ -1,7 +1,7 @@
 """The simulated Panda holding a peg above a hole, and its variable-impedance torque controller.
 
 PyBullet in `p.DIRECT` mode, one client per `PandaSim`. The peg is a fixed link of the robot
-(common/shapes.py), so there is no constraint to slip. Every physics step applies
+(domains/peg/shapes.py), so there is no constraint to slip. Every physics step applies
 
     tau = J^T F + N^T tau_null + g(q, qdot),   F = K e - D xdot,     tau clipped to the Panda's limits
 
@@ -30,7 +30,7 @@ import math
 import numpy as np
 import pybullet as p
 
-from common import shapes
+from domains.peg import shapes
 
 N_JOINTS = 7
 TORQUE_LIMIT = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])        # Nm (Franka datasheet)

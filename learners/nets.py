@@ -9,7 +9,7 @@ import math
 import torch
 import torch.nn as nn
 
-from common.artifacts import load_torch
+from infra.artifacts import load_torch
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 LOG_2PI = math.log(2 * math.pi)

@@ -9,8 +9,9 @@ from pathlib import Path
 
 import torch
 
-from common import artifacts, nets
-from common.config import METHODS
+from infra import artifacts
+from learners import nets
+from infra.config import METHODS
 
 
 def skill_model_path(cfg, case, method):
@@ -61,7 +62,7 @@ def deterministic_actor(checkpoint, method, skill_model=None):
 
 def episode(env, act, reset_seed, on_step=None):
     """One episode from env.reset(seed=reset_seed); on_step(t, info) after the reset (t = 0) and after
-    each action. Returns return, steps, success, insertion_depth (summed as stage 04 sums them)."""
+    each action. Returns return, steps, success and env.EPISODE_INFO (summed as stage 04 sums them)."""
     obs, info = env.reset(seed=reset_seed)
     if on_step is not None:
         on_step(0, info)
@@ -78,4 +79,4 @@ def episode(env, act, reset_seed, on_step=None):
                 break
         ep_return += chunk_return
     return {"return": ep_return, "steps": t, "success": bool(info["success"]),
-            "insertion_depth": float(info["insertion_depth"])}
+            **{key: float(info[key]) for key in env.EPISODE_INFO}}

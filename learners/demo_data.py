@@ -1,36 +1,36 @@
-"""Reading the demos of stage 01 for stages 02 and 03: the per-shape split by episode, transitions,
+"""Reading the demos of stage 01 for stages 02 and 03: the per-task split by episode, transitions,
 and H-step action windows. Both stages use the same split, so held-out episodes are the same.
 """
 from pathlib import Path
 
 import numpy as np
 
-from common.artifacts import fail, load_npz
-from common.config import SHAPES
+from infra.artifacts import fail, load_npz
 
 MADE_BY = "01_collect_demos.py (make demos)"
 
 
-def demo_path(cfg, shape):
-    return Path(cfg.artifacts_dir) / "demos" / f"{shape}.npz"
+def demo_path(cfg, name):
+    """A task's demos (name = the task) or its probe episodes (name = probe_<task>)."""
+    return Path(cfg.artifacts_dir) / "demos" / f"{name}.npz"
 
 
-def load_demos(cfg, shape):
-    """The demo arrays of one shape (exits naming the file and stage 01 if it is missing)."""
-    return load_npz(demo_path(cfg, shape), MADE_BY)
+def load_demos(cfg, name):
+    """The demo arrays of one task (exits naming the file and stage 01 if it is missing)."""
+    return load_npz(demo_path(cfg, name), MADE_BY)
 
 
-def split_episodes(demo, held_out_fraction, seed, shape):
-    """(train, held_out) episode ids of one shape's demos, a random split by episode.
+def split_episodes(demo, held_out_fraction, seed, task, tasks):
+    """(train, held_out) episode ids of one task's demos, a random split by episode.
 
-    The permutation is seeded by (seed, shape) only, so a shape's split is the same in every case
-    and every stage, and does not depend on which other shapes are loaded.
+    The permutation is seeded by (seed, the task's index in the domain's `tasks`) only, so a task's
+    split is the same in every case and every stage, and does not depend on which others are loaded.
     """
     episodes = np.arange(len(demo["lengths"]))
     if len(episodes) < 2:
-        fail(f"{shape}: {len(episodes)} demo episode(s); need at least 2 to hold one out (demos.per_shape)")
+        fail(f"{task}: {len(episodes)} demo episode(s); need at least 2 to hold one out (demos.per_task)")
     n_held = min(max(1, round(held_out_fraction * len(episodes))), len(episodes) - 1)
-    perm = np.random.default_rng([seed, SHAPES.index(shape)]).permutation(episodes)
+    perm = np.random.default_rng([seed, list(tasks).index(task)]).permutation(episodes)
     return np.sort(perm[n_held:]), np.sort(perm[:n_held])
 
 
@@ -38,12 +38,6 @@ def transitions(demo, episodes):
     """(obs, actions, next_obs) of the rows belonging to `episodes`, in file order."""
     rows = np.isin(demo["episode"], episodes)
     return demo["obs"][rows], demo["actions"][rows], demo["next_obs"][rows]
-
-
-def in_contact(obs, next_obs, threshold):
-    """Transitions in contact: |f_z| (the observation's last entry) above threshold at s or s'.
-    numpy arrays or torch tensors [n, obs_dim] -> bool [n] of the same kind."""
-    return (abs(obs[:, -1]) > threshold) | (abs(next_obs[:, -1]) > threshold)
 
 
 def episode_rows(demo, episode):

@@ -3,7 +3,7 @@
 Resolution order (later wins):
   1. the top level of params.yaml (the default profile),
   2. `profiles.<name>` of params.yaml, merged key by key (`--profile smoke`),
-  3. dotted overrides from the command line: `demos.per_shape=5 seed=7 artifacts_dir=/tmp/a`.
+  3. dotted overrides from the command line: `demos.per_task=5 seed=7 artifacts_dir=/tmp/a`.
 
 Every key must be declared in SCHEMA below with its type and range; an unknown key, a wrong type
 or an out-of-range value raises ConfigError naming the key. Stage scripts turn that into a one-line
@@ -16,9 +16,10 @@ from pathlib import Path
 
 import yaml
 
+from domains import DOMAINS, domain_schema, domain_tasks
+
 ROOT = Path(__file__).resolve().parent.parent
 PARAMS_PATH = ROOT / "params.yaml"
-SHAPES = ("circle", "hexagon", "square", "triangle")
 
 
 class ConfigError(ValueError):
@@ -26,7 +27,7 @@ class ConfigError(ValueError):
 
 
 class Config(dict):
-    """A nested dict that also reads as attributes: cfg.demos.per_shape == cfg["demos"]["per_shape"]."""
+    """A nested dict that also reads as attributes: cfg.demos.per_task == cfg["demos"]["per_task"]."""
 
     def __getattr__(self, name):
         try:
@@ -123,16 +124,18 @@ def Range(lo, hi):
     return check
 
 
-def Cases():
-    """cases: {target_shape: [prior shapes]}: the target is never one of its own priors."""
+def Cases(tasks=None):
+    """cases: {target task: [prior tasks]} among the domain's tasks (None: any names, checked later
+    against the tasks the resolved config defines); the target is never its own prior."""
     def check(key, v):
         if not isinstance(v, dict) or not v:
-            _fail(key, v, "expected a mapping target -> list of prior shapes")
+            _fail(key, v, "expected a mapping target -> list of prior tasks")
         for target, priors in v.items():
-            Choice(*SHAPES)(f"{key}.{target}", target)
-            List(Choice(*SHAPES), 1, 3, unique=True)(f"{key}.{target}", priors)
+            task = Choice(*tasks) if tasks else Str()
+            task(f"{key}.{target}", target)
+            List(task, 1, len(tasks) - 1 if tasks else math.inf, unique=True)(f"{key}.{target}", priors)
             if target in priors:
-                _fail(f"{key}.{target}", priors, "the target shape cannot be one of its priors")
+                _fail(f"{key}.{target}", priors, "the target task cannot be one of its priors")
         return v
     return check
 
@@ -140,73 +143,22 @@ def Cases():
 # ----------------------------------------------------------------------------------------------
 # SCHEMA: every key of params.yaml, dotted. Values live in params.yaml only.
 # ----------------------------------------------------------------------------------------------
+# Shared by every domain. Each domain adds its own keys (domains/<name>/schema.py: its env, demos, ...)
+# and sets, in its section of params.yaml, the keys marked per domain below.
 SCHEMA = {
     # --- top level ---
+    "domain": Choice(*DOMAINS),
     "seed": Int(0, 2**31 - 1),
-    "artifacts_dir": Str(),
-    "results_dir": Str(),
     "torch_threads": Int(1, 64),
-    "cases": Cases(),
 }
-# --- env: simulation, controller, shapes, task (common/sim.py, common/shapes.py, common/env.py) ---
-ENV_SCHEMA = {
-    "physics_hz": Int(60, 2000),
-    "action_repeat": Int(1, 100),
-    "solver_iterations": Int(1, 1000),
-    "episode_steps": Int(1, 10000),
-    "max_step_xyz": Float(1e-5, 0.05),
-    "max_step_yaw": Float(1e-5, 0.5),
-    "stiffness_trans": Range(10.0, 5000.0),
-    "stiffness_yaw": Range(0.5, 200.0),
-    "stiffness_rot_xy": Float(0.5, 500.0),
-    "stiffness_null": Float(0.0, 500.0),
-    "damping_ratio": Float(0.05, 2.0),
-    "friction": Float(0.0, 2.0),
-    "workspace_xy": Float(0.001, 0.2),
-    "workspace_z": Range(-0.2, 0.5),
-    "workspace_yaw": Float(0.0, 2.5),
-    "peg_size": Float(0.005, 0.08),
-    "peg_length": Float(0.03, 0.3),
-    "peg_protrusion": Float(0.0, 0.2),
-    "clearance": Float(0.0001, 0.01),
-    "hole_depth": Float(0.005, 0.15),
-    "hole_wall": Float(0.005, 0.2),
-    "hole_floor": Float(0.002, 0.1),
-    "circle_sides": Int(8, 128),
-    "hole_x": Float(0.2, 0.8),
-    "hole_y": Float(-0.5, 0.5),
-    "hole_top_z": Float(0.0, 0.6),
-    "success_depth": Float(0.001, 0.15),
-    "init_height": Float(0.0, 0.2),
-    "init_xy_radius": Float(0.0, 0.1),
-    "init_yaw_range": Float(0.0, 1.5),
-    "hole_estimate_error": Float(0.0, 0.05),
-    "reward_dist_scale": Float(0.0, 1000.0),
-    "success_bonus": Float(0.0, 1000.0),
+PER_DOMAIN = {  # and `cases`, checked against the domain's tasks
+    "artifacts_dir": Str(),                   # where every stage writes (one folder per stage)
+    "results_dir": Str(),                     # where stage 05 writes the figures and tables
+    "demos.per_task": Int(1, 100000),         # stage 01: successful demos kept per task
+    "demos.max_attempts": Int(1, 1000000),    # expert episodes per task before stage 01 gives up
+    "demos.probe_episodes": Int(1, 100000),   # episodes per task of the shared probe policy
 }
-# --- demos: scripted expert and stage 01 (common/expert.py, 01_collect_demos.py) ---
-DEMOS_SCHEMA = {
-    "per_shape": Int(1, 100000),
-    "max_attempts": Int(1, 1000000),
-    "action_noise": Float(0.0, 2.0),
-    "stiffness_noise": Float(0.0, 2.0),
-    "estimate_error": Float(0.0, 0.05),
-    "probe_episodes": Int(1, 100000),
-    "approach_height": Float(0.0, 0.1),
-    "xy_tolerance": Float(1e-5, 0.05),
-    "yaw_tolerance": Float(1e-4, 1.0),
-    "descend_force": Float(0.0, 100.0),
-    "stuck_depth": Float(0.0, 0.05),
-    "stuck_steps": Int(1, 1000),
-    "spiral_pitch": Float(1e-5, 0.01),
-    "spiral_step": Float(1e-5, 0.02),
-    "stiff_trans": Float(10.0, 5000.0),
-    "compliant_trans": Float(10.0, 5000.0),
-    "insert_trans_z": Float(10.0, 5000.0),
-    "stiff_yaw": Float(0.5, 200.0),
-    "compliant_yaw": Float(0.5, 200.0),
-}
-# --- skills: stage 02 (02_train_vae_priors.py, common/nets.py) ---
+# --- skills: stage 02 (02_train_vae_priors.py, learners/nets.py) ---
 SKILLS_SCHEMA = {
     "prior_min_log_std": Float(-10.0, 1.0),
     "horizon": Int(1, 100),
@@ -223,20 +175,19 @@ SKILLS_SCHEMA = {
     "held_out_fraction": Float(0.01, 0.9),
     "bc_action_clip": Float(0.5, 1.0),
 }
-# --- discriminator: stage 03 (03_train_discriminator.py) and task weights (common/weights.py) ---
+# --- discriminator: stage 03 (03_train_discriminator.py) and task weights (learners/weights.py) ---
 DISCRIMINATOR_SCHEMA = {
     "hidden": List(Int(1, 4096), 1, 6),
     "steps": Int(1, 10**7),
     "batch_size": Int(1, 65536),
     "lr": Float(1e-7, 1.0),
     "held_out_fraction": Float(0.01, 0.9),
-    "contact_threshold": Float(0.0, 1000.0),
 }
-# --- rl: stage 04 (04_train_mprrl.py, common/sac.py) ---
+# --- rl: stage 04 (04_train_mprrl.py, learners/sac.py) ---
 # The methods: the one home of their names and of what each one is (stages 04 and 05, README).
 #   learner   skill (SAC over skills z, regularised towards skill priors) | flat (SAC on the 8-d action)
-#   priors    per_shape (one per prior shape, task weights) | pooled | oracle (the target's own) | none
-#   weights   adaptive | hardmax | uniform (common/weights.py); None for one prior or flat
+#   priors    per_task (one per prior task, task weights) | pooled | oracle (the target's own) | none
+#   weights   adaptive | hardmax | uniform (learners/weights.py); None for one prior or flat
 #   regularizer  weighted_kl (the paper's Gamma) | product_prior (KL to the weighted product of priors)
 #   discriminator  demos (trained on the experts' demos) | dynamics (on one shared probe policy's transitions)
 def _skill(priors, weights=None, regularizer="weighted_kl", discriminator=None, what=""):
@@ -245,20 +196,20 @@ def _skill(priors, weights=None, regularizer="weighted_kl", discriminator=None, 
 
 
 METHODS = {
-    "mprrl_adaptive": _skill("per_shape", "adaptive", discriminator="demos",
+    "mprrl_adaptive": _skill("per_task", "adaptive", discriminator="demos",
                              what="MPR-RL (paper): weighted KL, softmax weights of the demo discriminator"),
-    "mprrl_hardmax": _skill("per_shape", "hardmax", discriminator="demos",
+    "mprrl_hardmax": _skill("per_task", "hardmax", discriminator="demos",
                             what="MPR-RL: weighted KL, one-hot argmax of the demo discriminator"),
-    "mprrl_uniform": _skill("per_shape", "uniform", what="MPR-RL: weighted KL, weights 1/m"),
-    "mprrl_adaptive_pp": _skill("per_shape", "adaptive", "product_prior", "demos",
+    "mprrl_uniform": _skill("per_task", "uniform", what="MPR-RL: weighted KL, weights 1/m"),
+    "mprrl_adaptive_pp": _skill("per_task", "adaptive", "product_prior", "demos",
                                 what="as mprrl_adaptive, KL to the product prior (no floor c in critic, alpha)"),
-    "mprrl_hardmax_pp": _skill("per_shape", "hardmax", "product_prior", "demos",
+    "mprrl_hardmax_pp": _skill("per_task", "hardmax", "product_prior", "demos",
                                what="as mprrl_hardmax with the product prior (one-hot: KL to one prior)"),
-    "mprrl_uniform_pp": _skill("per_shape", "uniform", "product_prior",
+    "mprrl_uniform_pp": _skill("per_task", "uniform", "product_prior",
                                what="as mprrl_uniform with the product prior"),
-    "mprrl_adaptive_dyn": _skill("per_shape", "adaptive", discriminator="dynamics",
+    "mprrl_adaptive_dyn": _skill("per_task", "adaptive", discriminator="dynamics",
                                  what="as mprrl_adaptive, weights from the dynamics discriminator"),
-    "mprrl_adaptive_dyn_pp": _skill("per_shape", "adaptive", "product_prior", "dynamics",
+    "mprrl_adaptive_dyn_pp": _skill("per_task", "adaptive", "product_prior", "dynamics",
                                     what="dynamics discriminator and product prior together"),
     "spirl": _skill("pooled", what="SPiRL: one prior on the pooled prior-shape demos"),
     "spirl_oracle": _skill("oracle", what="SPiRL with the target shape's own skill model and prior"),
@@ -302,13 +253,12 @@ PLOTS_SCHEMA = {
     "smooth_episodes": Int(1, 10_000),
     "final_episodes": Int(1, 10_000),
     "success_threshold": Float(0.0, 1.0),
-    "waypoint_seed": Int(0, 2**31 - 1),
     "prior_rollout_episodes": Int(1, 100000),
     "dpi": Int(50, 600),
     "video_every": Int(1, 1000),
     "video_width": Int(32, 1280),
 }
-for _section, _schema in [("env", ENV_SCHEMA), ("demos", DEMOS_SCHEMA), ("skills", SKILLS_SCHEMA),
+for _section, _schema in [("skills", SKILLS_SCHEMA),
                           ("discriminator", DISCRIMINATOR_SCHEMA), ("rl", RL_SCHEMA),
                           ("plots", PLOTS_SCHEMA)]:
     SCHEMA.update({f"{_section}.{k}": v for k, v in _schema.items()})
@@ -341,17 +291,32 @@ def _unflatten(flat):
     return root
 
 
-def _check_keys(flat, where):
+def _check_keys(flat, schema, where):
     for key in flat:
-        if key not in SCHEMA:
+        if key not in schema:
             section = key.split(".")[0]
-            near = sorted(k for k in SCHEMA if k.startswith(section + "."))[:8]
+            near = sorted(k for k in schema if k.startswith(section + "."))[:8]
             hint = f" (known keys in '{section}': {', '.join(near)}, ...)" if near else ""
             raise ConfigError(f"{where}: unknown key '{key}'{hint}")
 
 
+def schema_for(domain):
+    """Every key of a config of `domain`: the shared ones, the per-domain ones and the domain's own."""
+    return {**SCHEMA, **PER_DOMAIN, "cases": Cases(), **domain_schema(domain)}
+
+
+def _split_domains(raw, where):
+    """(the shared part, {domain: its section}) of params.yaml's top level or of a profile."""
+    raw = dict(raw or {})
+    sections = {d: raw.pop(d) or {} for d in DOMAINS if d in raw}
+    for d, section in sections.items():
+        if not isinstance(section, dict):
+            raise ConfigError(f"{where}: section '{d}' must be a mapping, got {section!r}")
+    return raw, sections
+
+
 def parse_override(text):
-    """'demos.per_shape=5' -> ('demos.per_shape', 5); values are read as YAML scalars/lists."""
+    """'demos.per_task=5' -> ('demos.per_task', 5); values are read as YAML scalars/lists."""
     if "=" not in text:
         raise ConfigError(f"override '{text}' is not of the form key=value")
     key, raw = text.split("=", 1)
@@ -363,7 +328,12 @@ def parse_override(text):
 
 
 def load(profile="default", overrides=(), params_path=PARAMS_PATH):
-    """Resolve params.yaml + profile + overrides ('key=value' strings or a dict) into a Config."""
+    """Resolve params.yaml + profile + overrides ('key=value' strings or a dict) into a Config.
+
+    The domain (`domain`: an override wins over the profile, the profile over params.yaml) picks which
+    section of params.yaml (`peg:`, `maze:`) is merged over the shared keys, in params.yaml and in the
+    profile alike. An override `<domain>.key=value` applies only when that domain runs, so one command
+    line can serve both (`make all ARGS="maze.rl.seeds=5"`)."""
     params_path = Path(params_path)
     try:
         raw = yaml.safe_load(params_path.read_text())
@@ -374,31 +344,40 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
     if not isinstance(raw, dict):
         raise ConfigError(f"{params_path}: expected a mapping at the top level")
     profiles = raw.pop("profiles", {}) or {}
-    flat = _flatten(raw)
-    _check_keys(flat, str(params_path.name))
-    missing = sorted(set(SCHEMA) - set(flat))
-    if missing:
-        raise ConfigError(f"{params_path.name}: missing keys {missing}")
-    if profile != "default":
-        if profile not in profiles:
-            raise ConfigError(f"unknown profile '{profile}' (params.yaml has: default, "
-                              f"{', '.join(profiles)})")
-        prof = _flatten(profiles[profile] or {})
-        _check_keys(prof, f"profile '{profile}'")
-        flat.update(prof)
+    shared, sections = _split_domains(raw, params_path.name)
+    if profile != "default" and profile not in profiles:
+        raise ConfigError(f"unknown profile '{profile}' (params.yaml has: default, {', '.join(profiles)})")
+    prof_shared, prof_sections = _split_domains(profiles.get(profile), f"profile '{profile}'")
     if isinstance(overrides, dict):
         items = list(_flatten(overrides).items())
     else:
         items = [parse_override(o) for o in overrides]
+    domain = next((v for k, v in reversed(items) if k == "domain"), prof_shared.get("domain", shared.get("domain")))
+    Choice(*DOMAINS)("domain", domain)
+    schema = schema_for(domain)
+
+    flat = _flatten(shared) | _flatten(sections.get(domain, {}))
+    _check_keys(flat, schema, f"{params_path.name} (domain {domain})")
+    missing = sorted(set(schema) - set(flat))
+    if missing:
+        raise ConfigError(f"{params_path.name}: missing keys {missing} (domain {domain})")
+    prof = _flatten(prof_shared) | _flatten(prof_sections.get(domain, {}))
+    _check_keys(prof, schema, f"profile '{profile}' (domain {domain})")
+    flat.update(prof)
     for key, value in items:
         head, _, rest = key.partition(".")
+        if head in DOMAINS and rest:  # <domain>.key=value: only for that domain
+            if head != domain:
+                continue
+            key, (head, _, rest) = rest, rest.partition(".")
         if head in _LEAF_MAPPINGS and rest:  # e.g. cases.hexagon=[circle, square]
             flat[head] = {**flat[head], rest: value}
             continue
-        _check_keys({key: value}, "override")
+        _check_keys({key: value}, schema, "override")
         flat[key] = value
-    flat = {key: SCHEMA[key](key, v) for key, v in flat.items()}
+    flat = {key: schema[key](key, v) for key, v in flat.items()}
     cfg = _unflatten(flat)
+    Cases(domain_tasks(cfg))("cases", cfg.cases)  # the tasks may be data of the config (the maze's layouts)
     cfg["profile"] = profile
     return cfg
 
@@ -415,7 +394,7 @@ def make_parser(doc):
     """An argparse parser with --profile, --params and positional dotted overrides."""
     parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("overrides", nargs="*", metavar="key=value",
-                        help="dotted overrides of params.yaml, e.g. demos.per_shape=5 seed=7")
+                        help="dotted overrides of params.yaml, e.g. demos.per_task=5 seed=7")
     parser.add_argument("--profile", default="default",
                         help="a profile of params.yaml merged over the defaults (e.g. smoke)")
     parser.add_argument("--params", default=str(PARAMS_PATH), help="the parameter file")

@@ -1,0 +1,38 @@
+"""The domains: families of tasks that share states and actions and differ in dynamics.
+
+A domain is a package domains/<name>/ with a section `<name>:` in params.yaml. The stages ask it for
+what they need (`get(cfg.domain)`) and know nothing else of it; adding a domain means adding its
+package and its section, not editing stages 02-04. Its module domain.py provides:
+  TASKS or tasks(cfg)   the task names (cases pick a target and its priors among them)
+  OBS_DIM, ACT_DIM      observation and action sizes
+  OBS_SCALE             fixed scales the networks divide observations by (O(1) inputs)
+  CODE                  {"env": [files], "expert": [files]}: what its env and expert depend on (fingerprints)
+  make_env(task, env_cfg, starts="task", render_mode=None)   a gymnasium.Env with info["success"] and
+                        EPISODE_INFO, the keys of an episode's last info that stage 04 logs besides success;
+                        starts: "task" (the task's starts), "demos" (stage 01's demos), "probe" (its probes)
+  make_expert(env, demos_cfg, probe=False)   .reset(rng), .act(obs): the scripted expert or the probe
+                        policy of the dynamics discriminator (one policy for every task)
+  split(cfg, priors, obs, next_obs)   (bool mask [n], (name in, name out)): the split of D's table
+  results(cfg, runs, results_dir)     markdown lines of the domain's own figures and tables (stage 05)
+and a schema module domains/<name>/schema.py with SCHEMA ({dotted key: validator} of its own keys)
+that imports nothing heavy: the config reads it before any stage runs.
+"""
+import importlib
+
+DOMAINS = ("peg", "maze")
+
+
+def get(name):
+    """The domain's interface, domains/<name>/domain.py (imports its simulator)."""
+    return importlib.import_module(f"domains.{name}.domain")
+
+
+def domain_schema(name):
+    """{dotted key: validator} of a domain's own keys of params.yaml."""
+    return importlib.import_module(f"domains.{name}.schema").SCHEMA
+
+
+def domain_tasks(cfg):
+    """The task names of the resolved config's domain (fixed, or data of its config)."""
+    schema = importlib.import_module(f"domains.{cfg['domain']}.schema")
+    return tuple(schema.tasks(cfg)) if hasattr(schema, "tasks") else tuple(schema.TASKS)

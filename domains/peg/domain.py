@@ -1,0 +1,38 @@
+"""The peg domain: peg-in-hole on a Franka Panda in PyBullet, four peg/hole shapes (the paper's family).
+
+What the stages ask of a domain (domains/__init__.py lists it); the simulation lives in shapes.py,
+sim.py and env.py, the scripted expert and the shared probe in expert.py, the figures of stage 05
+that only a peg has (10 waypoints, weights against yaw misalignment) in figures.py.
+"""
+from pathlib import Path
+
+from domains.peg import expert as _expert
+from domains.peg.env import ACT_DIM, OBS_DIM, OBS_SCALE, PegInHoleEnv  # noqa: F401 (the interface)
+from domains.peg.shapes import SHAPES as TASKS  # noqa: F401
+
+_HERE = Path(__file__).resolve().parent
+CODE = {"env": [_HERE / f"{m}.py" for m in ("shapes", "sim", "env")], "expert": [_HERE / "expert.py"]}
+
+
+def make_env(task, env_cfg, starts="task", render_mode=None):
+    """The shape's PegInHoleEnv. Demos and probes start as the task does (above the hole)."""
+    return PegInHoleEnv(task, render_mode=render_mode, **env_cfg)
+
+
+def make_expert(env, demos_cfg, probe=False):
+    """The scripted expert of env's shape, or (probe) the shared probe: the same script with a yaw goal
+    drawn from its rng instead of the shape's nearest fit, so it commands the same in every shape."""
+    return _expert.ScriptedExpert(env, demos_cfg, probe=probe)
+
+
+def split(cfg, priors, obs, next_obs):
+    """Transitions in contact (|f_z| above discriminator.contact_threshold at s or s') and in free space:
+    the shapes differ only in contact, so that is where D can tell them apart."""
+    threshold = cfg.discriminator.contact_threshold
+    return (abs(obs[:, -1]) > threshold) | (abs(next_obs[:, -1]) > threshold), ("contact", "free")
+
+
+def results(cfg, runs, results_dir):
+    """The peg's own figures and tables of stage 05 (figures.py)."""
+    from domains.peg import figures  # matplotlib and the stage-05 helpers: only for stage 05
+    return figures.results(cfg, runs, results_dir)
