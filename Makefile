@@ -1,13 +1,14 @@
 # mprrl-kit: the pipeline 01 -> 05 as file targets, so `make` reruns only what is stale.
-#   make all       full reproduction on the default profile (both cores), figures into results/
-#   make smoke     the same chain on the smoke profile (a few minutes; artifacts_smoke/)
+#   make all       full reproduction on the default profile (both cores), both domains (peg, then maze)
+#   make smoke     the same chain on the smoke profile (a few minutes; artifacts_smoke/<domain>/)
 #   make test      unit + integration + end-to-end smoke tests (what CI runs)
 #   make bench     simulation and SAC-update speed, and the SB3 peer script on tiny settings
-#   make peer      SB3's SAC (defaults) on the registered env, rl.seeds seeds of PEER_CASE (both cores)
-#   make demos | skills | discriminator | rl | plots    one stage (and what it needs)
+#   make peer      SB3's SAC (defaults) on the registered peg env, rl.seeds seeds of PEER_CASE (both cores)
+#   make demos | skills | discriminator | gates | rl | plots    one stage (and what it needs)
 #   make rl RUNNER=ray [RAY_ADDRESS=host:port]   the RL runs as Ray tasks, on this machine or a cluster
 #                  (installs requirements-cluster.txt; see README "Running on a cluster")
-# Choose a profile with PROFILE=smoke; pass extra dotted overrides with ARGS="seed=3"; PEER_CASE=square.
+# Choose a domain with DOMAIN=maze (default: `all` and `smoke` run every domain the profile runs, a single
+# stage runs params.yaml's `domain`), a profile with PROFILE=smoke, extra dotted overrides with ARGS="seed=3".
 # Every target installs .venv from requirements.txt first when it is missing or older than the file.
 
 PYTHON  ?= python3
@@ -21,16 +22,19 @@ RUNNER  ?= make
 RAY_ADDRESS ?=
 CLUSTER := $(VENV)/.cluster-installed
 PEER_CASE ?= hexagon
+DOMAIN  ?=
 export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: all smoke test bench peer venv pipeline demos skills discriminator rl plots clean clean-smoke
+.PHONY: all smoke test bench peer venv pipeline demos skills discriminator gates rl plots clean clean-smoke
 
+# `all` and `smoke`: the pipeline once per domain, one domain after the other (each on both cores).
 all: $(STAMP)
-	$(MAKE) --no-print-directory -j$(JOBS) pipeline PROFILE=$(PROFILE)
+	for d in $(or $(DOMAIN),$(DOMAINS)); do \
+	  $(MAKE) --no-print-directory -j$(JOBS) pipeline PROFILE=$(PROFILE) DOMAIN=$$d || exit $$?; done
 
 smoke: $(STAMP)
-	$(MAKE) --no-print-directory -j$(JOBS) pipeline PROFILE=smoke
+	$(MAKE) --no-print-directory all PROFILE=smoke
 
 test: $(STAMP) $(CLUSTER)
 	$(PY) -m pytest -q tests
@@ -56,39 +60,49 @@ $(VENV)/.bench-installed: bench/requirements-bench.txt $(STAMP)
 	touch $@
 
 # ---- the pipeline (evaluated once .venv exists, so the paths come from params.yaml) -------------
+CFG_ARGS := $(if $(DOMAIN),domain=$(DOMAIN)) $(ARGS)
 ifneq ($(wildcard $(PY)),)
-ART     := $(shell $(PY) -c 'from infra.config import load; print(load("$(PROFILE)", "$(ARGS)".split()).artifacts_dir)' 2>/dev/null)
-RESULTS := $(shell $(PY) -c 'from infra.config import load; print(load("$(PROFILE)", "$(ARGS)".split()).results_dir)' 2>/dev/null)
-RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(ARGS) 2>/dev/null)
+# one call: the resolved domain, artifacts and results folders, and the domains the profile runs
+RESOLVED := $(shell $(PY) -c 'from infra.config import load, profile_domains; \
+              c = load("$(PROFILE)", "$(CFG_ARGS)".split()); \
+              print(c.domain, c.artifacts_dir, c.results_dir, *profile_domains("$(PROFILE)"))' 2>/dev/null)
+D       := $(word 1,$(RESOLVED))
+ART     := $(word 2,$(RESOLVED))
+RESULTS := $(word 3,$(RESOLVED))
+DOMAINS := $(wordlist 4,99,$(RESOLVED))
+RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(CFG_ARGS) 2>/dev/null)
 ifneq ($(filter peer,$(MAKECMDGOALS)),)
 PEER_SEEDS := $(shell $(PY) -c 'from infra.config import load; \
-                print(*range(load("$(PROFILE)", "$(ARGS)".split()).rl.seeds))' 2>/dev/null)
+                print(*range(load("$(PROFILE)", "$(CFG_ARGS)".split()).rl.seeds))' 2>/dev/null)
 endif
 endif
-STAGE_ARGS := --profile $(PROFILE) $(ARGS)
-# What each stage's code depends on (a change reruns that stage and everything after it).
-SIM_CODE   := infra/config.py infra/artifacts.py domains/peg/shapes.py domains/peg/sim.py domains/peg/env.py \
-              $(wildcard domains/peg/assets/*) params.yaml
+STAGE_ARGS := --profile $(PROFILE) $(CFG_ARGS)
+# What each stage's code depends on (a change reruns that stage and everything after it; a stage itself
+# skips what its fingerprint says is up to date, so a change elsewhere in the domain costs only a start).
+SIM_CODE   := infra/config.py infra/artifacts.py domains/__init__.py $(wildcard domains/$(D)/*.py) \
+              $(wildcard domains/$(D)/assets/*) params.yaml
 NET_CODE   := infra/config.py infra/artifacts.py learners/nets.py learners/demo_data.py params.yaml
 
 DEMOS   := $(ART)/demos/summary.csv
 SKILLS  := $(ART)/skills/metrics.csv
 DISC    := $(ART)/discriminator/metrics.csv
+GATES   := $(RESULTS)/gates.md
 RL_RUNS := $(foreach run,$(RUNS),$(ART)/rl/$(run)/summary.json)
 PLOTS   := $(RESULTS)/results.md
 PEER_RUNS := $(foreach k,$(PEER_SEEDS),$(ART)/peer/$(PEER_CASE)/sb3_sac/seed$(k)/summary.json)
 
 pipeline: $(STAMP)
-	@test -n "$(ART)" || { echo "error: cannot resolve params.yaml for PROFILE=$(PROFILE)"; \
-	  $(PY) -c 'from infra.config import load; load("$(PROFILE)", "$(ARGS)".split())'; exit 2; }
+	@test -n "$(ART)" || { echo "error: cannot resolve params.yaml for PROFILE=$(PROFILE) $(CFG_ARGS)"; \
+	  $(PY) -c 'from infra.config import load; load("$(PROFILE)", "$(CFG_ARGS)".split())'; exit 2; }
 	$(MAKE) --no-print-directory $(PLOTS)
 
 demos: $(STAMP) ; $(MAKE) --no-print-directory $(DEMOS)
 skills: $(STAMP) ; $(MAKE) --no-print-directory $(SKILLS)
 discriminator: $(STAMP) ; $(MAKE) --no-print-directory $(DISC)
+gates: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(GATES)
 ifeq ($(RUNNER),ray)
 rl: $(STAMP) $(CLUSTER)
-	$(MAKE) --no-print-directory -j$(JOBS) $(SKILLS) $(DISC)
+	$(MAKE) --no-print-directory -j$(JOBS) $(SKILLS) $(DISC) $(GATES)
 	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --launcher ray $(if $(RAY_ADDRESS),--address $(RAY_ADDRESS))
 else
 rl: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(RL_RUNS)
@@ -96,7 +110,7 @@ endif
 plots: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(PLOTS)
 peer: $(STAMP) $(VENV)/.bench-installed ; $(MAKE) --no-print-directory -j$(JOBS) $(PEER_RUNS)
 
-$(DEMOS): 01_collect_demos.py domains/peg/expert.py $(SIM_CODE)
+$(DEMOS): 01_collect_demos.py $(SIM_CODE)
 	$(PY) 01_collect_demos.py $(STAGE_ARGS)
 
 $(SKILLS): 02_train_vae_priors.py $(DEMOS) $(NET_CODE)
@@ -105,10 +119,14 @@ $(SKILLS): 02_train_vae_priors.py $(DEMOS) $(NET_CODE)
 $(DISC): 03_train_discriminator.py learners/weights.py $(DEMOS) $(NET_CODE)
 	$(PY) 03_train_discriminator.py $(STAGE_ARGS)
 
+# The gates (what the family and its priors must do before any RL run): measured, then the grid.
+$(GATES): 03b_check_gates.py $(SKILLS) $(DISC) $(SIM_CODE) $(NET_CODE)
+	$(PY) 03b_check_gates.py $(STAGE_ARGS)
+
 # One RL run per target: $* is <case>/<method>/seed<k>, so `make -j2` runs two at a time.
 # The stage itself skips a run whose fingerprint (settings, models, code) is unchanged, so touching
 # params.yaml for another stage does not retrain; an incomplete run resumes from its checkpoint.
-$(ART)/rl/%/summary.json: 04_train_mprrl.py learners/sac.py learners/weights.py $(SKILLS) $(DISC) \
+$(ART)/rl/%/summary.json: 04_train_mprrl.py learners/sac.py learners/weights.py $(SKILLS) $(DISC) $(GATES) \
                           $(SIM_CODE) $(NET_CODE)
 	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --case $(word 1,$(subst /, ,$*)) \
 	  --method $(word 2,$(subst /, ,$*)) --seed $(patsubst seed%,%,$(word 3,$(subst /, ,$*)))
@@ -118,7 +136,7 @@ $(ART)/peer/%/summary.json: bench/peer_sb3.py $(SIM_CODE)
 	$(PY) bench/peer_sb3.py $(STAGE_ARGS) --case $(word 1,$(subst /, ,$*)) \
 	  --seed $(patsubst seed%,%,$(word 3,$(subst /, ,$*)))
 
-$(PLOTS): 05_eval_plots.py learners/rollout.py $(RL_RUNS) $(wildcard $(ART)/peer/*/sb3_sac/seed*/summary.json) \
+$(PLOTS): 05_eval_plots.py learners/rollout.py learners/stats.py $(RL_RUNS) $(GATES) $(wildcard $(ART)/peer/*/sb3_sac/seed*/summary.json) \
           $(SIM_CODE) $(NET_CODE)
 	$(PY) 05_eval_plots.py $(STAGE_ARGS)
 

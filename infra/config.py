@@ -382,6 +382,13 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
     return cfg
 
 
+def profile_domains(profile="default", params_path=PARAMS_PATH):
+    """The domains a profile runs: the one it names (`domain:`, e.g. v1 is the peg's), else every domain."""
+    profiles = (yaml.safe_load(Path(params_path).read_text()) or {}).get("profiles") or {}
+    named = (profiles.get(profile) or {}).get("domain")
+    return [named] if named else list(DOMAINS)
+
+
 def dump(cfg):
     """The resolved config as YAML text (what stages print and save beside their artifacts)."""
     return yaml.safe_dump(cfg.to_dict() if isinstance(cfg, Config) else cfg, sort_keys=False)

@@ -167,6 +167,6 @@ def improvement_table(scores_by_method, reference, reps, seed):
 
 
 def decides(a_lo, a_hi, b_lo, b_hi):
-    """"a" or "b" if that interval lies wholly above the other, else "undecided" (they overlap or touch,
-    or a bound is NaN). For a probability of improvement pass (p_lo, p_hi, 0.5, 0.5)."""
+    """Which interval lies wholly above the other, "a" or "b"; "undecided" if they overlap or touch
+    (or a bound is NaN). For a probability of improvement pass (p_lo, p_hi, 0.5, 0.5)."""
     return "a" if a_lo > b_hi else "b" if b_lo > a_hi else "undecided"

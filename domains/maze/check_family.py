@@ -1,0 +1,97 @@
+"""The maze family's checks with scripted experts, no learning (SPEC section 10; rows of the gate table).
+
+    python -m domains.maze.check_family [episodes] [expert_episodes]
+
+For each maze: its own expert from task starts (G1's scripted part), with episode lengths, the
+velocity std (the observation's velocity scale) and the time per env step. For each case: each
+prior maze's expert alone in the target, the uniform average of the priors' experts (noiseless
+actions averaged, then one noise draw of std demos.action_noise), and the region switch (one prior's
+expert west of switch_column, another's from it on). Episode i resets with seed i and draws its
+noise from numpy's default_rng(i), so every policy sees the same starts.
+
+PROPOSED_ENV / PROPOSED_DEMOS are the values proposed for params.yaml (env and demos sections of the
+maze family) until it holds them; the README of the family should quote the numbers this prints.
+"""
+import sys
+import time
+import numpy as np
+
+from domains.maze import expert as ex
+from domains.maze.env import MazeEnv, as_cfg
+
+PROPOSED_ENV = {
+    "layouts": {"A": [1, 0, 1, 0], "B": [0, 1, 0, 1], "C": [0, 1, 1, 0], "T": [1, 0, 0, 1]},
+    "grid_shape": [7, 11], "wall_columns": [4, 7], "gate_rows": [2, 4], "goal_cell": [3, 9],
+    "start_column": 1, "start_noise": 0.25, "action_repeat": 5, "episode_steps": 200,
+    "velocity_scale": 1.0,
+}
+PROPOSED_DEMOS = {"action_noise": 0.1, "pd_kp": 1.0, "pd_kd": 0.4, "probe_action_std": 0.3,
+                  "probe_corr_steps": 20}
+# target -> its prior mazes and the region switch (west prior, east prior) that solves it
+CASES = {"T": {"priors": ["A", "B", "C"], "switch": ["A", "B"]},
+         "C": {"priors": ["A", "B", "T"], "switch": ["B", "A"]}}
+
+
+def run_episodes(env, agent, episodes):
+    """Success count, episode lengths, velocities seen and seconds spent in env.step."""
+    wins, lengths, vels, step_s = 0, [], [], 0.0
+    for i in range(episodes):
+        obs, info = env.reset(seed=i)
+        agent.reset(np.random.default_rng(i))
+        done = False
+        while not done:
+            a = agent.act(obs)
+            t = time.perf_counter()
+            obs, _, term, trunc, info = env.step(a)
+            step_s += time.perf_counter() - t
+            vels.append(obs[2:4])
+            done = term or trunc
+        wins += info["success"]
+        lengths.append(env.t)
+    return wins, np.array(lengths), np.array(vels), step_s
+
+
+def row(check, case, maze, policy, episodes, result):
+    wins, lengths, vels, step_s = result
+    return {"check": check, "case": case, "maze": maze, "policy": policy, "success": int(wins),
+            "episodes": episodes, "len_mean": float(lengths.mean()), "len_max": int(lengths.max()),
+            "vx_std": float(vels[:, 0].std()), "vy_std": float(vels[:, 1].std()),
+            "step_us": 1e6 * step_s / len(vels)}
+
+
+def scripted_checks(env_cfg, demos_cfg, episodes=20, expert_episodes=100, cases=None, switch_column=None):
+    """Rows (dicts) of every scripted check; switch_column defaults to the first column past the first wall."""
+    env_cfg, demos_cfg = as_cfg(env_cfg), as_cfg(demos_cfg)
+    cases = CASES if cases is None else cases
+    switch_column = env_cfg.wall_columns[0] + 1 if switch_column is None else switch_column
+    rows = []
+    for maze in env_cfg.layouts:
+        env = MazeEnv(maze, env_cfg)
+        rows.append(row("own expert", "-", maze, maze, expert_episodes,
+                        run_episodes(env, ex.MazeExpert(env, demos_cfg), expert_episodes)))
+    for target, spec in cases.items():
+        env = MazeEnv(target, env_cfg)
+        for prior in spec["priors"]:
+            rows.append(row("single prior", target, target, prior, episodes,
+                            run_episodes(env, ex.layout_expert(env, prior, demos_cfg), episodes)))
+        rows.append(row("uniform average", target, target, "+".join(spec["priors"]), episodes,
+                        run_episodes(env, ex.average_expert(env, spec["priors"], demos_cfg), episodes)))
+        west, east = spec["switch"]
+        agent = ex.switched_expert(env, west, east, switch_column, demos_cfg)
+        rows.append(row("region switch", target, target, f"{west}|col{switch_column}|{east}", episodes,
+                        run_episodes(env, agent, episodes)))
+    return rows
+
+
+def format_rows(rows):
+    head = f"{'check':16} {'case':4} {'maze':4} {'policy':12} {'success':>9} {'len mean':>8} {'max':>4} " \
+           f"{'vx std':>6} {'vy std':>6} {'us/step':>7}"
+    lines = [head] + [f"{r['check']:16} {r['case']:4} {r['maze']:4} {r['policy']:12} "
+                      f"{r['success']:>4}/{r['episodes']:<4} {r['len_mean']:8.1f} {r['len_max']:4d} "
+                      f"{r['vx_std']:6.2f} {r['vy_std']:6.2f} {r['step_us']:7.0f}" for r in rows]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    args = [int(a) for a in sys.argv[1:3]]
+    print(format_rows(scripted_checks(PROPOSED_ENV, PROPOSED_DEMOS, *args)))
