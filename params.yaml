@@ -136,6 +136,13 @@ peg:
     insert_trans_z: 800.0        # N/m, vertical stiffness while descending and inserting
     stiff_yaw: 25.0              # Nm/rad, yaw stiffness while aligning
     compliant_yaw: 8.0           # Nm/rad, yaw stiffness while searching and inserting
+  gates:                         # stage 03b: measured before any RL run (README "Gates")
+    episodes: 50                 # fixed episodes per prior source: +-0.07 at a rate of 0.5
+    expert_min: 0.9              # SPEC: the expert inserts in >= 90% of episodes on every shape
+    own_prior_min: 0.8           # P2 (peg v3 issue): each shape's own prior alone inserts in >= 80%
+    non_target_max: null         # no absolute bound on the peg: the rule is relative to the own prior
+    non_target_max_ratio: 0.8    # a case tests transfer only if every non-target prior stays below 0.8 x the own
+    discriminator_min: 0.7       # the peg v3 issue's aim for the dynamics discriminator in contact
   discriminator:
     contact_threshold: 1.0     # N; a transition counts as "in contact" for the accuracy split when |f_z| of s or s' exceeds this (open: above sensor noise, below any real touch)
   plots:
@@ -147,6 +154,7 @@ profiles:
     skills: {vae_steps: 60, prior_steps: 40, bc_steps: 40}  # gradient steps: every stage-02 code path in ~10 s (sizes unchanged, so stage 04 loads the same shapes)
     discriminator: {steps: 60}  # gradient steps: stage 03 in ~5 s
     plots: {prior_rollout_episodes: 2}
+    gates: {episodes: 2}       # the gates' code paths, not their values
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                    mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, spirl, spirl_oracle, sac, bc_sac],  # every method
          seeds: 1, episodes: 3, warmup_episodes: 1, skill_updates_per_step: 2, batch_size: 32, eval_period: 2, eval_episodes: 1, checkpoint_period: 1, critic_hidden: [32, 32]}  # every method in seconds

@@ -157,6 +157,13 @@ PER_DOMAIN = {  # and `cases`, checked against the domain's tasks
     "demos.per_task": Int(1, 100000),         # stage 01: successful demos kept per task
     "demos.max_attempts": Int(1, 1000000),    # expert episodes per task before stage 01 gives up
     "demos.probe_episodes": Int(1, 100000),   # episodes per task of the shared probe policy
+    # stage 03b, the gates before any RL run (a gate reports; it never stops a stage)
+    "gates.episodes": Int(1, 100000),             # fixed episodes per prior source (the eval seeds and more)
+    "gates.expert_min": Float(0.0, 1.0),          # the scripted expert's success on every task
+    "gates.own_prior_min": Float(0.0, 1.0),       # each task's own prior alone on its own task
+    "gates.non_target_max": OrNone(Float(0.0, 1.0)),        # each non-target prior alone on the target
+    "gates.non_target_max_ratio": OrNone(Float(0.0, 10.0)), # the same, relative to the target's own prior
+    "gates.discriminator_min": Float(0.0, 1.0),   # D's held-out accuracy on the in-side of the domain's split
 }
 # --- skills: stage 02 (02_train_vae_priors.py, learners/nets.py) ---
 SKILLS_SCHEMA = {

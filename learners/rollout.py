@@ -80,3 +80,20 @@ def episode(env, act, reset_seed, on_step=None):
         ep_return += chunk_return
     return {"return": ep_return, "steps": t, "success": bool(info["success"]),
             **{key: float(info[key]) for key in env.EPISODE_INFO}}
+
+
+def prior_actor(skill_model, prior):
+    """obs -> the H actions decoded from one prior's mean skill: the high-level policy fixed at that prior.
+    prior: a name of skill_model["priors"], or a function obs -> name (the prior chosen by the state)."""
+    vae, priors = skill_model["vae"], skill_model["priors"]
+
+    @torch.no_grad()
+    def act(obs):
+        name = prior(obs) if callable(prior) else prior
+        return vae.decode(priors[name](torch.as_tensor(obs, dtype=torch.float32)[None])[0])[0].numpy()
+    return act
+
+
+def success_rate(env, act, reset_seeds):
+    """The share of episodes from these reset seeds that succeed."""
+    return sum(episode(env, act, seed)["success"] for seed in reset_seeds) / len(reset_seeds)

@@ -5,6 +5,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from domains import DOMAINS
 from infra import artifacts, config
 from conftest import ROOT, STAGES, run_stage
 
@@ -50,10 +51,38 @@ def test_float_accepts_exponent_strings_and_rejects_words():
         config.Float(0, 1)("lr", "2e0")
 
 
-def test_every_schema_key_is_in_params_and_vice_versa():
+@pytest.mark.parametrize("domain", DOMAINS)
+def test_every_schema_key_is_in_params_and_vice_versa(domain):
     raw = yaml.safe_load((ROOT / "params.yaml").read_text())
     raw.pop("profiles")
-    assert set(config._flatten(raw)) == set(config.SCHEMA)
+    shared, sections = config._split_domains(raw, "params.yaml")
+    assert set(config._flatten(shared) | config._flatten(sections[domain])) == set(config.schema_for(domain))
+
+
+def test_domain_picks_its_section_and_an_unknown_one_is_refused():
+    peg, maze = config.load(), config.load(overrides=["domain=maze"])
+    assert (peg.domain, maze.domain) == ("peg", "maze")
+    assert peg.artifacts_dir != maze.artifacts_dir and peg.results_dir != maze.results_dir
+    assert set(peg.cases) == {"hexagon", "square"} and set(maze.cases) == {"T", "C"}
+    with pytest.raises(config.ConfigError, match="domain: must be one of"):
+        config.load(overrides=["domain=moon"])
+    with pytest.raises(config.ConfigError, match="cases.hexagon"):  # a peg shape is no maze
+        config.load(overrides=["domain=maze", "cases.hexagon=[A, B]"])
+
+
+def test_a_domain_prefixed_override_applies_to_that_domain_only():
+    args = ["maze.rl.seeds=7", "peg.rl.seeds=2"]
+    assert config.load(overrides=args).rl.seeds == 2
+    assert config.load(overrides=args + ["domain=maze"]).rl.seeds == 7
+    with pytest.raises(config.ConfigError, match="unknown key 'env.no_such'"):
+        config.load(overrides=["peg.env.no_such=1"])
+
+
+@pytest.mark.parametrize("profile", ["default", "smoke", "v1", "v2"])
+def test_every_profile_resolves_for_each_domain_it_runs(profile):
+    resolved = [config.load(profile, [f"domain={d}"]) for d in config.profile_domains(profile)]
+    assert len({c.artifacts_dir for c in resolved}) == len(resolved)  # domains never share a folder
+    assert config.profile_domains("v1") == ["peg"] and config.profile_domains("smoke") == list(DOMAINS)
 
 
 def test_unknown_profile_and_bad_profile_key(tmp_path):
@@ -119,27 +148,35 @@ def test_rewriting_identical_bytes_keeps_the_file_time(tmp_path):
     assert path.stat().st_mtime_ns > 1 and path.read_text() == "a,b\n1,3\n"
 
 
-# Keys added after v1 was run, with the value that reproduces v1's behaviour.
+# Keys renamed since a recorded experiment ran (old name -> new name; the value is the same).
+RENAMED = {"demos.per_shape": "demos.per_task"}
+# Keys added after an experiment was run, with the value that reproduces it (None: read by nothing it runs).
+V2_NEW_KEYS = {"domain": "peg", "plots.bootstrap_reps": None}
 V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "plots.prior_rollout_episodes": None,
                "rl.skill_time_limit_done": False, "rl.policy_min_log_std": -2.0, "rl.matmul_precision": "fp32",
-               "rl.skill_alpha_lr": 3.0e-3,
-               "plots.video_every": None, "plots.video_width": None}
+               "rl.skill_alpha_lr": 3.0e-3, "plots.video_every": None, "plots.video_width": None, **V2_NEW_KEYS}
 
 
-def test_v1_profile_resolves_to_the_config_results_v1_was_made_with():
-    """The `v1` profile is today's experiment v1 exactly: every key recorded in results/v1/config.yaml
-    (but where it writes) resolves to the recorded value, and each newer key to its v1-neutral value."""
-    recorded = config._flatten(yaml.safe_load((config.ROOT / "results" / "v1" / "config.yaml").read_text()))
-    v1 = config._flatten(config.load("v1").to_dict())
+@pytest.mark.parametrize("profile, new_keys", [("v1", V1_NEW_KEYS), ("v2", V2_NEW_KEYS)])
+def test_a_recorded_profile_resolves_to_the_config_its_results_were_made_with(profile, new_keys):
+    """The `v1` and `v2` profiles are those experiments exactly: every key recorded in results/<v>/config.yaml
+    (but where it writes) resolves to the recorded value, and each newer key to its neutral value."""
+    recorded = config._flatten(yaml.safe_load((config.ROOT / "results" / profile / "config.yaml").read_text()))
+    recorded = {RENAMED.get(k, k): v for k, v in recorded.items()}
+    resolved = config._flatten(config.load(profile).to_dict())
     where = {"profile", "artifacts_dir", "results_dir"}
-    assert {k: v for k, v in v1.items() if k in recorded and k not in where} == \
+    assert {k: v for k, v in resolved.items() if k in recorded and k not in where} == \
            {k: v for k, v in recorded.items() if k not in where}
-    added = set(v1) - set(recorded) - where
-    assert added <= set(V1_NEW_KEYS), f"new keys without a v1 value in this test: {added - set(V1_NEW_KEYS)}"
-    for key in added:
-        if V1_NEW_KEYS[key] is not None:  # None: not read by anything v1 runs
-            assert v1[key] == V1_NEW_KEYS[key], key
-    assert config.load("v1").results_dir == "results/v1"
+    added = set(resolved) - set(recorded) - where
+    gates = {k for k in added if k.startswith("gates.")}  # measured before any run: they change no run
+    assert added - gates <= set(new_keys), f"new keys without a {profile} value here: {added - gates - set(new_keys)}"
+    for key in added - gates:
+        if new_keys[key] is not None:
+            assert resolved[key] == new_keys[key], key
+    assert config.load(profile).results_dir == f"results/{profile}"
+
+
+def test_v1_runs_the_v1_methods():
     assert config.load("v1").rl.methods == ["mprrl_adaptive", "mprrl_hardmax", "mprrl_uniform", "spirl",
                                             "spirl_oracle", "sac", "bc_sac"]
 

@@ -60,7 +60,7 @@ def row(check, case, maze, policy, episodes, result):
 
 
 def scripted_checks(env_cfg, demos_cfg, episodes=20, expert_episodes=100, cases=None, switch_column=None):
-    """Rows (dicts) of every scripted check; switch_column defaults to the first column past the first wall."""
+    """Rows (dicts) of every scripted check; switch_column: by default the first column past the first wall."""
     env_cfg, demos_cfg = as_cfg(env_cfg), as_cfg(demos_cfg)
     cases = CASES if cases is None else cases
     switch_column = env_cfg.wall_columns[0] + 1 if switch_column is None else switch_column

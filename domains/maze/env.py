@@ -22,6 +22,7 @@ info: "success" (bool), "distance_to_goal" (m), "cell" (row, col) of the ball's 
 render(): an RGB uint8 image of the grid, the goal's success disc and the ball, drawn with numpy
     (no OpenGL; ~0.1 ms).
 """
+import contextlib
 import os
 import types
 
@@ -66,9 +67,12 @@ class MazeEnv(gym.Env):
         self.goal_cell = tuple(int(v) for v in c.goal_cell)
         self.start_cells = self._start_cells()
         self.pm = PointMazeEnv(maze_map=self.grid, continuing_task=False, reward_type="sparse")
-        os.remove(self.pm.tmp_xml_file_path)           # PointMaze leaves its generated MJCF in /tmp
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(self.pm.tmp_xml_file_path)       # PointMaze leaves its generated MJCF in /tmp
         self.pm.position_noise_range = 0.0             # the start noise is drawn here (start_noise)
         self.model, self.data = self.pm.point_env.model, self.pm.point_env.data
+        if sum(map(sum, self.grid)) != sum(n.startswith("block_") for n in self.pm._model_names.geom_names):
+            raise RuntimeError("PointMaze's model does not match the grid (its temporary MJCF was overwritten?)")
         self.goal_xy = self.cell_xy(self.goal_cell)
         self.metadata = dict(self.metadata, render_fps=round(1 / self.dt))
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)

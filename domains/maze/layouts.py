@@ -35,7 +35,7 @@ def check_geometry(shape, wall_columns, gate_rows):
     """ValueError unless every wall column and gate row is strictly inside the outer walls."""
     rows, cols = shape
     if rows < 3 or cols < 3:
-        raise ValueError(f"grid_shape {list(shape)}: needs at least 3 x 3 cells (outer walls + one free cell)")
+        raise ValueError(f"grid_shape {list(shape)}: needs at least 3 x 3 cells (walls + a free cell)")
     for c in wall_columns:
         if not 0 < c < cols - 1:
             raise ValueError(f"wall column {c} is not inside the outer walls (columns 1..{cols - 2})")

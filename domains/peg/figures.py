@@ -1,0 +1,241 @@
+"""The peg's own figures and tables of stage 05: what only a peg-in-hole task has.
+
+results(cfg, runs, results_dir) is the domain's `results` (domain.py): it writes into results_dir
+  waypoints_<case>.png     the H actions decoded from each prior's mean z, from the product prior and from
+                           the trained mprrl_adaptive policy, as waypoints of the commanded peg tip (xy, z,
+                           yaw) on one initial state (reset seed plots.waypoint_seed); waypoints.csv the points
+  weights_by_misalignment.csv  adaptive-weight methods' task weights against the peg's yaw misalignment
+                           (from the runs' replay buffers in checkpoint.pt)
+and returns {case: markdown lines} for results.md. A figure or table whose inputs are missing is skipped
+with a warning naming the file; nothing here stops the stage.
+
+runs: stage 05's {(case, method): [run]} of the complete runs (run.seed, run.dir, run.progress,
+run.evals), every checkpoint.pt already checked against its digest.
+"""
+import sys
+from pathlib import Path
+
+import matplotlib
+matplotlib.use("Agg")  # headless
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import torch
+
+from domains.peg import shapes as shapes_lib
+from domains.peg.env import PegInHoleEnv
+from infra import artifacts, config
+from learners import nets, rollout, sac
+
+ADAPTIVE_POLICY = "mprrl_adaptive"  # whose trained policy joins the waypoint figure
+MISALIGNMENT_BINS_DEG = [0, 5, 10, 20, 180]  # |yaw offset to the nearest aligned angle of the target|
+# Observation layout (env.py): obs[14:17] the peg tip's offset to the hole's rim centre (m), obs[17] the
+# peg's yaw offset to the hole (rad).
+TIP_OFFSET, YAW_OFFSET = slice(14, 17), 17
+
+
+def results(cfg, runs, results_dir):
+    """Draw the waypoint figures and the weights-by-misalignment table; {case: markdown lines}."""
+    results_dir = Path(results_dir)
+    waypoints_drawn = waypoint_figures(cfg, runs, results_dir)
+    misalignment = misalignment_tables(cfg, runs, results_dir)
+    return {case: misalignment_markdown(cfg, case, misalignment.get(case, {}))
+            + ([f"![{case} waypoints](waypoints_{case}.png)", ""] if case in waypoints_drawn else [])
+            for case in cfg.cases}
+
+
+# ----------------------------------------------------------------------------------------------
+# Helpers: the runs' checkpoints, warnings, markdown cells
+# ----------------------------------------------------------------------------------------------
+def checkpoints(runs, case, method):
+    """checkpoint.pt paths of the complete runs of a method of a case that have one, in seed order."""
+    return [r.dir / "checkpoint.pt" for r in sorted(runs.get((case, method), []), key=lambda r: r.seed)
+            if (r.dir / "checkpoint.pt").exists()]
+
+
+def warn_skipped(what, why):
+    print(f"WARNING: {what} skipped: {why}", file=sys.stderr)
+
+
+def cell(value):
+    """A markdown cell: a float with 2 decimals ("-" if NaN), anything else as text."""
+    if isinstance(value, float):
+        return f"{value:.2f}" if np.isfinite(value) else "-"
+    return str(value)
+
+
+# ----------------------------------------------------------------------------------------------
+# The 10-waypoint figure
+# ----------------------------------------------------------------------------------------------
+def waypoint_figures(cfg, runs, results_dir):
+    """waypoints_<case>.png for every case with a skill model, waypoints.csv; returns the drawn cases."""
+    rows, drawn = [], []
+    for case in cfg.cases:
+        skill_path = Path(cfg.artifacts_dir) / "skills" / case / "skill_model.pt"
+        if not skill_path.exists():
+            warn_skipped(f"waypoints_{case}.png", f"no skill model {skill_path} (made by {artifacts.MADE_BY['skills']})")
+            continue
+        rows += waypoint_figure(cfg, case, nets.load_skill_model(skill_path), runs, results_dir)
+        drawn.append(case)
+    if rows:
+        artifacts.save_csv(results_dir / "waypoints.csv", pd.DataFrame(rows))
+    return drawn
+
+
+def initial_state(cfg, case):
+    """The observation after the target env's reset(seed=plots.waypoint_seed): the figure's one state."""
+    env = PegInHoleEnv(case, **cfg.env)
+    obs, _ = env.reset(seed=cfg.plots.waypoint_seed)
+    env.close()
+    return obs
+
+
+def decoded_skills(cfg, case, model, runs, obs):
+    """{source: the H actions [H, 8] decoded from its mean z at obs}: each prior, the pooled prior, the
+    product prior with uniform weights (an episode's start: the discriminator needs a transition) and
+    the trained mprrl_adaptive policy (its first complete seed) when there is one."""
+    obs_t = torch.as_tensor(obs, dtype=torch.float32)[None]
+    with torch.no_grad():
+        gaussians = {name: model["priors"][name](obs_t) for name in model["priors"]}  # name -> (mean, log_std)
+        shapes = list(model["prior_shapes"])
+        z = {s: gaussians[s][0] for s in shapes}
+        if "pooled" in gaussians:
+            z["pooled (SPiRL)"] = gaussians["pooled"][0]
+        uniform = torch.full((1, len(shapes)), 1.0 / len(shapes))
+        z["multi-prior (uniform w)"] = sac.product_prior(torch.stack([gaussians[s][0] for s in shapes], 1),
+                                                         torch.stack([gaussians[s][1] for s in shapes], 1),
+                                                         uniform)[0]
+        paths = checkpoints(runs, case, ADAPTIVE_POLICY)
+        if paths:
+            policy = rollout.policy_from_state(rollout.load_checkpoint(paths[0])["agent"]["policy"], flat=False)
+            z[f"{ADAPTIVE_POLICY} policy"] = policy(obs_t)[0]
+        return {name: model["vae"].decode(zz)[0].numpy() for name, zz in z.items()}
+
+
+def waypoint_figure(cfg, case, model, runs, results_dir):
+    """Draw waypoints_<case>.png; returns its points as rows (case, source, waypoint, x/y/z_mm, yaw_deg).
+
+    Waypoints of the commanded peg tip in the hole's frame: each action moves the equilibrium pose by
+    a[:3] * max_step_xyz (metres) and its yaw by a[3] * max_step_yaw (radians)."""
+    obs = initial_state(cfg, case)
+    actions = decoded_skills(cfg, case, model, runs, obs)
+    start, yaw0 = obs[TIP_OFFSET].astype(float), float(obs[YAW_OFFSET])
+    fig, (ax_xy, ax_z, ax_yaw) = plt.subplots(1, 3, figsize=(17, 5), gridspec_kw=dict(width_ratios=[1.1, 1, 1]))
+    styles = dict(zip(model["prior_shapes"], ({"color": c} for c in ("#e6550d", "#31a354", "#756bb1"))))
+    styles["pooled (SPiRL)"] = dict(color="#636363", linestyle="--")
+    styles["multi-prior (uniform w)"] = dict(color="#08306b", linewidth=2.6)
+    styles[f"{ADAPTIVE_POLICY} policy"] = dict(color="#3182bd", linestyle=":", linewidth=2.2, marker="s")
+    rows, paths_xy = [], []
+    for name, a in actions.items():
+        path = np.vstack([start, start + np.cumsum(a[:, :3] * cfg.env.max_step_xyz, axis=0)]) * 1000  # mm
+        yaw = np.degrees(np.concatenate([[yaw0], yaw0 + np.cumsum(a[:, 3] * cfg.env.max_step_yaw)]))
+        rows += [dict(case=case, source=name, waypoint=k, x_mm=x, y_mm=y, z_mm=zz, yaw_deg=yy)
+                 for k, ((x, y, zz), yy) in enumerate(zip(path, yaw))]
+        style = dict(linewidth=1.5, marker="o", markersize=3.5) | styles.get(name, {})
+        ax_xy.plot(path[:, 0], path[:, 1], label=name, **style)
+        paths_xy.append(path[:, :2])
+        ax_z.plot(np.arange(len(path)), path[:, 2], **style)
+        ax_yaw.plot(np.arange(len(path)), yaw, **style)
+    draw_hole_top_view(cfg, case, ax_xy, start, paths_xy, horizon=len(a))
+    ax_z.axhline(0, color="red", linewidth=1)
+    ax_z.set(xlabel="waypoint", ylabel="z offset to hole rim (mm)", title="height above the rim")
+    draw_aligned_yaws(cfg, case, ax_yaw)
+    for ax in (ax_xy, ax_z, ax_yaw):
+        ax.grid(alpha=0.3)
+    ax_xy.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    fig.suptitle(f"{case} target, one initial state (reset seed {cfg.plots.waypoint_seed}, tip "
+                 f"{1000 * np.linalg.norm(start[:2]):.1f} mm off the axis, yaw offset {yaw0:+.2f} rad)\n"
+                 f"the decoder applied to each prior's mean z; multi-prior = the product prior "
+                 f"argmin_q sum_i w_i KL(q||p_i) with uniform weights (episode start)", fontsize=9)
+    fig.tight_layout()
+    artifacts.save_figure(results_dir / f"waypoints_{case}.png", fig, dpi=cfg.plots.dpi)
+    plt.close(fig)
+    return rows
+
+
+def draw_hole_top_view(cfg, case, ax, start, paths_xy, horizon):
+    """The hole's opening, its centre and the tip's start; framed so the opening's edge is visible."""
+    outline = 1000 * shapes_lib.polygon(shapes_lib.sides(case, cfg.env.circle_sides),
+                                        shapes_lib.hole_inradius(case, cfg.env))
+    ax.fill(outline[:, 0], outline[:, 1], facecolor="#fee0d2", edgecolor="red", linewidth=1, label="hole opening")
+    ax.plot(0, 0, marker="o", color="red", markersize=8, linestyle="none", label="hole centre")
+    ax.plot(*(start[:2] * 1000), marker="*", color="black", markersize=13, linestyle="none",
+            label="peg tip start", zorder=5)
+    xy = np.vstack([outline] + paths_xy)
+    centre, half = (xy.max(0) + xy.min(0)) / 2, max(1.0, 0.6 * (xy.max(0) - xy.min(0)).max())
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set(xlabel="x offset to hole (mm)", ylabel="y offset to hole (mm)", aspect="equal",
+           title=f"{case}: {horizon} decoded waypoints (top view)")
+
+
+def draw_aligned_yaws(cfg, case, ax):
+    """The target's aligned yaws (k * symmetry), the nearest below and above the curves included."""
+    symmetry = 360 / shapes_lib.sides(case, cfg.env.circle_sides)
+    lo, hi = ax.get_ylim()
+    k_lo, k_hi = int(np.floor(lo / symmetry)), int(np.ceil(hi / symmetry))
+    for k in range(k_lo, k_hi + 1):
+        ax.axhline(k * symmetry, color="red", linewidth=1, linestyle="--")
+    ax.set_ylim(k_lo * symmetry - 0.05 * symmetry, k_hi * symmetry + 0.05 * symmetry)
+    ax.set(xlabel="waypoint", ylabel="yaw offset to hole (deg)",
+           title=f"commanded yaw (red: {case} aligned, every {symmetry:g} deg)")
+
+
+# ----------------------------------------------------------------------------------------------
+# Adaptive weights against yaw misalignment
+# ----------------------------------------------------------------------------------------------
+def misalignment_tables(cfg, runs, results_dir):
+    """{case: {method: rows}} for every configured adaptive-weight method with a checkpointed run;
+    weights_by_misalignment.csv (case, group = method, the rows). Cases without one: a warning."""
+    methods = [m for m in cfg.rl.methods if config.METHODS[m]["weights"] == "adaptive"]
+    tables = {}
+    for case in cfg.cases:
+        found = {m: weights_by_misalignment(cfg, case, paths)
+                 for m in methods if (paths := checkpoints(runs, case, m))}
+        if found:
+            tables[case] = found
+        else:
+            warn_skipped(f"adaptive weights by yaw misalignment ({case})",
+                         "no complete run of an adaptive-weight method with a checkpoint.pt")
+    flat = [dict(case=case, group=method, **row) for case, found in tables.items()
+            for method, rows in found.items() for row in rows]
+    if flat:
+        artifacts.save_csv(results_dir / "weights_by_misalignment.csv", pd.DataFrame(flat))
+    return tables
+
+
+def weights_by_misalignment(cfg, case, paths):
+    """From the replay buffers of one method's runs (checkpoint `paths`): each skill transition stores
+    the weights w used for it and the observation at its start. A skill whose weights are exactly
+    uniform is the first of its episode (no transition seen yet) and is left out. Returns rows
+    (misalignment bin, n, seeds, mean w per prior)."""
+    priors = list(cfg.cases[case])
+    replays = [rollout.load_checkpoint(path)["buffer"]["data"] for path in paths]
+    obs = np.concatenate([r["obs"].numpy() for r in replays])
+    w = np.concatenate([r["w"].numpy() for r in replays])
+    symmetry = 2 * np.pi / shapes_lib.sides(case, cfg.env.circle_sides)
+    misalignment = np.degrees(np.abs((obs[:, YAW_OFFSET] + symmetry / 2) % symmetry - symmetry / 2))
+    informed = ~np.all(np.isclose(w, 1.0 / len(priors), rtol=0, atol=1e-6), axis=1)
+    rows = []
+    for lo, hi in zip(MISALIGNMENT_BINS_DEG[:-1], MISALIGNMENT_BINS_DEG[1:]):
+        mask = informed & (misalignment >= lo) & (misalignment < hi)
+        label = f"{lo}-{hi}" if hi < MISALIGNMENT_BINS_DEG[-1] else f"{lo}+"
+        rows.append(dict(misalignment_deg=label, n=int(mask.sum()), seeds=len(paths),
+                         **{f"w_{p}": float(w[mask, i].mean()) if mask.any() else np.nan
+                            for i, p in enumerate(priors)}))
+    return rows
+
+
+def misalignment_markdown(cfg, case, tables):
+    """results.md lines: per adaptive-weight method, its weights by misalignment bin."""
+    priors, lines = list(cfg.cases[case]), []
+    for method, rows in tables.items():
+        lines += [f"Task weights during RL ({method}, every seed's replay buffer, skills after an episode's "
+                  f"first) against the peg's yaw misalignment at the skill's start (degrees to the nearest "
+                  f"{case} alignment).", "",
+                  "| misalignment (deg) | skills | " + " | ".join(f"w {p}" for p in priors) + " |",
+                  "|---|---|" + "---|" * len(priors)]
+        lines += [f"| {r['misalignment_deg']} | {r['n']} | " + " | ".join(cell(r[f'w_{p}']) for p in priors) + " |"
+                  for r in rows]
+        lines.append("")
+    return lines
