@@ -37,7 +37,7 @@ parser.add_argument("--case", default="all",
 parser.add_argument("--force", action="store_true", help="retrain models whose inputs and settings are unchanged")
 args, cfg = config.from_cli(parser)
 sk = cfg.skills
-OBS_SCALE, TASKS = domains.get(cfg.domain).OBS_SCALE, domains.domain_tasks(cfg)
+OBS_SCALE, TASKS = domains.get(cfg.domain).obs_scale(cfg.env), domains.domain_tasks(cfg)
 torch.set_num_threads(cfg.torch_threads)
 if args.case != "all" and args.case not in cfg.cases:
     artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")

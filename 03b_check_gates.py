@@ -14,7 +14,8 @@ shared by every source (artifacts.eval_reset_seeds: the evaluation episodes and 
   discriminator  held-out accuracy of both discriminators (stage 03) on the in-side of the domain's split
                  (peg: in contact; maze: near a wall that differs) >= gates.discriminator_min
   the domain's   domain.gates(cfg, case, skill_model, reset_seeds) rows, if it has any (the maze: the
-  own            region switch of the learned priors, and the scripted experts' checks)
+  own            region switch of the learned priors, and the scripted experts' checks), and its figures
+                 (domain.gates_figures(cfg, results_dir) -> markdown lines), if it has any
 A gate that fails is reported, not enforced: it changes the family or the skill stage, never a method.
 Writes into results_dir: gates.csv (gate, case, source, task, value, threshold, holds) and gates.md
 (the table, last: the Makefile's target), with config.yaml beside them.
@@ -100,7 +101,7 @@ def gates_markdown(cfg, table):
         rows = table[table.case == case]
         lines += [f"### case `{case}` (priors: {', '.join(cfg.cases[case])})", "",
                   "| gate | source | on task | value | threshold | holds |", "|---|---|---|---|---|---|"]
-        lines += [f"| {r.gate} | {r.source} | {r.task} | {r.value:.2f} | {r.threshold} | "
+        lines += [f"| {r.gate} | {r.source.replace('|', '\\|')} | {r.task} | {r.value:.2f} | {r.threshold} | "
                   f"{'yes' if r.holds else '**no**'} |" for r in rows.itertuples()]
         lines.append("")
     failed = table[~table.holds]
@@ -132,6 +133,8 @@ def main():
     artifacts.save_csv(results_dir / "gates.csv", table)
     artifacts.save_config(cfg, results_dir)
     markdown = gates_markdown(cfg, table)
+    if hasattr(domain, "gates_figures"):  # e.g. the maze's layouts with the region switch's trajectories
+        markdown += "\n" + "\n".join(domain.gates_figures(cfg, results_dir)) + "\n"
     artifacts.write_text(results_dir / "gates.md", markdown)  # last: the Makefile's target
     print("\n" + markdown)
 

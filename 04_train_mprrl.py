@@ -153,7 +153,7 @@ def load_method(cfg, case, method):
 
 def make_agent(cfg, method, models):
     r, domain = cfg.rl, domains.get(cfg.domain)
-    OBS_DIM, ACT_DIM, OBS_SCALE = domain.OBS_DIM, domain.ACT_DIM, domain.OBS_SCALE
+    OBS_DIM, ACT_DIM, OBS_SCALE = domain.OBS_DIM, domain.ACT_DIM, domain.obs_scale(cfg.env)
     common = dict(obs_dim=OBS_DIM, critic_hidden=r.critic_hidden, in_scale=OBS_SCALE, gamma=r.gamma, tau=r.tau,
                   critic_lr=r.critic_lr, actor_lr=r.actor_lr, init_alpha=r.init_alpha)
     if METHODS[method]["learner"] == "flat":

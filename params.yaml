@@ -66,6 +66,7 @@ plots:
   dpi: 120                   # resolution of the saved PNGs (small files, committed under results/)
   video_every: 2             # rollout GIFs: a frame every this many env steps (12 frames/s at 24 actions/s, played in real time)
   video_width: 256           # rollout GIFs: pixels per method's panel, height 3/4 of it (smoke: 12 panels, 41 frames = 0.23 MB per case)
+  bootstrap_reps: 2000       # stratified-bootstrap resamples per 95% CI (IQM, P(improvement)): a 2.5% bound's own Monte-Carlo error is then ~6% of the bootstrap std (0.4-1.7 s a CI)
 
 # ==== the peg family (domains/peg/): peg-in-hole on a Franka Panda, four shapes (the paper's) ====
 peg:
@@ -148,16 +149,60 @@ peg:
   plots:
     waypoint_seed: 1           # reset seed of the target env giving the one state of the 10-waypoint figure (open: any fixed seed; this one starts the peg 8.5 mm off the hole axis and 0.21 rad off in yaw on the default env, near the mean offset of 8 mm of the 12 mm disc)
 
+# ==== the maze family (domains/maze/): a point mass in PointMaze, the positive control (SPEC section 10) ====
+maze:
+  artifacts_dir: artifacts/maze
+  results_dir: results/maze
+  # Case T: target T, priors A, B, C; case C: target C, priors A, B, T. In each, one prior has the target's
+  # first wall column, another its second, the third neither: only priors composed by state solve it.
+  cases:
+    T: [A, B, C]
+    C: [A, B, T]
+  env:
+    layouts: {A: [1, 0, 1, 0], B: [0, 1, 0, 1], C: [0, 1, 1, 0], T: [1, 0, 0, 1]}  # open gates (U1, L1, U2, L2): column 4's upper and lower, column 7's (SPEC)
+    grid_shape: [7, 11]          # rows, columns of 1-m cells: outer walls, rooms at columns 1-3, 5-6, 8-9 (SPEC)
+    wall_columns: [4, 7]         # the two inner wall columns, each with a gate in every gate row (SPEC)
+    gate_rows: [2, 4]            # upper and lower gate (SPEC)
+    goal_cell: [3, 9]            # the right room's middle cell (SPEC)
+    start_column: 1              # task starts: this column of the left room, rows 1-5 (SPEC)
+    start_noise: 0.25            # m, uniform start noise in x and y around the cell's centre (PointMaze's own)
+    action_repeat: 10            # PointMaze steps (0.01 s) per action: 0.1 s; the expert needs 40-54 actions from task starts, as the peg's 45-53, so a skill of H = 10 spans about two cells
+    episode_steps: 100           # T, as the peg's: about twice the expert's longest task episode
+    velocity_scale: 1.0          # m/s, the observation's velocity scale: the expert's measured vx, vy std (0.93-1.31)
+  demos:
+    per_task: 100                # demos per maze, from every free cell (SPEC: ~100)
+    max_attempts: 300            # stage 01 gives up on a maze after this many expert episodes
+    probe_episodes: 100          # probe episodes per maze, same reset seeds in every maze
+    action_noise: 0.1            # std of the Gaussian noise on the expert's action (SPEC)
+    pd_kp: 1.0                   # action per m of position error: saturates one cell from the target
+    pd_kd: 0.4                   # action per m/s: about critical damping with kp = 1 (100 N on the 4.19 kg ball)
+    probe_action_std: 0.3        # the probe's smoothed random force: 1.8 m/s mean speed (expert 2.2), touching a wall in ~55% of steps
+    probe_corr_steps: 20         # its persistence in actions: one push carries the ball across a cell into walls and gates
+  gates:                         # stage 03b, SPEC section 10's G1-G5
+    episodes: 50                 # fixed episodes per prior source (SPEC's 50 left-room episodes)
+    scripted_episodes: 20        # episodes of each scripted check (SPEC's 20)
+    expert_min: 0.95             # G1: the expert in every maze
+    own_prior_min: 0.8           # G2: each maze's own prior alone in its own maze
+    non_target_max: 0.2          # G3: every single non-target prior and the pooled prior alone on the target
+    non_target_max_ratio: null   # the absolute bound of G3 decides
+    switch_min: 0.7              # G4: the region switch of the learned non-target priors
+    discriminator_min: 0.8       # G5: D's held-out accuracy within one cell of a wall that differs between the prior mazes
+
 profiles:
   # CI smoke test: the whole chain in a few minutes on 2 cores. Numbers shrink, code paths do not.
   smoke:
     skills: {vae_steps: 60, prior_steps: 40, bc_steps: 40}  # gradient steps: every stage-02 code path in ~10 s (sizes unchanged, so stage 04 loads the same shapes)
     discriminator: {steps: 60}  # gradient steps: stage 03 in ~5 s
-    plots: {prior_rollout_episodes: 2}
+    plots: {prior_rollout_episodes: 2, bootstrap_reps: 200}  # bootstrap: 1 seed has no CI; 200 keeps any override of rl.seeds quick
     gates: {episodes: 2}       # the gates' code paths, not their values
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                    mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, spirl, spirl_oracle, sac, bc_sac],  # every method
          seeds: 1, episodes: 3, warmup_episodes: 1, skill_updates_per_step: 2, batch_size: 32, eval_period: 2, eval_episodes: 1, checkpoint_period: 1, critic_hidden: [32, 32]}  # every method in seconds
+    maze:
+      artifacts_dir: artifacts_smoke/maze
+      results_dir: artifacts_smoke/maze/results
+      demos: {per_task: 4, max_attempts: 20, probe_episodes: 3}
+      gates: {scripted_episodes: 2}
     peg:
       artifacts_dir: artifacts_smoke/peg
       results_dir: artifacts_smoke/peg/results

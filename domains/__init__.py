@@ -5,7 +5,7 @@ what they need (`get(cfg.domain)`) and know nothing else of it; adding a domain 
 package and its section, not editing stages 02-04. Its module domain.py provides:
   TASKS or tasks(cfg)   the task names (cases pick a target and its priors among them)
   OBS_DIM, ACT_DIM      observation and action sizes
-  OBS_SCALE             fixed scales the networks divide observations by (O(1) inputs)
+  obs_scale(env_cfg)    fixed scales the networks divide observations by (O(1) inputs)
   CODE                  {"env": [files], "expert": [files]}: what its env and expert depend on (fingerprints)
   make_env(task, env_cfg, starts="task", render_mode=None)   a gymnasium.Env with info["success"] and
                         EPISODE_INFO, the keys of an episode's last info that stage 04 logs besides success;
@@ -13,6 +13,7 @@ package and its section, not editing stages 02-04. Its module domain.py provides
   make_expert(env, demos_cfg, probe=False)   .reset(rng), .act(obs): the scripted expert or the probe
                         policy of the dynamics discriminator (one policy for every task)
   split(cfg, priors, obs, next_obs)   (bool mask [n], (name in, name out)): the split of D's table
+  gates(cfg, case, skill_model, reset_seeds)   optional: rows of the domain's own gates (stage 03b)
   results(cfg, runs, results_dir)     markdown lines of the domain's own figures and tables (stage 05)
 and a schema module domains/<name>/schema.py with SCHEMA ({dotted key: validator} of its own keys)
 that imports nothing heavy: the config reads it before any stage runs.

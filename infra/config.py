@@ -264,13 +264,14 @@ PLOTS_SCHEMA = {
     "dpi": Int(50, 600),
     "video_every": Int(1, 1000),
     "video_width": Int(32, 1280),
+    "bootstrap_reps": Int(10, 10**6),
 }
 for _section, _schema in [("skills", SKILLS_SCHEMA),
                           ("discriminator", DISCRIMINATOR_SCHEMA), ("rl", RL_SCHEMA),
                           ("plots", PLOTS_SCHEMA)]:
     SCHEMA.update({f"{_section}.{k}": v for k, v in _schema.items()})
 # Keys whose value is itself a mapping checked as a whole (not descended into).
-_LEAF_MAPPINGS = {"cases"}
+_LEAF_MAPPINGS = {"cases", "env.layouts"}  # the maze's layouts are data too
 
 
 # ----------------------------------------------------------------------------------------------
@@ -376,9 +377,10 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
         if head in DOMAINS and rest:  # <domain>.key=value: only for that domain
             if head != domain:
                 continue
-            key, (head, _, rest) = rest, rest.partition(".")
-        if head in _LEAF_MAPPINGS and rest:  # e.g. cases.hexagon=[circle, square]
-            flat[head] = {**flat[head], rest: value}
+            key = rest
+        leaf = next((m for m in _LEAF_MAPPINGS if key.startswith(m + ".")), None)
+        if leaf:  # one entry of a mapping, e.g. cases.hexagon=[circle, square]
+            flat[leaf] = {**flat[leaf], key[len(leaf) + 1:]: value}
             continue
         _check_keys({key: value}, schema, "override")
         flat[key] = value

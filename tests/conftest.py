@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 STAGES = {1: "01_collect_demos.py", 2: "02_train_vae_priors.py", 3: "03_train_discriminator.py",
-          4: "04_train_mprrl.py", 5: "05_eval_plots.py"}
+          3.5: "03b_check_gates.py", 4: "04_train_mprrl.py", 5: "05_eval_plots.py"}
 
 
 def run_stage(script, *args, check=True, timeout=900):
@@ -25,18 +25,20 @@ def run_stage(script, *args, check=True, timeout=900):
 
 
 class SmokeChain:
-    """Stages run once per test session on the smoke profile into one temporary artifacts dir."""
+    """Stages run once per test session on the smoke profile of one domain into one temporary artifacts dir.
+    Stage 3.5 is the gates (03b), which the Makefile runs before any RL run."""
 
-    def __init__(self, root):
-        self.dir = Path(root)
+    def __init__(self, root, domain="peg"):
+        self.dir, self.domain = Path(root), domain
         self.done = set()
 
     def args(self):
-        return ["--profile", "smoke", f"artifacts_dir={self.dir}", f"results_dir={self.dir / 'results'}"]
+        return ["--profile", "smoke", f"domain={self.domain}", f"artifacts_dir={self.dir}",
+                f"results_dir={self.dir / 'results'}"]
 
     def upto(self, last):
-        for n in range(1, last + 1):
-            if n not in self.done:
+        for n in sorted(STAGES):
+            if n <= last and n not in self.done:
                 run_stage(STAGES[n], *self.args())
                 self.done.add(n)
         return self.dir
@@ -45,3 +47,8 @@ class SmokeChain:
 @pytest.fixture(scope="session")
 def smoke_chain(tmp_path_factory):
     return SmokeChain(tmp_path_factory.mktemp("smoke_artifacts"))
+
+
+@pytest.fixture(scope="session")
+def maze_smoke_chain(tmp_path_factory):
+    return SmokeChain(tmp_path_factory.mktemp("maze_smoke_artifacts"), domain="maze")

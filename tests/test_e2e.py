@@ -50,7 +50,7 @@ def test_discriminator_on_target_demos(smoke_results):
         for kind in ("softmax", "argmax"):  # probabilities and shares over the case's priors
             total = rows[[f"{kind}_{p}" for p in priors]].sum(axis=1)
             assert total.between(1 - 1e-5, 1 + 1e-5).all(), (case, kind)
-        parts = [t for t in ("in contact", "free space") if t in rows.index]
+        parts = [t for t in rows.index if t != "all"]  # the two sides of the domain's split (domain.split)
         assert sum(rows.loc[t, "n"] for t in parts) == rows.loc["all", "n"]
 
 

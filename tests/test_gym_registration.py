@@ -118,11 +118,11 @@ for shape, overrides in [("hexagon", {}), ("square", {"clearance": 0.0005})]:
 def test_geometry_override_writes_nothing_in_the_repository(tmp_path):
     cache = tmp_path / "cache"
     env = dict(os.environ, MPRRL_ASSET_CACHE=str(cache), PYTHONDONTWRITEBYTECODE="1")
-    before = sorted(p.relative_to(ROOT) for p in (ROOT / "common").rglob("*") if "__pycache__" not in p.parts)
+    before = sorted(p.relative_to(ROOT) for p in (ROOT / "domains").rglob("*") if "__pycache__" not in p.parts)
     proc = subprocess.run([sys.executable, "-c", READ_ONLY_RUN, str(ROOT)], env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "square" in proc.stdout and "0.0005" in proc.stdout
-    after = sorted(p.relative_to(ROOT) for p in (ROOT / "common").rglob("*") if "__pycache__" not in p.parts)
+    after = sorted(p.relative_to(ROOT) for p in (ROOT / "domains").rglob("*") if "__pycache__" not in p.parts)
     assert after == before
     made = shapes.asset_dir("square", config.load(overrides=["env.clearance=0.0005"]).env, root=cache)
     assert (made / "robot.urdf").exists() and (cache / "panda_meshes" / "LICENSE.txt").exists()

@@ -40,9 +40,9 @@ def test_demo_files_have_the_shared_format(smoke_chain):
         assert np.all(d["rewards"][last] > SMOKE.env.success_bonus - 1.0)
         assert (demos / f"{shape}.png").stat().st_size > 1000
     table = pd.read_csv(demos / "summary.csv")
-    assert list(table.columns) == ["shape", "kind", "demos", "attempts", "failed", "success_rate",
+    assert list(table.columns) == ["task", "kind", "demos", "attempts", "failed", "success_rate",
                                    "mean_length", "max_length"]
-    assert list(table["shape"]) == [s for s in SHAPES for _ in range(2)]
+    assert list(table["task"]) == [s for s in SHAPES for _ in range(2)]
     expert, probe = table[table.kind == "demos"], table[table.kind == "probe"]
     assert np.all(expert["demos"] == SMOKE.demos.per_task)
     assert np.all(expert["attempts"] == expert["demos"] + expert["failed"])

@@ -1,16 +1,21 @@
 """Stage 05 on a synthetic artifacts dir: figures, tables, missing runs, and the plotted numbers
-recomputed independently from the progress CSVs."""
+recomputed independently from the progress CSVs; the uncertainty columns (IQM, P(improvement)) against
+scipy's trim_mean; the peg's own figures (domains/peg/figures.py) on a tiny skill model."""
+import importlib
 import json
 
 import matplotlib.image
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.stats import trim_mean
 
 from infra import config
 from conftest import run_stage
 
-EPISODES, SMOOTH, FINAL = 40, 5, 8
+stage05_module = importlib.import_module("05_eval_plots")  # tests/conftest.py puts the repo root on sys.path
+
+EPISODES, SMOOTH, FINAL, REPS = 40, 5, 8, 200  # REPS: bootstrap resamples, few so the tests stay quick
 CFG = config.load()
 METHODS = list(CFG.rl.methods)
 N_SEEDS = CFG.rl.seeds
@@ -64,7 +69,8 @@ def stage05(tmp_path_factory):
                 write_run(root / "rl" / case / method / f"seed{seed}", case, method, seed,
                           complete=(case, method, seed) != INCOMPLETE_SEED)
     proc = run_stage("05_eval_plots.py", f"artifacts_dir={root}", f"results_dir={root / 'results'}",
-                     f"plots.smooth_episodes={SMOOTH}", f"plots.final_episodes={FINAL}")
+                     f"plots.smooth_episodes={SMOOTH}", f"plots.final_episodes={FINAL}",
+                     f"plots.bootstrap_reps={REPS}")
     return root, root / "results", proc
 
 
@@ -90,7 +96,8 @@ def test_results_table(stage05):
     table = pd.read_csv(results / "results.csv")
     for col in ["case", "method", "n_seeds", "eval_success_mean", "eval_success_std", "eval_episodes_to_threshold",
                 "eval_auc_mean", "eval_auc_std", "final_success_mean", "final_success_std",
-                "train_episodes_to_threshold"]:
+                "train_episodes_to_threshold"] + [f"{score}_iqm{end}" for score in ("eval_success", "eval_auc")
+                                                  for end in ("", "_lo", "_hi")]:
         assert col in table.columns
     assert sorted(zip(table.case, table.method)) == sorted((c, m) for c in CASES for m in METHODS)
     for col in ["final_success_mean", "eval_success_mean", "eval_auc_mean"]:
@@ -110,6 +117,74 @@ def test_results_table(stage05):
     assert sac.eval_auc_mean == 0
     markdown = (results / "results.md").read_text()
     assert "not reached" in markdown and markdown.count("| spirl_oracle |") == 2 * len(CASES)  # results + diagnostics
+    assert "ordering is undecided" in markdown and markdown.count("| vs spirl_oracle |") == len(CASES)
+
+
+def test_iqm_columns_recomputed_from_eval_csvs(stage05):
+    """IQM = scipy.stats.trim_mean(per-seed scores, 0.25); its 95% CI brackets it (3 seeds: both defined)."""
+    root, results, _ = stage05
+    table = pd.read_csv(results / "results.csv").set_index(["case", "method"])
+    for case, method in [("hexagon", "mprrl_adaptive"), ("square", "spirl"), ("hexagon", MISSING_SEED[1])]:
+        evals = [pd.read_csv(s.parent / "eval.csv") for s in sorted((root / "rl" / case / method).glob("seed*/summary.json"))]
+        row = table.loc[case, method]
+        for score, per_seed in (("eval_success", [e.eval_success_rate.iloc[-1] for e in evals]),
+                                ("eval_auc", [e.eval_success_rate.mean() for e in evals])):
+            assert row[f"{score}_iqm"] == pytest.approx(trim_mean(per_seed, 0.25))
+            assert row[f"{score}_iqm_lo"] <= row[f"{score}_iqm"] <= row[f"{score}_iqm_hi"]
+    assert table.loc[MISSING_METHOD, ["eval_success_iqm", "eval_auc_iqm_lo"]].isna().all()
+
+
+def test_improvement_table(stage05):
+    """P(mprrl_adaptive > other) for every other method with runs, per case and score, its CI around it."""
+    _, results, _ = stage05
+    improvement = pd.read_csv(results / "improvement.csv")
+    assert set(improvement.reference) == {"mprrl_adaptive"} and set(improvement.score) == {"eval_success", "eval_auc"}
+    for case in CASES:
+        others = {m for m in METHODS if m != "mprrl_adaptive" and (case, m) != MISSING_METHOD}
+        for score in ("eval_success", "eval_auc"):
+            assert set(improvement[(improvement.case == case) & (improvement.score == score)].other) == others
+    assert improvement.p.between(0, 1).all() and (improvement.p_lo <= improvement.p).all()
+    assert (improvement.p <= improvement.p_hi).all()
+    sac = improvement.set_index(["case", "score", "other"]).loc["hexagon", "eval_auc", "sac"]
+    assert sac.p >= 0.5  # sac never succeeds here: the reference cannot do worse
+    assert set(improvement.decided) <= {"undecided", "mprrl_adaptive", *METHODS}
+
+
+def fake_runs(per_seed_evals):
+    """{method: [Run]} in memory from {method: [eval success rates at the eval points, one list a seed]}."""
+    runs = {}
+    for method, seeds in per_seed_evals.items():
+        runs[method] = []
+        for seed, rates in enumerate(seeds):
+            episodes = 10 * np.arange(1, len(rates) + 1) - 1
+            progress = pd.DataFrame({"episode": np.arange(episodes[-1] + 1), "return": -1.0, "success": False})
+            evals = pd.DataFrame({"episode": episodes, "eval_success_rate": rates, "eval_return": -1.0})
+            runs[method].append(stage05_module.Run(seed, None, progress, evals))
+    return runs
+
+
+def test_iqm_and_improvement_on_eight_fake_seeds():
+    """8 seeds, skewed: the IQM (the middle 4) differs from the mean; P(a method > itself) is 0.5."""
+    case = "hexagon"
+    finals = [0.0, 0.05, 0.1, 0.5, 0.55, 0.6, 0.9, 1.0]
+    adaptive = [[0.0, f] for f in finals]
+    by_method = fake_runs({"mprrl_adaptive": adaptive, "mprrl_hardmax": adaptive,  # a copy: itself
+                           "sac": [[0.0, 0.0]] * len(finals)})
+    cfg = config.load(overrides={"rl.seeds": len(finals), "rl.methods": list(by_method), "cases": {case: CASES[case]},
+                                 "plots.bootstrap_reps": REPS})
+    runs = {(case, m): r for m, r in by_method.items()}
+    curves = {"training": stage05_module.training_curves(cfg, runs), "evaluation": stage05_module.evaluation_curves(runs)}
+    row = stage05_module.results_table(cfg, runs, curves).set_index("method").loc["mprrl_adaptive"]
+    assert row.eval_success_iqm == pytest.approx(trim_mean(finals, 0.25)) == pytest.approx(np.mean(finals[2:6]))
+    assert row.eval_success_iqm != pytest.approx(np.mean(finals))  # trimming mattered
+    assert row.eval_auc_iqm == pytest.approx(trim_mean([f / 2 for f in finals], 0.25))
+    for score in ("eval_success", "eval_auc"):
+        assert row[f"{score}_iqm_lo"] < row[f"{score}_iqm"] < row[f"{score}_iqm_hi"]
+    improvement = stage05_module.improvement_table(cfg, runs).set_index(["score", "other"])
+    for score in ("eval_success", "eval_auc"):
+        itself = improvement.loc[score, "mprrl_hardmax"]
+        assert itself.p == 0.5 and itself.p_lo <= 0.5 <= itself.p_hi and itself.decided == "undecided"
+        assert improvement.loc[score, "sac"].p == pytest.approx(1 - 0.5 / len(finals))  # one tie at 0 of 8
 
 
 def test_missing_runs_are_reported(stage05):
@@ -174,7 +249,7 @@ def test_corrupt_checkpoint_fails_naming_the_run_and_writes_nothing(tmp_path):
 
 
 def test_product_prior_minimises_the_weighted_kl():
-    """The waypoint figure's multi-prior (common/sac.product_prior) is argmin_q sum_i w_i KL(q || p_i)."""
+    """The waypoint figure's multi-prior (learners/sac.product_prior) is argmin_q sum_i w_i KL(q || p_i)."""
     import torch
     from learners.nets import gaussian_kl
     from learners.sac import product_prior
@@ -198,11 +273,14 @@ def test_product_prior_minimises_the_weighted_kl():
     torch.testing.assert_close(m, means.mean(0))
 
 
-def test_waypoint_figure(tmp_path):
-    """A tiny skill model in the loader's format and a fake adaptive checkpoint on the real env."""
+def test_peg_figures(tmp_path):
+    """domains/peg/figures.results (the peg's `results`): the waypoint figure and the weights against
+    yaw misalignment, from a tiny skill model in the loader's format and a fake adaptive checkpoint on
+    the real env."""
     import torch
     from infra import artifacts
     from learners import nets
+    from domains.peg import figures
     from domains.peg.env import OBS_SCALE, PegInHoleEnv
     case = "hexagon"
     prior_shapes = CASES[case]
@@ -221,9 +299,13 @@ def test_waypoint_figure(tmp_path):
     obs[:, 17] = torch.as_tensor(yaw, dtype=torch.float32)
     checkpoint = {"agent": {"policy": policy.state_dict()}, "buffer": {"data": {"obs": obs, "w": w}}, "episode": 3}
     artifacts.save_torch_checked(run_dir / "checkpoint.pt", checkpoint)
-    run_stage("05_eval_plots.py", f"artifacts_dir={tmp_path}", f"results_dir={tmp_path / 'results'}",
-              f"cases={{{case}: [{', '.join(prior_shapes)}]}}")
+    cfg = config.load(overrides={"artifacts_dir": str(tmp_path), "cases": {case: prior_shapes}})
+    runs = {(case, "mprrl_adaptive"): [stage05_module.read_run(0, run_dir)]}
+    lines = figures.results(cfg, runs, tmp_path / "results")
 
+    assert set(lines) == {case}
+    assert f"![{case} waypoints](waypoints_{case}.png)" in lines[case]
+    assert any(line.startswith("| 0-5 | 2 |") for line in lines[case])  # the misalignment table, below
     png = tmp_path / "results" / f"waypoints_{case}.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and matplotlib.image.imread(png).std() > 0.01
     points = pd.read_csv(tmp_path / "results" / "waypoints.csv")
@@ -321,4 +403,5 @@ def test_rollout_gifs_on_the_smoke_chain(smoke_chain):
         assert gif.size == (cols * width, -(-len(rows) // cols) * (width * 3 // 4))
         gif.seek(gif.n_frames - 1)
         assert np.asarray(gif.convert("RGB")).std() > 10  # a picture, not a blank frame
-    assert "rollout_hexagon.gif" in (results / "results.md").read_text()
+    markdown = (results / "results.md").read_text()
+    assert "rollout_hexagon.gif" in markdown and "waypoints_hexagon.png" in markdown  # the domain's lines too

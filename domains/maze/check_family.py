@@ -20,13 +20,21 @@ from domains.maze import expert as ex
 from domains.maze.env import MazeEnv, as_cfg
 
 PROPOSED_ENV = {
-    "layouts": {"A": [1, 0, 1, 0], "B": [0, 1, 0, 1], "C": [0, 1, 1, 0], "T": [1, 0, 0, 1]},
-    "grid_shape": [7, 11], "wall_columns": [4, 7], "gate_rows": [2, 4], "goal_cell": [3, 9],
-    "start_column": 1, "start_noise": 0.25, "action_repeat": 5, "episode_steps": 200,
-    "velocity_scale": 1.0,
+    "layouts": {"A": [1, 0, 1, 0], "B": [0, 1, 0, 1], "C": [0, 1, 1, 0], "T": [1, 0, 0, 1]},  # SPEC 10
+    "grid_shape": [7, 11], "wall_columns": [4, 7], "gate_rows": [2, 4],   # SPEC 10's layout
+    "goal_cell": [3, 9], "start_column": 1,                               # SPEC 10's goal and task starts
+    "start_noise": 0.25,     # m, PointMaze's own position_noise_range
+    "action_repeat": 5,      # 0.05 s per action (peg: 1/24 s); expert 80-113 actions from task starts
+    "episode_steps": 200,    # ~1.8 x the expert's longest task episode (113)
+    "velocity_scale": 1.0,   # m/s, the expert's measured vx, vy std (0.93-1.31)
 }
-PROPOSED_DEMOS = {"action_noise": 0.1, "pd_kp": 1.0, "pd_kd": 0.4, "probe_action_std": 0.3,
-                  "probe_corr_steps": 20}
+PROPOSED_DEMOS = {
+    "action_noise": 0.1,     # SPEC 10
+    "pd_kp": 1.0,            # action per m of position error: saturates 1 m (a cell) from the target
+    "pd_kd": 0.4,            # action per m/s: about critical damping with kp = 1 (100 N / 4.19 kg)
+    "probe_action_std": 0.3,  # probe speed 1.8 m/s mean (expert 2.2); touching a wall in ~55% of steps
+    "probe_corr_steps": 20,  # 1 s persistence: one push carries the ball across cells into walls/gates
+}
 # target -> its prior mazes and the region switch (west prior, east prior) that solves it
 CASES = {"T": {"priors": ["A", "B", "C"], "switch": ["A", "B"]},
          "C": {"priors": ["A", "B", "T"], "switch": ["B", "A"]}}
@@ -60,7 +68,7 @@ def row(check, case, maze, policy, episodes, result):
 
 
 def scripted_checks(env_cfg, demos_cfg, episodes=20, expert_episodes=100, cases=None, switch_column=None):
-    """Rows (dicts) of every scripted check; switch_column: by default the first column past the first wall."""
+    """Rows (dicts) of every scripted check (switch_column: by default the first past the first wall)."""
     env_cfg, demos_cfg = as_cfg(env_cfg), as_cfg(demos_cfg)
     cases = CASES if cases is None else cases
     switch_column = env_cfg.wall_columns[0] + 1 if switch_column is None else switch_column

@@ -20,7 +20,7 @@ Starts (`starts`): "task": a cell of the left room's column env.start_column; "d
     reset(options={"reset_cell": (row, col)}) starts in a given free cell (same noise).
 info: "success" (bool), "distance_to_goal" (m), "cell" (row, col) of the ball's centre.
 render(): an RGB uint8 image of the grid, the goal's success disc and the ball, drawn with numpy
-    (no OpenGL; ~0.1 ms).
+    (no OpenGL; ~0.4 ms at 32 px per cell).
 """
 import contextlib
 import os
@@ -55,6 +55,7 @@ def obs_scale(env_cfg):
 
 class MazeEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+    EPISODE_INFO = ("distance_to_goal",)  # what stage 04 logs of an episode's last info besides success (m)
 
     def __init__(self, task, env_cfg, starts="task", render_mode=None):
         if starts not in STARTS:
@@ -71,8 +72,9 @@ class MazeEnv(gym.Env):
             os.remove(self.pm.tmp_xml_file_path)       # PointMaze leaves its generated MJCF in /tmp
         self.pm.position_noise_range = 0.0             # the start noise is drawn here (start_noise)
         self.model, self.data = self.pm.point_env.model, self.pm.point_env.data
-        if sum(map(sum, self.grid)) != sum(n.startswith("block_") for n in self.pm._model_names.geom_names):
-            raise RuntimeError("PointMaze's model does not match the grid (its temporary MJCF was overwritten?)")
+        blocks = sum(n.startswith("block_") for n in self.pm._model_names.geom_names)
+        if blocks != sum(map(sum, self.grid)):
+            raise RuntimeError("PointMaze's model does not match the grid (temporary MJCF overwritten?)")
         self.goal_xy = self.cell_xy(self.goal_cell)
         self.metadata = dict(self.metadata, render_fps=round(1 / self.dt))
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)

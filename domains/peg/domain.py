@@ -14,6 +14,11 @@ _HERE = Path(__file__).resolve().parent
 CODE = {"env": [_HERE / f"{m}.py" for m in ("shapes", "sim", "env")], "expert": [_HERE / "expert.py"]}
 
 
+def obs_scale(env_cfg):
+    """The observation's fixed physical scales (env.OBS_SCALE: 1 rad, 0.5 rad/s, 2 cm, 1 rad, 20 N)."""
+    return OBS_SCALE
+
+
 def make_env(task, env_cfg, starts="task", render_mode=None):
     """The shape's PegInHoleEnv. Demos and probes start as the task does (above the hole)."""
     return PegInHoleEnv(task, render_mode=render_mode, **env_cfg)
@@ -33,6 +38,7 @@ def split(cfg, priors, obs, next_obs):
 
 
 def results(cfg, runs, results_dir):
-    """The peg's own figures and tables of stage 05 (figures.py)."""
+    """The peg's own figures and tables of stage 05 (figures.py): waypoints_<case>.png, waypoints.csv and
+    weights_by_misalignment.csv written into results_dir; returns {case: markdown lines} for results.md."""
     from domains.peg import figures  # matplotlib and the stage-05 helpers: only for stage 05
     return figures.results(cfg, runs, results_dir)

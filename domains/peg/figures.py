@@ -73,7 +73,8 @@ def waypoint_figures(cfg, runs, results_dir):
     for case in cfg.cases:
         skill_path = Path(cfg.artifacts_dir) / "skills" / case / "skill_model.pt"
         if not skill_path.exists():
-            warn_skipped(f"waypoints_{case}.png", f"no skill model {skill_path} (made by {artifacts.MADE_BY['skills']})")
+            warn_skipped(f"waypoints_{case}.png",
+                         f"no skill model {skill_path} (made by {artifacts.MADE_BY['skills']})")
             continue
         rows += waypoint_figure(cfg, case, nets.load_skill_model(skill_path), runs, results_dir)
         drawn.append(case)

@@ -1,0 +1,104 @@
+"""The maze domain: a point mass in Gymnasium-Robotics' PointMaze, four mazes that differ in which gates
+of two wall columns are open (SPEC section 10): the positive control of the kit.
+
+What the stages ask of a domain (domains/__init__.py lists it). The layouts and BFS live in layouts.py,
+the env in env.py, the scripted expert, the probe and the experts' compositions in expert.py, the
+scripted checks of the family in check_family.py, the figures of stage 05 in figures.py.
+"""
+from pathlib import Path
+
+import numpy as np
+
+from domains.maze import check_family, layouts
+from domains.maze.env import ACT_DIM, OBS_DIM, MazeEnv, obs_scale  # noqa: F401 (the interface)
+from domains.maze.expert import MazeExpert
+from domains.maze.schema import tasks  # noqa: F401
+from learners import rollout
+
+_HERE = Path(__file__).resolve().parent
+CODE = {"env": [_HERE / "layouts.py", _HERE / "env.py"], "expert": [_HERE / "expert.py"]}
+
+
+def make_env(task, env_cfg, starts="task", render_mode=None):
+    """The maze's env: task starts in the left room, demos from every free cell, probes from the cells
+    free in every maze (so one reset seed starts a probe in the same place in all of them)."""
+    return MazeEnv(task, env_cfg, starts=starts, render_mode=render_mode)
+
+
+def make_expert(env, demos_cfg, probe=False):
+    """BFS to the next cell plus PD, with noise; or (probe) a smoothed random walk that reads only its rng."""
+    return MazeExpert(env, demos_cfg, probe=probe)
+
+
+# ---- where the prior mazes differ: D's split and the region switch ----
+def differing_gates(env_cfg, priors):
+    """The gate cells (row, col) that are open in some of the prior mazes and shut in others."""
+    tuples = np.array([env_cfg.layouts[p] for p in priors])
+    cells = layouts.gate_cells(env_cfg.wall_columns, env_cfg.gate_rows)
+    return [cell for cell, column in zip(cells, tuples.T) if column.min() != column.max()]
+
+
+def near_cells(xy, env_cfg, cells):
+    """bool [n]: the point xy [n, 2] lies within one cell (Chebyshev) of any of `cells`."""
+    rows, cols = env_cfg.grid_shape
+    col = np.floor(np.asarray(xy[:, 0], float) + cols / 2)   # PointMaze's 1-m cells, centred on the origin
+    row = np.floor(rows / 2 - np.asarray(xy[:, 1], float))
+    near = np.zeros(len(col), bool)
+    for r, c in cells:
+        near |= (np.abs(row - r) <= 1) & (np.abs(col - c) <= 1)
+    return near
+
+
+def split(cfg, priors, obs, next_obs):
+    """Transitions within one cell of a gate that differs between the prior mazes (at s or s'), and the
+    rest: only near such a wall can a transition's dynamics tell the prior mazes apart."""
+    cells = differing_gates(cfg.env, priors)
+    obs, next_obs = np.asarray(obs), np.asarray(next_obs)
+    return near_cells(obs[:, :2], cfg.env, cells) | near_cells(next_obs[:, :2], cfg.env, cells), ("near", "far")
+
+
+def region_switch(env_cfg, target, priors):
+    """(west prior, east prior, switch column): the prior whose first wall column's gates are the target's,
+    then from the column after that wall on the prior whose second wall column's gates are; None if none."""
+    goal = env_cfg.layouts[target]
+    west = [p for p in priors if env_cfg.layouts[p][:2] == goal[:2]]
+    east = [p for p in priors if env_cfg.layouts[p][2:] == goal[2:]]
+    return (west[0], east[0], env_cfg.wall_columns[0] + 1) if west and east else None
+
+
+# ---- the maze's own gates (03b_check_gates.py) ----
+def gates(cfg, case, skill_model, reset_seeds):
+    """G4, the region switch of the learned priors: the west prior's mean skill in the left room and the east
+    prior's from the switch column on, on the target (>= gates.switch_min); and the scripted experts' checks
+    of SPEC section 10 (each prior maze's expert, their uniform average and their switch, on the target)."""
+    switch = region_switch(cfg.env, case, cfg.cases[case])
+    if switch is None:
+        return [dict(gate="region switch", case=case, source="no prior matches a wall column", task=case,
+                     value=float("nan"), threshold="-", holds=False)]
+    west, east, column = switch
+    env = MazeEnv(case, cfg.env)
+    choose = lambda obs: west if env.cell_of(obs[:2])[1] < column else east
+    value = rollout.success_rate(env, rollout.prior_actor(skill_model, choose), reset_seeds)
+    env.close()
+    g = cfg.gates
+    rows = [dict(gate="region switch (priors)", case=case, source=f"{west} | col {column} | {east}", task=case,
+                 value=value, threshold=f"≥ {g.switch_min:.2f}", holds=bool(value >= g.switch_min))]
+    checks = check_family.scripted_checks(cfg.env, cfg.demos, g.scripted_episodes, g.scripted_episodes,
+                                          cases={case: {"priors": cfg.cases[case], "switch": [west, east]}},
+                                          switch_column=column)
+    for r in checks:
+        if r["check"] == "own expert" and r["maze"] != case:
+            continue
+        rate = r["success"] / r["episodes"]
+        expect_success = r["check"] in ("own expert", "region switch")
+        bound = g.expert_min if r["check"] == "own expert" else (g.switch_min if expect_success else g.non_target_max)
+        rows.append(dict(gate=f"scripted: {r['check']}", case=case, source=r["policy"], task=case, value=rate,
+                         threshold=("≥ " if expect_success else "≤ ") + f"{bound:.2f}",
+                         holds=bool(rate >= bound if expect_success else rate <= bound)))
+    return rows
+
+
+def results(cfg, runs, results_dir):
+    """The maze's own figures and tables of stage 05 (figures.py)."""
+    from domains.maze import figures  # matplotlib and the stage-05 helpers: only for stage 05
+    return figures.results(cfg, runs, results_dir)

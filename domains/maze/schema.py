@@ -1,0 +1,46 @@
+"""The maze domain's own keys of params.yaml (section `maze:`), declared with their types and ranges.
+
+infra/config.py validates them beside the shared keys when `domain: maze`; the values live in params.yaml.
+The mazes are data: env.layouts names each one's open gates, and those names are the domain's tasks.
+"""
+from infra.config import Bool, Float, Int, List, Str, _fail
+
+GATE_TUPLE = List(Int(0, 1), 4, 4)  # (U1, L1, U2, L2): the upper and lower gate of each wall column, 1 = open
+
+
+def Layouts():
+    """{maze name: (U1, L1, U2, L2)}: at least two mazes, distinct names."""
+    def check(key, v):
+        if not isinstance(v, dict) or len(v) < 2:
+            _fail(key, v, "expected a mapping of at least two maze names to gate tuples [U1, L1, U2, L2]")
+        return {Str()(key, name): GATE_TUPLE(f"{key}.{name}", gates) for name, gates in v.items()}
+    return check
+
+
+def tasks(cfg):
+    """The maze names (env.layouts' keys), in params.yaml's order."""
+    return list(cfg["env"]["layouts"])
+
+
+SCHEMA = {
+    # --- env: the family's geometry and the PointMaze task (layouts.py, env.py) ---
+    "env.layouts": Layouts(),
+    "env.grid_shape": List(Int(3, 101), 2, 2),
+    "env.wall_columns": List(Int(1, 100), 1, 10, unique=True),
+    "env.gate_rows": List(Int(1, 100), 1, 10, unique=True),
+    "env.goal_cell": List(Int(0, 100), 2, 2),
+    "env.start_column": Int(0, 100),
+    "env.start_noise": Float(0.0, 0.5),
+    "env.action_repeat": Int(1, 100),
+    "env.episode_steps": Int(1, 100000),
+    "env.velocity_scale": Float(1e-3, 100.0),
+    # --- demos: the scripted expert and the probe (expert.py) ---
+    "demos.action_noise": Float(0.0, 2.0),
+    "demos.pd_kp": Float(0.0, 100.0),
+    "demos.pd_kd": Float(0.0, 100.0),
+    "demos.probe_action_std": Float(0.0, 2.0),
+    "demos.probe_corr_steps": Int(1, 10000),
+    # --- gates: the maze's own (domain.gates) ---
+    "gates.switch_min": Float(0.0, 1.0),
+    "gates.scripted_episodes": Int(1, 100000),
+}
