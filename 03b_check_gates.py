@@ -93,6 +93,11 @@ def discriminator_gates(cfg, case, domain):
     return rows
 
 
+def escape_bars(text):
+    """A markdown table cell: "|" would end it."""
+    return text.replace("|", "\\|")
+
+
 def gates_markdown(cfg, table):
     lines = [f"# Gates (domain `{cfg.domain}`, profile `{cfg.profile}`, {cfg.gates.episodes} fixed episodes per "
              f"prior source)", "", "Measured before any RL run (03b_check_gates.py). A failing gate changes the "
@@ -101,7 +106,7 @@ def gates_markdown(cfg, table):
         rows = table[table.case == case]
         lines += [f"### case `{case}` (priors: {', '.join(cfg.cases[case])})", "",
                   "| gate | source | on task | value | threshold | holds |", "|---|---|---|---|---|---|"]
-        lines += [f"| {r.gate} | {r.source.replace('|', '\\|')} | {r.task} | {r.value:.2f} | {r.threshold} | "
+        lines += [f"| {r.gate} | {escape_bars(r.source)} | {r.task} | {r.value:.2f} | {r.threshold} | "
                   f"{'yes' if r.holds else '**no**'} |" for r in rows.itertuples()]
         lines.append("")
     failed = table[~table.holds]

@@ -70,6 +70,7 @@ STYLE = {
 PEER = "sb3_sac"  # bench/peer_sb3.py: Stable-Baselines3's SAC with its defaults, the kit's `sac` beside it
 FALLBACK_STYLE = dict(color="black", linestyle="-.", marker="*")
 REFERENCE = "mprrl_adaptive"  # the method whose probability of improvement over every other is tabled
+FEW_SEEDS = 5  # below this many seeds results.md warns that the bootstrap's CIs are too narrow
 # The per-seed scores whose uncertainty is reported: name -> (what it is, score of one run's eval.csv)
 SCORES = {
     "eval_success": ("final eval success", lambda evals: evals["eval_success_rate"].iloc[-1]),
@@ -523,9 +524,7 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
     episode (artifacts.eval_reset_seeds): stage 04's evaluation episode. A frame every
     plots.video_every steps and the last; a method that finishes early holds its last frame; played
     in real time (env.metadata render_fps)."""
-    every, width = cfg.plots.video_every, cfg.plots.video_width
-    height = width * 3 // 4
-    reset_seed = artifacts.eval_reset_seeds(cfg.seed, 1)[0]
+    width = cfg.plots.video_width
     env = domain.make_env(case, cfg.env, render_mode="rgb_array")
     panels, skill_models = [], {}
     for method in cfg.rl.methods:
@@ -541,29 +540,38 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
             if path not in skill_models:
                 skill_models[path] = nets.load_skill_model(path)
             skill_model = skill_models[path]
-        act = rollout.deterministic_actor(rollout.load_checkpoint(run.dir / "checkpoint.pt"), method, skill_model)
-        shots = []
-
-        def grab(t, info):
-            if t % every == 0:
-                shots.append((t, env.render(width, height)))
-        ep = rollout.episode(env, act, reset_seed, on_step=grab)
-        if shots[-1][0] != ep["steps"]:
-            shots.append((ep["steps"], env.render(width, height)))  # the episode's last state
-        outcome = outcome_label(ep, env.EPISODE_INFO)
-        text = lambda t: [(f"{method} (seed {run.seed})", "black"), (f"step {t}", "black")] + \
-            ([outcome] if t == ep["steps"] else [])
-        panels.append([label_frame(Image.fromarray(img), text(t)) for t, img in shots])
-        rows.append(dict(case=case, method=method, seed=run.seed, reset_seed=reset_seed, steps=ep["steps"],
-                         success=ep["success"], **{key: ep[key] for key in env.EPISODE_INFO},
-                         episode_return=ep["return"], frames=len(shots)))
+        frames, row = rollout_panel(cfg, env, method, run, skill_model)
+        panels.append(frames)
+        rows.append(dict(case=case, **row))
     env.close()
     if not panels:
         return "no complete RL run with a checkpoint.pt"
-    duration = round(1000 * every / env.metadata["render_fps"])
-    artifacts.write_bytes(results_dir / f"rollout_{case}.gif", gif_bytes(tile_panels(panels, width, height),
-                                                                         duration))
+    duration = round(1000 * cfg.plots.video_every / env.metadata["render_fps"])
+    grid = tile_panels(panels, width, width * 3 // 4)
+    artifacts.write_bytes(results_dir / f"rollout_{case}.gif", gif_bytes(grid, duration))
     return None
+
+
+def rollout_panel(cfg, env, method, run, skill_model):
+    """One method's labelled frames of its evaluation episode, and the episode's row for rollouts.csv."""
+    every, width = cfg.plots.video_every, cfg.plots.video_width
+    height, reset_seed = width * 3 // 4, artifacts.eval_reset_seeds(cfg.seed, 1)[0]
+    act = rollout.deterministic_actor(rollout.load_checkpoint(run.dir / "checkpoint.pt"), method, skill_model)
+    shots = []
+
+    def grab(t, info):
+        if t % every == 0:
+            shots.append((t, env.render(width, height)))
+    ep = rollout.episode(env, act, reset_seed, on_step=grab)
+    if shots[-1][0] != ep["steps"]:
+        shots.append((ep["steps"], env.render(width, height)))  # the episode's last state
+    outcome = outcome_label(ep, env.EPISODE_INFO)
+    text = lambda t: [(f"{method} (seed {run.seed})", "black"), (f"step {t}", "black")] + \
+        ([outcome] if t == ep["steps"] else [])
+    frames = [label_frame(Image.fromarray(img), text(t)) for t, img in shots]
+    return frames, dict(method=method, seed=run.seed, reset_seed=reset_seed, steps=ep["steps"],
+                        success=ep["success"], **{key: ep[key] for key in env.EPISODE_INFO},
+                        episode_return=ep["return"], frames=len(shots))
 
 
 def tile_panels(panels, width, height, max_cols=4):
@@ -636,7 +644,10 @@ def markdown_preamble(cfg):
             f"that a random seed of {REFERENCE} scores higher than one of the other method (ties 1/2), 95% CI. "
             f"One seed has no CI.", "",
             "**Rule: where two methods' CIs overlap, their ordering is undecided (and so where a P(improvement) "
-            "CI holds 0.5).**", ""]
+            "CI holds 0.5).**", ""] + ([
+            f"With {cfg.rl.seeds} seeds the bootstrap's CIs are too narrow (a resample of {cfg.rl.seeds} seeds "
+            f"takes few distinct values; every seed below every seed of the other gives P = 0 [0.00, 0.00]): "
+            f"read a verdict as a hint.", ""] if 1 < cfg.rl.seeds < FEW_SEEDS else [])
 
 
 def results_section(cfg, table, case):

@@ -92,7 +92,7 @@ def test_unknown_profile_and_bad_profile_key(tmp_path):
     params["profiles"]["smoke"]["typo_key"] = 1
     bad = tmp_path / "params.yaml"
     bad.write_text(yaml.safe_dump(params))
-    with pytest.raises(config.ConfigError, match="profile 'smoke': unknown key 'typo_key'"):
+    with pytest.raises(config.ConfigError, match=r"profile 'smoke' \(domain peg\): unknown key 'typo_key'"):
         config.load("smoke", params_path=bad)
 
 

@@ -125,7 +125,8 @@ def test_iqm_columns_recomputed_from_eval_csvs(stage05):
     root, results, _ = stage05
     table = pd.read_csv(results / "results.csv").set_index(["case", "method"])
     for case, method in [("hexagon", "mprrl_adaptive"), ("square", "spirl"), ("hexagon", MISSING_SEED[1])]:
-        evals = [pd.read_csv(s.parent / "eval.csv") for s in sorted((root / "rl" / case / method).glob("seed*/summary.json"))]
+        summaries = sorted((root / "rl" / case / method).glob("seed*/summary.json"))
+        evals = [pd.read_csv(s.parent / "eval.csv") for s in summaries]
         row = table.loc[case, method]
         for score, per_seed in (("eval_success", [e.eval_success_rate.iloc[-1] for e in evals]),
                                 ("eval_auc", [e.eval_success_rate.mean() for e in evals])):
@@ -138,7 +139,8 @@ def test_improvement_table(stage05):
     """P(mprrl_adaptive > other) for every other method with runs, per case and score, its CI around it."""
     _, results, _ = stage05
     improvement = pd.read_csv(results / "improvement.csv")
-    assert set(improvement.reference) == {"mprrl_adaptive"} and set(improvement.score) == {"eval_success", "eval_auc"}
+    assert set(improvement.reference) == {"mprrl_adaptive"}
+    assert set(improvement.score) == {"eval_success", "eval_auc"}
     for case in CASES:
         others = {m for m in METHODS if m != "mprrl_adaptive" and (case, m) != MISSING_METHOD}
         for score in ("eval_success", "eval_auc"):
@@ -170,10 +172,11 @@ def test_iqm_and_improvement_on_eight_fake_seeds():
     adaptive = [[0.0, f] for f in finals]
     by_method = fake_runs({"mprrl_adaptive": adaptive, "mprrl_hardmax": adaptive,  # a copy: itself
                            "sac": [[0.0, 0.0]] * len(finals)})
-    cfg = config.load(overrides={"rl.seeds": len(finals), "rl.methods": list(by_method), "cases": {case: CASES[case]},
-                                 "plots.bootstrap_reps": REPS})
+    cfg = config.load(overrides={"rl.seeds": len(finals), "rl.methods": list(by_method),
+                                 "cases": {case: CASES[case]}, "plots.bootstrap_reps": REPS})
     runs = {(case, m): r for m, r in by_method.items()}
-    curves = {"training": stage05_module.training_curves(cfg, runs), "evaluation": stage05_module.evaluation_curves(runs)}
+    curves = {"training": stage05_module.training_curves(cfg, runs),
+              "evaluation": stage05_module.evaluation_curves(runs)}
     row = stage05_module.results_table(cfg, runs, curves).set_index("method").loc["mprrl_adaptive"]
     assert row.eval_success_iqm == pytest.approx(trim_mean(finals, 0.25)) == pytest.approx(np.mean(finals[2:6]))
     assert row.eval_success_iqm != pytest.approx(np.mean(finals))  # trimming mattered

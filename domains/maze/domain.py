@@ -98,6 +98,13 @@ def gates(cfg, case, skill_model, reset_seeds):
     return rows
 
 
+def gates_figures(cfg, results_dir):
+    """The maze's figures of stage 03b (figures.py): the family, and where the region switch and the single
+    prior mazes' experts go on each target."""
+    from domains.maze import figures  # matplotlib: only for the figures
+    return figures.gates_figures(cfg, results_dir)
+
+
 def results(cfg, runs, results_dir):
     """The maze's own figures and tables of stage 05 (figures.py)."""
     from domains.maze import figures  # matplotlib and the stage-05 helpers: only for stage 05

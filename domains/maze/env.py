@@ -143,8 +143,12 @@ class MazeEnv(gym.Env):
         truncated = self.t >= self.cfg.episode_steps and not info["success"]
         return self._obs(), float(info["success"]), info["success"], truncated, info
 
-    def render(self, cell_px=32):
-        """RGB (rows * cell_px, cols * cell_px, 3) uint8: walls, the goal's success disc, the ball."""
+    def render(self, width=None, height=None, cell_px=32):
+        """RGB (rows * cell_px, cols * cell_px, 3) uint8: walls, the goal's success disc, the ball. width and
+        height (the peg's signature, stage 05's GIF panels) pick the largest cells that fit in them."""
+        if width is not None:
+            rows, cols = len(self.grid), len(self.grid[0])
+            cell_px = max(4, min(width // cols, (height or width) // rows))
         if self._background is None or self._background.shape[0] != len(self.grid) * cell_px:
             self._background = self._draw_background(cell_px)
         img = self._background.copy()

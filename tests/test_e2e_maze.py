@@ -1,0 +1,157 @@
+"""End to end on the maze: the chain 01 -> 05 on the smoke profile (as `make smoke DOMAIN=maze`), its gate table,
+the maze's own figures, and the leak test: the target maze's demos and probes reach only its oracle."""
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from conftest import run_stage
+from infra import config
+from infra.artifacts import load_npz, save_npz
+
+CFG = config.load("smoke", ["domain=maze"])
+CASE = "T"  # the case the leak test reruns alone; T is also a prior of case C, so its demos are not unused
+PNG_MAGIC, GIF_MAGIC = b"\x89PNG\r\n\x1a\n", b"GIF89a"
+GATE_KINDS = {"expert", "own prior", "non-target prior", "discriminator (near)", "region switch (priors)",
+              *(f"scripted: {k}" for k in ("own expert", "single prior", "uniform average", "region switch"))}
+
+
+@pytest.fixture(scope="module")
+def maze(maze_smoke_chain):
+    maze_smoke_chain.upto(5)
+    return maze_smoke_chain.dir
+
+
+@pytest.fixture(scope="module")
+def results(maze):
+    return maze / "results"
+
+
+def assert_image(path, magic=PNG_MAGIC):
+    assert path.read_bytes()[:len(magic)] == magic, path.name
+    assert path.stat().st_size > 5000, f"{path.name} looks empty"
+
+
+# ---- stage 03b: the gates and the family figure ----
+def test_gate_table_has_every_kind_for_every_case(results):
+    table = pd.read_csv(results / "gates.csv")
+    assert list(table.columns) == ["gate", "case", "source", "task", "value", "threshold", "holds"]
+    assert set(table["case"]) == set(CFG.cases)
+    for case, rows in table.groupby("case"):
+        assert set(rows["gate"]) == GATE_KINDS, case
+        assert rows["value"].between(0, 1).all(), case
+        assert len(rows[rows.gate == "discriminator (near)"]) == 2  # demo-trained and dynamics
+    markdown = (results / "gates.md").read_text()
+    for case in CFG.cases:
+        assert f"### case `{case}`" in markdown
+    assert "](family.png)" in markdown
+    assert_image(results / "family.png")
+
+
+def test_scripted_region_switch_solves_what_single_experts_do_not(results):
+    """SPEC section 10's scripted checks, also on the smoke profile's few episodes: they need no learning."""
+    table = pd.read_csv(results / "gates.csv")
+    scripted = table[table.gate.str.startswith("scripted: ")]
+    assert (scripted[scripted.gate == "scripted: region switch"]["value"] == 1).all()
+    assert (scripted[scripted.gate == "scripted: single prior"]["value"] == 0).all()
+
+
+# ---- stage 05: tables and the maze's figures ----
+def test_results_table_has_one_row_per_case_and_method(results):
+    table = pd.read_csv(results / "results.csv")
+    expected = {(case, method) for case in CFG.cases for method in CFG.rl.methods}
+    assert set(zip(table["case"], table["method"])) == expected and len(table) == len(expected)
+
+
+def test_maze_figures_and_rollouts(results):
+    markdown = (results / "results.md").read_text()
+    for case in CFG.cases:
+        for name in (f"trajectories_{case}.png", f"weights_{case}.png"):
+            assert_image(results / name)
+            assert f"]({name})" in markdown, name
+        assert_image(results / f"rollout_{case}.gif", GIF_MAGIC)
+
+
+def test_trajectories_are_stage_04s_last_evaluation(maze, results):
+    """On the smoke profile the last evaluation is one episode from the first evaluation reset seed, with the
+    policy the final checkpoint holds: the figure's rebuilt policy must end as it did."""
+    assert CFG.rl.eval_episodes == 1 and CFG.rl.seeds == 1
+    table = pd.read_csv(results / "trajectories.csv")
+    assert set(zip(table["case"], table["method"])) == {(c, m) for c in CFG.cases for m in CFG.rl.methods}
+    for (case, method), rows in table.groupby(["case", "method"]):
+        last = pd.read_csv(maze / "rl" / case / method / "seed0" / "eval.csv").iloc[-1]
+        assert float(rows["success"].iloc[0]) == last["eval_success_rate"], (case, method)
+        assert rows["step"].tolist() == list(range(len(rows))), (case, method)
+        assert len(rows) - 1 <= CFG.env.episode_steps
+        x0 = rows["x"].iloc[0] + CFG.env.grid_shape[1] / 2  # PointMaze's x of the start, from the west wall
+        assert CFG.env.start_column <= x0 < CFG.env.start_column + 1, (case, method)  # a task start
+
+
+def test_weights_along_the_trajectory_follow_stage_04s_rule(results):
+    """Uniform for the first skill, constant within a skill, summing to 1, along mprrl_adaptive's own path."""
+    table, paths = pd.read_csv(results / "weights_along_trajectory.csv"), pd.read_csv(results / "trajectories.csv")
+    assert set(table["case"]) == set(CFG.cases) and set(table["method"]) == {"mprrl_adaptive"}
+    for case, rows in table.groupby("case"):
+        w = rows[[f"w_{p}" for p in CFG.cases[case]]].to_numpy()
+        assert np.allclose(w.sum(1), 1, atol=1e-5)
+        assert np.allclose(w[rows["skill"].to_numpy() == 0], 1 / w.shape[1])
+        assert (rows.groupby("skill")[[f"w_{p}" for p in CFG.cases[case]]].nunique() == 1).all().all()
+        assert rows["skill"].max() >= 1 and not np.allclose(w, 1 / w.shape[1]), "the weights never moved"
+        path = paths[(paths.case == case) & (paths.method == "mprrl_adaptive")]
+        assert np.allclose(rows[["x", "y"]].to_numpy(), path[["x", "y"]].to_numpy(), atol=1e-6)
+
+
+# ---- the leak test ----
+def tensors(path):
+    """Every tensor saved in a stage-02/03 artifact, by dotted name."""
+    out = {}
+
+    def walk(node, prefix):
+        if isinstance(node, torch.Tensor):
+            out[prefix] = node
+        elif isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{prefix}.{k}" if prefix else str(k))
+    walk(torch.load(path, weights_only=False), "")
+    return out
+
+
+def identical(path_a, path_b):
+    a, b = tensors(path_a), tensors(path_b)
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_target_demos_reach_only_its_oracle(maze, tmp_path):
+    """Poison the target maze's demos and probes: the case's skill model and BC policy are bit-identical and
+    their fingerprints (which hash every input file) unchanged, its oracle changes. With the target's demo and
+    probe files deleted, stage 03 still trains both of the case's discriminators, bit-identical; stage 02 then
+    stops, naming the file only the oracle reads."""
+    folder = tmp_path
+    shutil.copytree(maze / "demos", folder / "demos")
+    rng = np.random.default_rng(0)
+    for name in (CASE, f"probe_{CASE}"):
+        demo = load_npz(folder / "demos" / f"{name}.npz")
+        demo["actions"] = rng.uniform(-1, 1, demo["actions"].shape).astype(np.float32)
+        demo["obs"] = demo["obs"] + rng.normal(0, 0.1, demo["obs"].shape).astype(np.float32)
+        save_npz(folder / "demos" / f"{name}.npz", **demo)
+    args = ["--profile", "smoke", "domain=maze", f"artifacts_dir={folder}", "--case", CASE]
+    run_stage("02_train_vae_priors.py", *args)
+    for rel in [f"skills/{CASE}/skill_model.pt", f"skills/{CASE}/bc_policy.pt"]:
+        assert identical(maze / rel, folder / rel), f"{rel} changed when the target's demos changed"
+    same_stamp = lambda model: ((maze / "skills" / model / "fingerprint.txt").read_text()
+                                == (folder / "skills" / model / "fingerprint.txt").read_text())
+    assert same_stamp(CASE) and not same_stamp(f"oracle_{CASE}")
+    rel = f"skills/oracle_{CASE}/skill_model.pt"
+    assert not identical(maze / rel, folder / rel), "the oracle should be trained on the target's demos"
+    scored = pd.read_csv(folder / "skills" / CASE / "metrics.csv", keep_default_na=False)
+    assert CASE not in set(scored["data"]) | set(scored["prior"])  # the target is never scored by its case
+
+    (folder / "demos" / f"{CASE}.npz").unlink()
+    (folder / "demos" / f"probe_{CASE}.npz").unlink()
+    run_stage("03_train_discriminator.py", *args)
+    for rel in [f"discriminator/{CASE}/discriminator.pt", f"discriminator/{CASE}_dynamics/discriminator.pt"]:
+        assert identical(maze / rel, folder / rel), rel
+    proc = run_stage("02_train_vae_priors.py", *args, check=False)
+    assert proc.returncode != 0 and f"{CASE}.npz" in proc.stderr + proc.stdout  # only the oracle needs it
