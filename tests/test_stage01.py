@@ -62,7 +62,7 @@ def test_rerun_skips_complete_shapes_and_force_recollects(smoke_chain, tmp_path)
     out = run_stage("01_collect_demos.py", *args).stdout
     assert all(f"[{s}] complete, skipped" in out for s in SHAPES)
     assert before == {s: (tmp_path / "demos" / f"{s}.npz").stat().st_mtime_ns for s in SHAPES}
-    out = run_stage("01_collect_demos.py", *args, "--force", "--shape", "square").stdout
+    out = run_stage("01_collect_demos.py", *args, "--force", "--task", "square").stdout
     after = {s: (tmp_path / "demos" / f"{s}.npz").stat().st_mtime_ns for s in SHAPES}
     assert "[square] complete, skipped" not in out and f"[square] {SMOKE.demos.per_task} episodes kept" in out
     assert all(after[s] == before[s] for s in SHAPES if s != "square")
@@ -72,7 +72,7 @@ def test_rerun_skips_complete_shapes_and_force_recollects(smoke_chain, tmp_path)
     with np.load(src / "square.npz") as a, np.load(tmp_path / "demos" / "square.npz") as b:
         assert all(np.array_equal(a[k], b[k]) for k in a.files)
     # a changed setting makes a shape stale (no skip)
-    out = run_stage("01_collect_demos.py", *args, "demos.action_noise=0.05", "--shape", "circle").stdout
+    out = run_stage("01_collect_demos.py", *args, "demos.action_noise=0.05", "--task", "circle").stdout
     assert "[circle] complete, skipped" not in out
     assert json.loads((tmp_path / "demos" / "circle.json").read_text())["settings"]["demos"]["action_noise"] == 0.05
 
@@ -80,7 +80,7 @@ def test_rerun_skips_complete_shapes_and_force_recollects(smoke_chain, tmp_path)
 def test_failing_expert_leaves_no_demo_file(tmp_path):
     """If too few demos succeed, the stage fails loudly and writes neither the npz nor the summary."""
     proc = run_stage("01_collect_demos.py", f"artifacts_dir={tmp_path}", "env.episode_steps=3",
-                     "--profile", "smoke", "--shape", "triangle", check=False)
+                     "--profile", "smoke", "--task", "triangle", check=False)
     assert proc.returncode == 1 and "only 0 of" in proc.stderr
     assert not (tmp_path / "demos" / "triangle.npz").exists()
     assert not (tmp_path / "demos" / "summary.csv").exists()
