@@ -11,10 +11,12 @@ Two discriminators per case, each over the same prior shapes:
   <case>_dynamics  trained on the shared probe policy's episodes (stage 01's probe_<shape>.npz: one
                    policy, the same reset seeds in every shape's env), so its transitions differ only
                    through the contact dynamics (SPEC section 9).
-The tasks differ only in part of the state space (peg: in contact; maze: near a wall that differs),
+The tasks differ only in part of the state space (peg: in contact; maze: where s' differs between them),
 so the held-out accuracy is reported overall, per class, on the two sides of the domain's split
-(domain.split: peg in contact or in free space; maze near a differing wall or not), and per skill (the argmax of the
+(domain.split: peg in contact or in free space; maze s' differs or alike), and per skill (the argmax of the
 softmax averaged over H consecutive transitions, the rule `learners.weights` uses during RL).
+A domain with dynamics_classes (maze) also gets dynamics_accuracy: a prediction counts as right when
+the predicted task gives the true task's s' from the transition's (s, a): no (s, a, s') tells those apart.
 Outputs in artifacts_dir/discriminator/, for <model> = <case> and <case>_dynamics:
   <model>/discriminator.pt, <model>/confusion.csv, <model>/confusion.png, <model>/metrics.csv,
   and metrics.csv (all models, written last).
@@ -62,7 +64,7 @@ horizon = cfg.skills.horizon  # the skill length over which RL averages D's soft
 
 def fingerprint(name, files):
     """Hash of everything a discriminator depends on: settings, seed, code, its data files' bytes."""
-    code = [__file__, nets.__file__, demo_data.__file__]  # a code change retrains too
+    code = [__file__, nets.__file__, demo_data.__file__, domain.__file__]  # a code change (or split's) retrains
     return artifacts.fingerprint([name, cfg.seed, dc.to_dict(), horizon], code + files)
 
 
@@ -131,19 +133,25 @@ for name in selected:
                                                          value=float(value)))
     confusion = np.zeros((m, m), dtype=np.int64)  # [true, predicted]
     correct, in_split, skill_correct = [], [], []  # in_split: the domain's (peg: in contact)
+    dynamics_correct = []  # domains with dynamics_classes (maze): predictions of an indistinguishable task count
     with torch.no_grad():
         for label, ((obs, act, nobs), chunks) in enumerate(zip(held, held_chunks)):
             probs = torch.softmax(disc(obs, act, nobs), dim=-1)
             pred = probs.argmax(-1).numpy()
             np.add.at(confusion, (label, pred), 1)
             correct.append(pred == label)
-            split, (name_in, name_out) = domain.split(cfg, shapes, obs, nobs)
+            split, (name_in, name_out) = domain.split(cfg, shapes, obs, act, nobs)
             in_split.append(np.asarray(split))
             shape = shapes[label]
             add("accuracy", (pred == label).mean(), shape)
             inside = in_split[-1]
             add(f"accuracy_{name_in}", (pred == label)[inside].mean() if inside.any() else np.nan, shape)
             add(f"accuracy_{name_out}", (pred == label)[~inside].mean() if (~inside).any() else np.nan, shape)
+            if hasattr(domain, "dynamics_classes"):  # right up to tasks no transition can tell apart there
+                classes = domain.dynamics_classes(cfg, shapes, obs, act, nobs)
+                same = classes[np.arange(len(pred)), pred] == classes[:, label]
+                dynamics_correct.append(same)
+                add(f"dynamics_accuracy_{name_in}", same[inside].mean() if inside.any() else np.nan, shape)
             skill_pred = probs.numpy()[chunks].mean(1).argmax(-1) if len(chunks) else np.zeros(0, int)
             skill_correct.append(skill_pred == label)
             add("skill_accuracy", (skill_pred == label).mean() if len(chunks) else np.nan, shape)
@@ -153,6 +161,10 @@ for name in selected:
     add("accuracy", correct[in_split].mean() if in_split.any() else np.nan, name_in)
     add("accuracy", correct[~in_split].mean() if (~in_split).any() else np.nan, name_out)
     add("skill_accuracy", np.concatenate(skill_correct).mean(), "all")
+    if dynamics_correct:
+        same = np.concatenate(dynamics_correct)
+        add("dynamics_accuracy", same[in_split].mean() if in_split.any() else np.nan, name_in)
+        add("dynamics_accuracy", same[~in_split].mean() if (~in_split).any() else np.nan, name_out)
     add("chance", 1.0 / m, "all")
     add(f"{name_in}_fraction", in_split.mean(), "all")
     add("held_out_transitions", len(correct), "all")

@@ -12,7 +12,9 @@ shared by every source (artifacts.eval_reset_seeds: the evaluation episodes and 
                  gates.non_target_max (absolute, if set) and gates.non_target_max_ratio x the own prior
                  (if set): where one of them does as well as the target's own, the case tests no transfer
   discriminator  held-out accuracy of both discriminators (stage 03) on the in-side of the domain's split
-                 (peg: in contact; maze: near a wall that differs) >= gates.discriminator_min
+                 (peg: in contact; maze: where s' differs between the prior mazes) >= gates.discriminator_min;
+                 with the domain's dynamics_classes (maze) its dynamics_accuracy, right up to tasks alike there
+                 (the exact accuracy beside it)
   the domain's   domain.gates(cfg, case, skill_model, reset_seeds) rows, if it has any (the maze: the
   own            region switch of the learned priors, and the scripted experts' checks), and its figures
                  (domain.gates_figures(cfg, results_dir) -> markdown lines), if it has any
@@ -89,7 +91,12 @@ def discriminator_gates(cfg, case, domain):
         metrics = pd.read_csv(Path(cfg.artifacts_dir) / "discriminator" / name / "metrics.csv")
         accuracy = metrics[metrics.metric == "accuracy"].set_index("data")["value"]
         side = next(d for d in accuracy.index if d not in ("all", *cfg.cases[case]))  # the split's in-side
-        rows.append(gate_row(f"discriminator ({side})", case, name, case, accuracy[side], cfg.gates.discriminator_min))
+        dynamics = metrics[metrics.metric == "dynamics_accuracy"].set_index("data")["value"]
+        if side in dynamics.index:  # the domain's tasks are alike in places: the gate is up to them
+            source, value = f"{name} (exact {accuracy[side]:.2f})", dynamics[side]
+        else:
+            source, value = name, accuracy[side]
+        rows.append(gate_row(f"discriminator ({side})", case, source, case, value, cfg.gates.discriminator_min))
     return rows
 
 

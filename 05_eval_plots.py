@@ -459,7 +459,7 @@ def discriminator_rows(cfg, domain, case, disc, priors):
     obs, act, nobs = (torch.as_tensor(demo[k], dtype=torch.float32) for k in ("obs", "actions", "next_obs"))
     with torch.no_grad():
         probs = torch.softmax(disc(obs, act, nobs), dim=-1).numpy()
-    inside, (name_in, name_out) = domain.split(cfg, priors, demo["obs"], demo["next_obs"])
+    inside, (name_in, name_out) = domain.split(cfg, priors, demo["obs"], demo["actions"], demo["next_obs"])
     inside = np.asarray(inside, dtype=bool)
     rows = []
     for name, mask in (("all", np.ones(len(probs), bool)), (name_in, inside), (name_out, ~inside)):

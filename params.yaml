@@ -164,20 +164,22 @@ maze:
     wall_columns: [4, 7]         # the two inner wall columns, each with a gate in every gate row (SPEC)
     gate_rows: [2, 4]            # upper and lower gate (SPEC)
     goal_cell: [3, 9]            # the right room's middle cell (SPEC)
+    fins: [[3, 3], [3, 6], [3, 8]]  # room cells walled in every maze, between a wall column's gates: a ball stopped at a shut gate cannot slide to the open one (without: pooled prior 1.00 on T)
     start_column: 1              # task starts: this column of the left room, rows 1-5 (SPEC)
     start_noise: 0.25            # m, uniform start noise in x and y around the cell's centre (PointMaze's own)
-    action_repeat: 10            # PointMaze steps (0.01 s) per action: 0.1 s; the expert needs 40-54 actions from task starts, as the peg's 45-53, so a skill of H = 10 spans about two cells
-    episode_steps: 100           # T, as the peg's: about twice the expert's longest task episode
+    action_repeat: 5             # PointMaze steps (0.01 s) per action: 0.05 s, so a skill of H = 10 spans about one cell (at 10, two: G2/G4 failed)
+    episode_steps: 200           # T: about twice the expert's longest task episode (80-113 actions at action_repeat 5)
+    probe_steps: 40              # the probe's episode length (actions): short probes stay at the gates they start beside (differing s' 4.6% -> 5.8%)
     velocity_scale: 1.0          # m/s, the observation's velocity scale: the expert's measured vx, vy std (0.93-1.31)
   demos:
     per_task: 100                # demos per maze, from every free cell (SPEC: ~100)
     max_attempts: 300            # stage 01 gives up on a maze after this many expert episodes
-    probe_episodes: 100          # probe episodes per maze, same reset seeds in every maze
+    probe_episodes: 500          # probe episodes per maze, same reset seeds in every maze: 20,000 transitions, as 100 x 200
     action_noise: 0.1            # std of the Gaussian noise on the expert's action (SPEC)
     pd_kp: 1.0                   # action per m of position error: saturates one cell from the target
     pd_kd: 0.4                   # action per m/s: about critical damping with kp = 1 (100 N on the 4.19 kg ball)
     probe_action_std: 0.3        # the probe's smoothed random force: 1.8 m/s mean speed (expert 2.2), touching a wall in ~55% of steps
-    probe_corr_steps: 20         # its persistence in actions: one push carries the ball across a cell into walls and gates
+    probe_corr_steps: 40         # its persistence in actions (2 s): one push carries the ball across a cell into walls and gates
   gates:                         # stage 03b, SPEC section 10's G1-G5
     episodes: 50                 # fixed episodes per prior source (SPEC's 50 left-room episodes)
     scripted_episodes: 20        # episodes of each scripted check (SPEC's 20)
@@ -186,7 +188,7 @@ maze:
     non_target_max: 0.2          # G3: every single non-target prior and the pooled prior alone on the target
     non_target_max_ratio: null   # the absolute bound of G3 decides
     switch_min: 0.7              # G4: the region switch of the learned non-target priors
-    discriminator_min: 0.8       # G5: D's held-out accuracy within one cell of a wall that differs between the prior mazes
+    discriminator_min: 0.8       # G5: D's held-out accuracy where s' differs between the prior mazes, up to mazes alike there
 
 profiles:
   # CI smoke test: the whole chain in a few minutes on 2 cores. Numbers shrink, code paths do not.

@@ -12,9 +12,13 @@ package and its section, not editing stages 02-04. Its module domain.py provides
                         starts: "task" (the task's starts), "demos" (stage 01's demos), "probe" (its probes)
   make_expert(env, demos_cfg, probe=False)   .reset(rng), .act(obs): the scripted expert or the probe
                         policy of the dynamics discriminator (one policy for every task)
-  split(cfg, priors, obs, next_obs)   (bool mask [n], (name in, name out)): the split of D's table
+  split(cfg, priors, obs, act, next_obs)   (bool mask [n], (name in, name out)): the split of D's table
+  dynamics_classes(cfg, priors, obs, act, next_obs)   optional: int [n, m], tasks with one class at a
+                        transition have the same dynamics there (stage 03's dynamics_accuracy; the gate)
   gates(cfg, case, skill_model, reset_seeds)   optional: rows of the domain's own gates (stage 03b)
-  results(cfg, runs, results_dir)     markdown lines of the domain's own figures and tables (stage 05)
+  gates_figures(cfg, results_dir)     optional: markdown lines of the domain's figures of stage 03b
+  results(cfg, runs, results_dir)     optional: {case: [markdown lines]} of the domain's own figures and
+                        tables (stage 05); runs is {(case, method): [Run(seed, dir, progress, evals)]}
 and a schema module domains/<name>/schema.py with SCHEMA ({dotted key: validator} of its own keys)
 that imports nothing heavy: the config reads it before any stage runs.
 """

@@ -7,17 +7,20 @@ import pytest
 
 from domains.maze import layouts
 from domains.maze import expert as ex
-from domains.maze.check_family import PROPOSED_DEMOS, PROPOSED_ENV
+from infra import config
 from domains.maze.env import ENV_ID, MazeEnv, maze_ids, register_envs
 
 MAZES = ("A", "B", "C", "T")
 
 
+MAZE = config.load(overrides=["domain=maze"])   # params.yaml's maze section
+
+
 def cfg(**overrides):
-    return types.SimpleNamespace(**{**PROPOSED_ENV, **overrides})
+    return types.SimpleNamespace(**{**MAZE.env.to_dict(), **overrides})
 
 
-DEMOS = types.SimpleNamespace(**PROPOSED_DEMOS)
+DEMOS = types.SimpleNamespace(**MAZE.demos.to_dict())
 
 
 def grid_of(name):
@@ -57,6 +60,18 @@ def test_validation_errors():
         MazeEnv("Z", c)
     with pytest.raises(ValueError, match="reset cell \\(3, 4\\) is a wall"):
         MazeEnv("A", c).reset(seed=0, options={"reset_cell": (3, 4)})
+    with pytest.raises(ValueError, match="fin \\(2, 4\\) is not a room cell"):
+        MazeEnv("A", cfg(fins=[[2, 4]]))
+    with pytest.raises(ValueError, match="no way to the goal from cells \\[\\(1, 9\\)\\]"):
+        MazeEnv("A", cfg(fins=[[1, 8], [2, 9]]))
+
+
+def test_fins_are_walls_in_every_maze():
+    c = cfg()
+    for name in MAZES:
+        grid = MazeEnv(name, c).grid
+        assert all(grid[r][col] == 1 for r, col in c.fins)
+        assert sum(map(sum, grid)) == sum(map(sum, grid_of(name))) + len(c.fins)   # nothing else walled
 
 
 def test_bfs_hand_checked():
@@ -77,10 +92,11 @@ def test_start_sets():
     task = MazeEnv("T", c).start_cells
     assert task == [(r, 1) for r in range(1, 6)]
     probe = MazeEnv("T", c, starts="probe").start_cells
-    assert len(probe) == 34 and (3, 9) not in probe and not {(2, 4), (4, 4), (2, 7), (4, 7)} & set(probe)
+    fins = {tuple(f) for f in c.fins}
+    assert probe == [(r, c) for r in range(1, 6) for c in (3, 5, 6, 8) if (r, c) not in fins]  # beside a wall
     assert probe == MazeEnv("A", c, starts="probe").start_cells
     demos = MazeEnv("T", c, starts="demos").start_cells
-    assert len(demos) == 36 and (2, 4) in demos and (4, 4) not in demos
+    assert len(demos) == 36 - len(fins) and (2, 4) in demos and (4, 4) not in demos and not fins & set(demos)
 
 
 # ---- PointMaze physics: walls block, gates pass ----
@@ -122,7 +138,7 @@ def test_reward_termination_truncation_info():
         assert r == 0.0 and not term and trunc == (t == 4)
     assert isinstance(info["distance_to_goal"], float) and info["distance_to_goal"] > 7
     env = MazeEnv("A", cfg())
-    obs, _ = env.reset(seed=0, options={"reset_cell": (3, 8)})
+    obs, _ = env.reset(seed=0, options={"reset_cell": (2, 9)})
     agent = ex.MazeExpert(env, DEMOS)
     agent.reset(np.random.default_rng(0))
     for _ in range(50):
@@ -186,7 +202,7 @@ def test_probe_commands_the_same_actions_in_every_maze():
     envs = [MazeEnv(m, c, starts="probe") for m in ("A", "T")]
     runs = [rollout(e, ex.MazeExpert(e, DEMOS, probe=True), seed=11, steps=120) for e in envs]
     n = min(len(runs[0][1]), len(runs[1][1]))
-    assert n > 50 and np.array_equal(runs[0][1][:n], runs[1][1][:n])
+    assert n == c.probe_steps and np.array_equal(runs[0][1][:n], runs[1][1][:n])
     assert np.array_equal(runs[0][0][0], runs[1][0][0])        # the same start too
 
 
@@ -202,9 +218,32 @@ def test_render_is_an_rgb_image():
 
 def test_gymnasium_ids():
     c = cfg()
+    env = gym.make(maze_ids(c)["T"])            # registered at import, with params.yaml's maze section
+    assert env.spec.max_episode_steps == MAZE.env.episode_steps
+    assert env.unwrapped.cfg.action_repeat == MAZE.env.action_repeat
     register_envs(c)
     env = gym.make(maze_ids(c)["T"])
     assert env.spec.max_episode_steps == c.episode_steps and env.unwrapped.task == "T"
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs) and env.step(env.action_space.sample())[0].shape == (4,)
     assert gym.make(ENV_ID, task="A").unwrapped.task == "A"
+
+
+# ---- where the dynamics differ: D's split (domain.py), by replaying (s, a) in each prior maze ----
+def test_split_replays_each_transition_in_every_prior_maze():
+    from domains.maze import domain
+    c = types.SimpleNamespace(env=cfg())
+    priors = ["A", "B", "C"]                        # U1 (cell (2, 4)) open in A only
+    at_u1 = [-1.65, 1.0, 2.0, 0.0]                  # 5 cm west of column 4's face, moving east in row 2
+    free = [-4.0, 2.0, 0.0, 0.0]                    # the middle of cell (1, 1)
+    obs, act = np.array([at_u1, free], np.float32), np.array([[1.0, 0.0], [0.3, -0.2]], np.float32)
+    env = MazeEnv("A", c.env)
+    env.reset(seed=0)
+    nxt = np.array([env.step_from(o, a) for o, a in zip(obs, act)])
+    env.data.qpos[:2], env.data.qvel[:2] = obs[0][:2], obs[0][2:]
+    assert np.allclose(env.step(act[0])[0], nxt[0], atol=1e-5)     # replay = the env's own step
+    classes = domain.dynamics_classes(c, priors, obs, act, nxt)
+    assert classes.tolist() == [[0, 1, 1], [0, 0, 0]]
+    mask, names = domain.split(c, priors, obs, act, nxt)
+    assert mask.tolist() == [True, False] and names == ("differ", "alike")
+

@@ -1,6 +1,6 @@
 """The maze family's checks with scripted experts, no learning (SPEC section 10; rows of the gate table).
 
-    python -m domains.maze.check_family [episodes] [expert_episodes]
+    python -m domains.maze.check_family [episodes (20)] [expert_episodes (100)]
 
 For each maze: its own expert from task starts (G1's scripted part), with episode lengths, the
 velocity std (the observation's velocity scale) and the time per env step. For each case: each
@@ -9,8 +9,8 @@ actions averaged, then one noise draw of std demos.action_noise), and the region
 expert west of switch_column, another's from it on). Episode i resets with seed i and draws its
 noise from numpy's default_rng(i), so every policy sees the same starts.
 
-PROPOSED_ENV / PROPOSED_DEMOS are the values proposed for params.yaml (env and demos sections of the
-maze family) until it holds them; the README of the family should quote the numbers this prints.
+It runs on params.yaml's maze section (a profile and overrides as for the stages); stage 03b puts
+these rows in the gate table.
 """
 import sys
 import time
@@ -18,27 +18,6 @@ import numpy as np
 
 from domains.maze import expert as ex
 from domains.maze.env import MazeEnv, as_cfg
-
-PROPOSED_ENV = {
-    "layouts": {"A": [1, 0, 1, 0], "B": [0, 1, 0, 1], "C": [0, 1, 1, 0], "T": [1, 0, 0, 1]},  # SPEC 10
-    "grid_shape": [7, 11], "wall_columns": [4, 7], "gate_rows": [2, 4],   # SPEC 10's layout
-    "goal_cell": [3, 9], "start_column": 1,                               # SPEC 10's goal and task starts
-    "start_noise": 0.25,     # m, PointMaze's own position_noise_range
-    "action_repeat": 5,      # 0.05 s per action (peg: 1/24 s); expert 80-113 actions from task starts
-    "episode_steps": 200,    # ~1.8 x the expert's longest task episode (113)
-    "velocity_scale": 1.0,   # m/s, the expert's measured vx, vy std (0.93-1.31)
-}
-PROPOSED_DEMOS = {
-    "action_noise": 0.1,     # SPEC 10
-    "pd_kp": 1.0,            # action per m of position error: saturates 1 m (a cell) from the target
-    "pd_kd": 0.4,            # action per m/s: about critical damping with kp = 1 (100 N / 4.19 kg)
-    "probe_action_std": 0.3,  # probe speed 1.8 m/s mean (expert 2.2); touching a wall in ~55% of steps
-    "probe_corr_steps": 20,  # 1 s persistence: one push carries the ball across cells into walls/gates
-}
-# target -> its prior mazes and the region switch (west prior, east prior) that solves it
-CASES = {"T": {"priors": ["A", "B", "C"], "switch": ["A", "B"]},
-         "C": {"priors": ["A", "B", "T"], "switch": ["B", "A"]}}
-
 
 def run_episodes(env, agent, episodes):
     """Success count, episode lengths, velocities seen and seconds spent in env.step."""
@@ -67,11 +46,9 @@ def row(check, case, maze, policy, episodes, result):
             "step_us": 1e6 * step_s / len(vels)}
 
 
-def scripted_checks(env_cfg, demos_cfg, episodes=20, expert_episodes=100, cases=None, switch_column=None):
-    """Rows (dicts) of every scripted check (switch_column: by default the first past the first wall)."""
+def scripted_checks(env_cfg, demos_cfg, episodes, expert_episodes, cases, switch_column):
+    """Rows (dicts) of every scripted check. cases: {target: {"priors": [...], "switch": [west, east]}}."""
     env_cfg, demos_cfg = as_cfg(env_cfg), as_cfg(demos_cfg)
-    cases = CASES if cases is None else cases
-    switch_column = env_cfg.wall_columns[0] + 1 if switch_column is None else switch_column
     rows = []
     for maze in env_cfg.layouts:
         env = MazeEnv(maze, env_cfg)
@@ -101,5 +78,11 @@ def format_rows(rows):
 
 
 if __name__ == "__main__":
-    args = [int(a) for a in sys.argv[1:3]]
-    print(format_rows(scripted_checks(PROPOSED_ENV, PROPOSED_DEMOS, *args)))
+    from domains.maze.domain import region_switch
+    from infra import config
+    episodes, expert_episodes = ([int(a) for a in sys.argv[1:3]] + [20, 100])[:2]
+    c = config.load(overrides=["domain=maze"])
+    switches = {t: region_switch(c.env, t, c.cases[t]) for t in c.cases}
+    cases = {t: {"priors": list(c.cases[t]), "switch": list(sw[:2])} for t, sw in switches.items() if sw}
+    column = c.env.wall_columns[0] + 1
+    print(format_rows(scripted_checks(c.env, c.demos, episodes, expert_episodes, cases, column)))

@@ -49,12 +49,35 @@ def near_cells(xy, env_cfg, cells):
     return near
 
 
-def split(cfg, priors, obs, next_obs):
-    """Transitions within one cell of a gate that differs between the prior mazes (at s or s'), and the
-    rest: only near such a wall can a transition's dynamics tell the prior mazes apart."""
-    cells = differing_gates(cfg.env, priors)
-    obs, next_obs = np.asarray(obs), np.asarray(next_obs)
-    return near_cells(obs[:, :2], cfg.env, cells) | near_cells(next_obs[:, :2], cfg.env, cells), ("near", "far")
+# m and m/s: replaying a transition in its own maze is exact to 1e-5; a wall that differs moves s' by > 5e-2
+SAME_STATE = 1e-3
+
+
+def next_states(cfg, priors, obs, act):
+    """float [n, m, 4]: s' of each transition's (s, a) in each prior maze (the ball's state is all of s)."""
+    out = np.empty((len(obs), len(priors), OBS_DIM))
+    for j, task in enumerate(priors):
+        env = MazeEnv(task, cfg.env)
+        out[:, j] = [env.step_from(o, a) for o, a in zip(obs, act)]
+        env.close()
+    return out
+
+
+def dynamics_classes(cfg, priors, obs, act, next_obs):
+    """int [n, m]: prior mazes that give the same s' from a transition's (s, a) share a class there (the
+    index of the first such maze). No (s, a, s') can tell mazes of one class apart: every wall column's gates
+    are shared by two of a case's three prior mazes, so even at a differing gate D's exact accuracy is < 1."""
+    nxt = next_states(cfg, priors, np.asarray(obs), np.asarray(act))
+    same = np.abs(nxt[:, :, None] - nxt[:, None]).max(-1) < SAME_STATE      # [n, m, m]
+    return same.argmax(-1)                                                   # first maze alike
+
+
+def split(cfg, priors, obs, act, next_obs):
+    """Transitions whose s' differs between the prior mazes (PointMaze replayed from s with a in each: the
+    ball meets a gate open in some and shut in others), and the rest: only the former can tell them apart.
+    Within one cell of a differing gate (SPEC) most transitions are free motion, alike in every maze."""
+    classes = dynamics_classes(cfg, priors, obs, act, next_obs)
+    return (classes != classes[:, :1]).any(1), ("differ", "alike")
 
 
 def region_switch(env_cfg, target, priors):

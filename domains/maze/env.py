@@ -11,14 +11,19 @@ Action (2,) in [-1, 1]: the force on the ball, held for `env.action_repeat` phys
     redundant mj_forward / mj_rnePostConstraint (tests/test_maze.py checks the states are identical).
 Observation (4,) float32: x, y (m), vx, vy (m/s). The goal is fixed per family, so it is left out.
 Reward: 1 on success (ball centre within SUCCESS_RADIUS of the goal cell's centre, PointMaze's
-    own threshold), which terminates the episode; else 0. Truncated after `env.episode_steps` actions.
+    own threshold), which terminates the episode; else 0. Truncated after `env.episode_steps` actions
+    (`env.probe_steps` with probe starts: short probes spend their steps at the gates they start beside).
 Starts (`starts`): "task": a cell of the left room's column env.start_column; "demos": any free cell
-    of this maze but the goal; "probe": any cell free in every maze of the family but the goal, drawn
-    from the same ordered list in every maze, so one reset seed gives one start in all of them. The
+    of this maze but the goal; "probe": any cell free in every maze of the family, beside a wall column
+    (so that the probe's pushes meet the gates, where the mazes differ) and not the goal, drawn from the
+    same ordered list in every maze, so one reset seed gives one start in all of them. The
     start is the cell's centre plus uniform noise of +-env.start_noise m in x and y (PointMaze's
     position_noise_range, 0.25), drawn from the env's seeded np_random: same seed, same trajectory.
     reset(options={"reset_cell": (row, col)}) starts in a given free cell (same noise).
 info: "success" (bool), "distance_to_goal" (m), "cell" (row, col) of the ball's centre.
+Registration: importing this module registers ENV_ID ("mprrl/PointMaze-v0", the maze as keyword `task`)
+    and one id per maze ("mprrl/PointMazeT-v0", ...) with params.yaml's maze env section; register_envs
+    (env_cfg) replaces them with another section's.
 render(): an RGB uint8 image of the grid, the goal's success disc and the ball, drawn with numpy
     (no OpenGL; ~0.4 ms at 32 px per cell).
 """
@@ -32,6 +37,7 @@ import numpy as np
 from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
 
 from domains.maze import layouts
+from infra import config
 
 SUCCESS_RADIUS = 0.45        # m, PointMaze's hard-coded success distance (maze_v4.MazeEnv.compute_terminated)
 VELOCITY_CLIP = 5.0          # m/s, PointMaze's PointEnv._clip_velocity
@@ -67,6 +73,7 @@ class MazeEnv(gym.Env):
         self.grid = layouts.maze_grid(task, c)
         self.goal_cell = tuple(int(v) for v in c.goal_cell)
         self.start_cells = self._start_cells()
+        self.max_steps = c.probe_steps if starts == "probe" else c.episode_steps
         self.pm = PointMazeEnv(maze_map=self.grid, continuing_task=False, reward_type="sparse")
         with contextlib.suppress(FileNotFoundError):
             os.remove(self.pm.tmp_xml_file_path)       # PointMaze leaves its generated MJCF in /tmp
@@ -104,6 +111,7 @@ class MazeEnv(gym.Env):
             cells = layouts.free_cells(self.grid)
         else:
             cells = layouts.common_free_cells(list(layouts.family_grids(c).values()))
+            cells = layouts.beside_walls(cells, c.wall_columns)
         return [cell for cell in cells if cell != goal]
 
     # ---- gymnasium API ----
@@ -140,8 +148,23 @@ class MazeEnv(gym.Env):
             mujoco.mj_step(m, d)
         self.t += 1
         info = self._info()
-        truncated = self.t >= self.cfg.episode_steps and not info["success"]
+        truncated = self.t >= self.max_steps and not info["success"]
         return self._obs(), float(info["success"]), info["success"], truncated, info
+
+    def step_from(self, obs, action):
+        """The observation one action after state `obs` (x, y, vx, vy: the ball's whole state), in this maze;
+        the env's own state and step count are left as they are."""
+        m, d = self.model, self.data
+        saved = d.qpos.copy(), d.qvel.copy(), d.ctrl.copy()
+        d.qpos[:2], d.qvel[:2] = np.asarray(obs, dtype=np.float64)[:2], np.asarray(obs, dtype=np.float64)[2:4]
+        d.ctrl[:] = np.clip(np.asarray(action, dtype=np.float64).reshape(ACT_DIM), -1.0, 1.0)
+        for _ in range(self.cfg.action_repeat):     # as step()
+            np.clip(d.qvel, -VELOCITY_CLIP, VELOCITY_CLIP, out=d.qvel)
+            mujoco.mj_step(m, d)
+        next_obs = self._obs()
+        d.qpos[:], d.qvel[:], d.ctrl[:] = saved
+        mujoco.mj_forward(m, d)
+        return next_obs
 
     def render(self, width=None, height=None, cell_px=32):
         """RGB (rows * cell_px, cols * cell_px, 3) uint8: walls, the goal's success disc, the ball. width and
@@ -204,3 +227,15 @@ def register_envs(env_cfg):
         gym.registry.pop(env_id, None)
         gym.register(env_id, entry_point=make_env, max_episode_steps=env_cfg.episode_steps,
                      kwargs={"env_cfg": env_cfg, **kwargs})
+
+
+def register_from_params():
+    """Importing this module registers the ids with params.yaml's maze env section, as the peg's do."""
+    try:
+        env_cfg = config.load(overrides=["domain=maze"]).env
+    except config.ConfigError:  # a broken params.yaml: the stage reports it (exit 2), not this import
+        return
+    register_envs(env_cfg)
+
+
+register_from_params()

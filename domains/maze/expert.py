@@ -26,7 +26,8 @@ from domains.maze import layouts
 def layout_grid(layout, env_cfg):
     """A grid from a maze name in env_cfg.layouts or a gate tuple, with the family's geometry."""
     gates = env_cfg.layouts[layout] if isinstance(layout, str) else layout
-    return layouts.build_grid(gates, env_cfg.grid_shape, env_cfg.wall_columns, env_cfg.gate_rows)
+    c = env_cfg
+    return layouts.build_grid(gates, c.grid_shape, c.wall_columns, c.gate_rows, c.fins)
 
 
 def cell_centre(cell, env_cfg):

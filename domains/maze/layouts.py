@@ -9,6 +9,7 @@ The family's geometry comes from params.yaml's `env` section as data, never from
                                    gates in gate_rows order: (U1, L1, U2, L2)
     goal_cell:    [3, 9]           (row, col)
     start_column: 1                task starts: the interior cells of this column (rows 1-5), all free
+    fins:         [[3, 3], ...]    room cells walled in every maze (between a wall column's gates)
 Everything inside the outer walls that is not on a wall column is a room cell (rows 1-5, columns 1-3,
 5-6, 8-9 for the default), so the rooms need no keys of their own.
 """
@@ -44,9 +45,19 @@ def check_geometry(shape, wall_columns, gate_rows):
             raise ValueError(f"gate row {r} is not inside the outer walls (rows 1..{rows - 2})")
 
 
-def build_grid(gates, shape, wall_columns, gate_rows):
-    """The maze's grid: outer walls, full wall columns, and the gates of `gates` opened in them."""
+def check_fins(fins, shape, wall_columns):
+    """ValueError unless every fin is a room cell: inside the outer walls and off the wall columns."""
+    rows, cols = shape
+    for r, c in fins:
+        if not (0 < r < rows - 1 and 0 < c < cols - 1) or c in wall_columns:
+            raise ValueError(f"fin ({r}, {c}) is not a room cell (inside the outer walls, off the wall columns "
+                             f"{list(wall_columns)})")
+
+
+def build_grid(gates, shape, wall_columns, gate_rows, fins=()):
+    """The maze's grid: outer walls, full wall columns, the gates of `gates` opened in them, and fins."""
     check_geometry(shape, wall_columns, gate_rows)
+    check_fins(fins, shape, wall_columns)
     gates = check_gates(gates, wall_columns, gate_rows)
     rows, cols = shape
     grid = np.ones((rows, cols), dtype=int)
@@ -54,6 +65,8 @@ def build_grid(gates, shape, wall_columns, gate_rows):
     grid[:, list(wall_columns)] = 1
     for k, (c, r) in enumerate((c, r) for c in wall_columns for r in gate_rows):
         grid[r, c] = 1 - gates[k]
+    for r, c in fins:
+        grid[r, c] = 1
     return grid.tolist()
 
 
@@ -95,6 +108,11 @@ def common_free_cells(grids):
     """Cells free in every grid (the rooms of the family): probe starts identical across mazes."""
     sets = [set(free_cells(g)) for g in grids]
     return sorted(set.intersection(*sets))
+
+
+def beside_walls(cells, wall_columns):
+    """The cells of `cells` in a column next to a wall column: where a push meets a gate."""
+    return [(r, c) for r, c in cells if any(abs(c - w) == 1 for w in wall_columns)]
 
 
 def bfs_distance(grid, goal):
@@ -145,15 +163,24 @@ def path_to_goal(dist, cell, max_len=1000):
 
 def family_grids(env_cfg):
     """{maze name: grid} of every layout in env_cfg.layouts."""
-    return {name: build_grid(g, env_cfg.grid_shape, env_cfg.wall_columns, env_cfg.gate_rows)
-            for name, g in env_cfg.layouts.items()}
+    return {name: maze_grid(name, env_cfg) for name in env_cfg.layouts}
 
 
 def maze_grid(task, env_cfg):
     """The grid of maze `task` (a name in env_cfg.layouts), with the goal and start column checked."""
     if task not in env_cfg.layouts:
         raise ValueError(f"unknown maze {task!r}; expected one of {sorted(env_cfg.layouts)}")
-    grid = build_grid(env_cfg.layouts[task], env_cfg.grid_shape, env_cfg.wall_columns, env_cfg.gate_rows)
+    grid = build_grid(env_cfg.layouts[task], env_cfg.grid_shape, env_cfg.wall_columns, env_cfg.gate_rows,
+                      env_cfg.fins)
     check_free(grid, env_cfg.goal_cell, "goal cell")
     start_cells(grid, env_cfg.start_column)
+    check_connected(grid, env_cfg.goal_cell, task)
     return grid
+
+
+def check_connected(grid, goal, task):
+    """ValueError unless the goal is reachable from every free cell (demos start in every one)."""
+    dist = bfs_distance(grid, tuple(goal))
+    cut = [cell for cell in free_cells(grid) if np.isinf(dist[cell])]
+    if cut:
+        raise ValueError(f"maze {task}: no way to the goal from cells {cut} (check fins and gates)")

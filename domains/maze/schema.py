@@ -29,10 +29,12 @@ SCHEMA = {
     "env.wall_columns": List(Int(1, 100), 1, 10, unique=True),
     "env.gate_rows": List(Int(1, 100), 1, 10, unique=True),
     "env.goal_cell": List(Int(0, 100), 2, 2),
+    "env.fins": List(List(Int(0, 100), 2, 2), 0, 100),
     "env.start_column": Int(0, 100),
     "env.start_noise": Float(0.0, 0.5),
     "env.action_repeat": Int(1, 100),
     "env.episode_steps": Int(1, 100000),
+    "env.probe_steps": Int(1, 100000),
     "env.velocity_scale": Float(1e-3, 100.0),
     # --- demos: the scripted expert and the probe (expert.py) ---
     "demos.action_noise": Float(0.0, 2.0),

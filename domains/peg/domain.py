@@ -30,7 +30,7 @@ def make_expert(env, demos_cfg, probe=False):
     return _expert.ScriptedExpert(env, demos_cfg, probe=probe)
 
 
-def split(cfg, priors, obs, next_obs):
+def split(cfg, priors, obs, act, next_obs):
     """Transitions in contact (|f_z| above discriminator.contact_threshold at s or s') and in free space:
     the shapes differ only in contact, so that is where D can tell them apart."""
     threshold = cfg.discriminator.contact_threshold
