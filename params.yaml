@@ -122,6 +122,7 @@ peg:
     action_noise: 0.1            # std of Gaussian noise added to the expert's motion actions (then clipped to [-1, 1])
     stiffness_noise: 0.1         # std of Gaussian noise added to the expert's stiffness actions
     # ---- the scripted expert (expert.py) ----
+    expert: field                # field: a stationary policy of obs and setpoint (peg v3) | spiral: v1/v2's phase machine
     estimate_error: 0.0          # m, a private hole-position error of the expert on top of the observation's (v2: none, the expert reads only the observation, whose estimate is env.hole_estimate_error; v1: 0.005)
     probe_episodes: 100          # episodes per shape of the shared probe policy (dynamics discriminator), same reset seeds for every shape, all kept
     approach_height: 0.004       # m, tip height above the rim while moving over the hole and aligning yaw
@@ -137,6 +138,8 @@ peg:
     insert_trans_z: 800.0        # N/m, vertical stiffness while descending and inserting
     stiff_yaw: 25.0              # Nm/rad, yaw stiffness while aligning
     compliant_yaw: 8.0           # Nm/rad, yaw stiffness while searching and inserting
+    rim_height: 0.002            # m, field: a tip below this above the rim (not in the hole) is on the rim: search
+    search_radius: 0.013         # m, field: beyond this offset from the estimate the search heads back to it
   gates:                         # stage 03b: measured before any RL run (README "Gates")
     episodes: 50                 # fixed episodes per prior source: +-0.07 at a rate of 0.5
     expert_min: 0.9              # SPEC: the expert inserts in >= 90% of episodes on every shape
@@ -219,7 +222,7 @@ profiles:
       artifacts_dir: artifacts_v1
       results_dir: results/v1
       env: {hole_estimate_error: 0.0}
-      demos: {estimate_error: 0.005}
+      demos: {expert: spiral, estimate_error: 0.005}
   # Experiment v2 (results/v2/): the peg grid of 66 runs made at 63ef83d. Today's peg defaults are v2's;
   # peg v3 changes them, and this profile keeps v2 reproducible. `make all PROFILE=v2`.
   v2:
@@ -227,3 +230,4 @@ profiles:
     peg:
       artifacts_dir: artifacts_v2
       results_dir: results/v2
+      demos: {expert: spiral}   # v2's expert: the phase machine with its spiral

@@ -25,9 +25,10 @@ def make_env(task, env_cfg, starts="task", render_mode=None):
 
 
 def make_expert(env, demos_cfg, probe=False):
-    """The scripted expert of env's shape, or (probe) the shared probe: the same script with a yaw goal
-    drawn from its rng instead of the shape's nearest fit, so it commands the same in every shape."""
-    return _expert.ScriptedExpert(env, demos_cfg, probe=probe)
+    """The scripted expert of env's shape (demos.expert: field | spiral), or (probe) the shared probe: the
+    spiral script with a yaw goal drawn from its rng instead of the shape's nearest fit, so it commands the
+    same in every shape."""
+    return _expert.make_expert(env, demos_cfg, probe=probe)
 
 
 def split(cfg, priors, obs, next_obs):

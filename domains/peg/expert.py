@@ -1,7 +1,17 @@
-"""The scripted expert that demonstrates peg-in-hole for stage 01.
+"""The scripted experts that demonstrate peg-in-hole for stage 01 (`demos.expert`: field | spiral).
 
-It knows the hole only through the observation, whose tip offset is relative to the robot's hole
-estimate (`env.hole_estimate_error`, v2), plus an optional private error of its own
+field (FieldExpert, the default from peg v3): a stationary policy. Its noiseless action is a function of
+the observation and the controller's setpoint alone (field_action): the same (obs, setpoint) gives the same
+action whatever came before, so a skill prior p(z|s) can represent it. The setpoint is not in the
+observation (q, qdot, tip offset, yaw, f_z); the expert reads it as the spiral one does. The mode is read off
+the observation (field_mode): insert when deeper than stuck_depth; on the rim (tip below rim_height) search if
+pressed, else hold; above it descend when over the estimate and aligned, else approach. The yaw goal is the
+nearest symmetric yaw of the current yaw; the search moves the setpoint one step along the Archimedean
+spiral through the setpoint's own offset (spiral_field), so its angle is where the setpoint is.
+
+spiral (ScriptedExpert, v1 and v2): a phase machine with hidden state (phase, stuck counter, spiral angle,
+yaw goal fixed at the first step). It knows the hole only through the observation, whose tip offset is
+relative to the robot's hole estimate (`env.hole_estimate_error`, v2), plus an optional private error of its own
 (`demos.estimate_error`, v1's setting), so like a robot with an imperfect hole estimate it searches:
   1. approach: move over the estimated hole centre, `approach_height` above the rim, and turn the
      peg to the nearest symmetric yaw of its shape; stiff.
@@ -100,3 +110,80 @@ class ScriptedExpert:
         move = np.clip(move, -1, 1) + c.action_noise * self.rng.standard_normal(4)
         stiff = env.stiffness_action([k_xy, k_xy, k_z], k_yaw) + c.stiffness_noise * self.rng.standard_normal(4)
         return np.clip(np.concatenate([move, stiff]), -1, 1).astype(np.float32)
+
+
+# ---- the field expert (peg v3): a stationary policy of the observation and the setpoint ----
+def spiral_field(offset, pitch, step, radius):
+    """The search's next setpoint xy from the setpoint's offset `offset` (m) to the estimate: `step` of arc
+    along the Archimedean spiral of `pitch` through it (r grows by pitch per turn), back to the estimate
+    beyond `radius`. The setpoint's own polar angle and radius carry the spiral's state: nothing is kept."""
+    r = float(np.hypot(*offset))
+    if r > radius:
+        return np.zeros(2)
+    turn = step / max(r, pitch)
+    r, phi = r + pitch * turn / (2 * math.pi), math.atan2(offset[1], offset[0]) + turn
+    return r * np.array([math.cos(phi), math.sin(phi)])
+
+
+def field_mode(obs, shape, c):
+    """What the field expert does at this observation: approach | descend | hold | search | insert.
+
+    hold: on the rim but not pressed (a bounce), press down where the setpoint is; search: pressed on it."""
+    tip, yaw, force_z = obs[14:17], float(obs[17]), float(obs[18])
+    if -tip[2] > c.stuck_depth:
+        return "insert"
+    if tip[2] < c.rim_height:
+        return "search" if force_z > 0.5 * c.descend_force else "hold"
+    aligned = SYMMETRY[shape] == 0 or abs(nearest_symmetric_yaw(yaw, shape) - yaw) < c.yaw_tolerance
+    close = np.hypot(*tip[:2]) < c.xy_tolerance
+    return "descend" if close and aligned and tip[2] < c.approach_height + 0.002 else "approach"
+
+
+def field_action(obs, setpoint, shape, c, ec, stiffness_action):
+    """The field expert's noiseless action (8,): a function of the observation and the setpoint (sp, sp_yaw).
+
+    The setpoint's change towards the mode's target, as ScriptedExpert's; the yaw goal is the nearest
+    symmetric yaw of the current yaw, so it needs no memory either."""
+    tip, yaw = obs[14:17].astype(np.float64), float(obs[17])
+    sp, sp_yaw = setpoint
+    mode = field_mode(obs, shape, c)
+    z, k_z = tip[2] - c.descend_force / c.insert_trans_z, c.insert_trans_z    # press down with descend_force
+    if mode == "approach":
+        xy, z, k_xy, k_z, k_yaw = np.zeros(2), c.approach_height, c.stiff_trans, c.stiff_trans, c.stiff_yaw
+    elif mode == "descend":
+        xy, k_xy, k_yaw = np.zeros(2), c.compliant_trans, c.stiff_yaw
+    elif mode == "search":
+        xy = spiral_field(sp[:2], c.spiral_pitch, c.spiral_step, c.search_radius)
+        k_xy, k_yaw = c.compliant_trans, c.compliant_yaw
+    else:                                     # hold: stay; insert: follow the walls
+        xy, k_xy, k_yaw = (sp[:2] if mode == "hold" else tip[:2]), c.compliant_trans, c.compliant_yaw
+    yaw_goal = nearest_symmetric_yaw(yaw, shape)
+    move = np.append((np.append(xy, z) - sp) / ec.max_step_xyz, (yaw_goal - sp_yaw) / ec.max_step_yaw)
+    return np.concatenate([np.clip(move, -1, 1), stiffness_action([k_xy, k_xy, k_z], k_yaw)])
+
+
+class FieldExpert:
+    """reset(rng) / act(obs) as ScriptedExpert, acting by field_action; the rng only draws its noise."""
+
+    def __init__(self, env, demos_cfg):
+        if demos_cfg.estimate_error > 0:
+            raise ValueError("demos.estimate_error > 0 is a private per-episode estimate: hidden state the "
+                             "field expert does not keep; use demos.expert: spiral (v1)")
+        self.env, self.c, self.shape = env, demos_cfg, env.shape
+
+    def reset(self, rng):
+        self.rng = rng
+
+    def act(self, obs):
+        c = self.c
+        a = field_action(obs, self.env.setpoint(), self.shape, c, self.env.cfg, self.env.stiffness_action)
+        noise = np.append(c.action_noise * self.rng.standard_normal(4),
+                          c.stiffness_noise * self.rng.standard_normal(4))
+        return np.clip(a + noise, -1, 1).astype(np.float32)
+
+
+def make_expert(env, demos_cfg, probe=False):
+    """demos.expert's expert of env's shape; the probe is always the spiral script with its drawn yaw goal."""
+    if probe or demos_cfg.expert == "spiral":
+        return ScriptedExpert(env, demos_cfg, probe=probe)
+    return FieldExpert(env, demos_cfg)

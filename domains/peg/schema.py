@@ -3,7 +3,7 @@
 infra/config.py validates them beside the shared keys when `domain: peg`; the values live in params.yaml.
 """
 from domains.peg.shapes import SHAPES as TASKS  # noqa: F401 (the domain's tasks)
-from infra.config import Float, Int, Range
+from infra.config import Choice, Float, Int, Range
 
 # --- env: simulation, controller, shapes, task (sim.py, shapes.py, env.py) ---
 ENV_SCHEMA = {
@@ -43,6 +43,7 @@ ENV_SCHEMA = {
 }
 # --- demos: the scripted expert (expert.py) and stage 01 ---
 DEMOS_SCHEMA = {
+    "expert": Choice("field", "spiral"),
     "action_noise": Float(0.0, 2.0),
     "stiffness_noise": Float(0.0, 2.0),
     "estimate_error": Float(0.0, 0.05),
@@ -59,6 +60,8 @@ DEMOS_SCHEMA = {
     "insert_trans_z": Float(10.0, 5000.0),
     "stiff_yaw": Float(0.5, 200.0),
     "compliant_yaw": Float(0.5, 200.0),
+    "rim_height": Float(0.0, 0.1),
+    "search_radius": Float(1e-4, 0.05),
 }
 SCHEMA = {**{f"env.{k}": v for k, v in ENV_SCHEMA.items()}, **{f"demos.{k}": v for k, v in DEMOS_SCHEMA.items()},
           "discriminator.contact_threshold": Float(0.0, 1000.0),  # the split of D's accuracy table
