@@ -81,7 +81,7 @@ peg:
     physics_hz: 240              # physics steps per second (PyBullet time step 1/240 s; SPEC: the damping law is validated here)
     action_repeat: 10            # physics steps per action (one control step = 1/24 s)
     solver_iterations: 50        # PyBullet constraint-solver iterations per physics step (its default)
-    episode_steps: 100           # T: actions per episode (open: the expert needs 24-94, mean 45-53, search and up to 26 actions of turning included; random actions never succeed)
+    episode_steps: 100           # T: actions per episode (open: the expert needs 24-95, mean 43-47 (field; spiral 24-94, mean 45-53), search and up to 26 actions of turning included; random actions never succeed)
     # ---- action scaling: the equilibrium pose moves at most this much per action (this is the setpoint rate limit) ----
     max_step_xyz: 0.004          # m per action at |a| = 1 (0.1 m/s; keeps joint speeds far below the Panda's limits)
     max_step_yaw: 0.04           # rad per action at |a| = 1 (~1 rad/s)
@@ -209,7 +209,7 @@ profiles:
     peg:
       artifacts_dir: artifacts_smoke/peg
       results_dir: artifacts_smoke/peg/results
-      env: {episode_steps: 80}  # shorter episodes; the expert still finishes in time in 90-98% per shape (stage 01 keeps the successes)
+      env: {episode_steps: 80}  # shorter episodes; the expert still finishes in time in 94-99% per shape (field; stage 01 keeps the successes)
       demos: {per_task: 4, max_attempts: 20, probe_episodes: 3}
   # Experiment v1, as first built and run (results/v1/): the agent observed the exact hole, the expert
   # searched with a private 5 mm error, and the learner used v1's settings. `make all PROFILE=v1`.
