@@ -81,7 +81,7 @@ peg:
     physics_hz: 240              # physics steps per second (PyBullet time step 1/240 s; SPEC: the damping law is validated here)
     action_repeat: 10            # physics steps per action (one control step = 1/24 s)
     solver_iterations: 50        # PyBullet constraint-solver iterations per physics step (its default)
-    episode_steps: 100           # T: actions per episode (open: the expert needs 24-94, mean 45-53, search and up to 26 actions of turning included; random actions never succeed)
+    episode_steps: 100           # T: actions per episode (open: the expert needs 24-95, mean 43-47 (field; spiral 24-94, mean 45-53), search and up to 26 actions of turning included; random actions never succeed)
     # ---- action scaling: the equilibrium pose moves at most this much per action (this is the setpoint rate limit) ----
     max_step_xyz: 0.004          # m per action at |a| = 1 (0.1 m/s; keeps joint speeds far below the Panda's limits)
     max_step_yaw: 0.04           # rad per action at |a| = 1 (~1 rad/s)
@@ -122,6 +122,7 @@ peg:
     action_noise: 0.1            # std of Gaussian noise added to the expert's motion actions (then clipped to [-1, 1])
     stiffness_noise: 0.1         # std of Gaussian noise added to the expert's stiffness actions
     # ---- the scripted expert (expert.py) ----
+    expert: field                # field: a stationary policy of obs and setpoint (peg v3) | spiral: v1/v2's phase machine
     estimate_error: 0.0          # m, a private hole-position error of the expert on top of the observation's (v2: none, the expert reads only the observation, whose estimate is env.hole_estimate_error; v1: 0.005)
     probe_episodes: 100          # episodes per shape of the shared probe policy (dynamics discriminator), same reset seeds for every shape, all kept
     approach_height: 0.004       # m, tip height above the rim while moving over the hole and aligning yaw
@@ -137,6 +138,8 @@ peg:
     insert_trans_z: 800.0        # N/m, vertical stiffness while descending and inserting
     stiff_yaw: 25.0              # Nm/rad, yaw stiffness while aligning
     compliant_yaw: 8.0           # Nm/rad, yaw stiffness while searching and inserting
+    rim_height: 0.002            # m, field: a tip below this above the rim (not in the hole) is on the rim: search
+    search_radius: 0.013         # m, field: beyond this offset from the estimate the search heads back to it
   gates:                         # stage 03b: measured before any RL run (README "Gates")
     episodes: 50                 # fixed episodes per prior source: +-0.07 at a rate of 0.5
     expert_min: 0.9              # SPEC: the expert inserts in >= 90% of episodes on every shape
@@ -208,7 +211,7 @@ profiles:
     peg:
       artifacts_dir: artifacts_smoke/peg
       results_dir: artifacts_smoke/peg/results
-      env: {episode_steps: 80}  # shorter episodes; the expert still finishes in time in 90-98% per shape (stage 01 keeps the successes)
+      env: {episode_steps: 80}  # shorter episodes; the expert still finishes in time in 94-99% per shape (field; stage 01 keeps the successes)
       demos: {per_task: 4, max_attempts: 20, probe_episodes: 3}
   # Experiment v1, as first built and run (results/v1/): the agent observed the exact hole, the expert
   # searched with a private 5 mm error, and the learner used v1's settings. `make all PROFILE=v1`.
@@ -221,7 +224,7 @@ profiles:
       artifacts_dir: artifacts_v1
       results_dir: results/v1
       env: {hole_estimate_error: 0.0}
-      demos: {estimate_error: 0.005}
+      demos: {expert: spiral, estimate_error: 0.005}
   # Experiment v2 (results/v2/): the peg grid of 66 runs made at 63ef83d. Today's peg defaults are v2's;
   # peg v3 changes them, and this profile keeps v2 reproducible. `make all PROFILE=v2`.
   v2:
@@ -229,3 +232,4 @@ profiles:
     peg:
       artifacts_dir: artifacts_v2
       results_dir: results/v2
+      demos: {expert: spiral}   # v2's expert: the phase machine with its spiral
