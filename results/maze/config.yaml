@@ -127,20 +127,28 @@ env:
   goal_cell:
   - 3
   - 9
+  fins:
+  - - 3
+    - 3
+  - - 3
+    - 6
+  - - 3
+    - 8
   start_column: 1
   start_noise: 0.25
-  action_repeat: 10
-  episode_steps: 100
+  action_repeat: 5
+  episode_steps: 200
+  probe_steps: 40
   velocity_scale: 1.0
 demos:
   per_task: 100
   max_attempts: 300
-  probe_episodes: 100
+  probe_episodes: 500
   action_noise: 0.1
   pd_kp: 1.0
   pd_kd: 0.4
   probe_action_std: 0.3
-  probe_corr_steps: 20
+  probe_corr_steps: 40
 gates:
   episodes: 50
   scripted_episodes: 20
