@@ -47,6 +47,7 @@ rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and fla
   init_alpha: 1.0            # initial alpha of both learners (log alpha = 0, as SPiRL and SB3; 0.1 let the KL run away early)
   target_divergence: 5.0     # delta: alpha is tuned so that the regularised divergence approaches this (nats; SPiRL's value)
   max_alpha: null            # bound on alpha of the skill-space methods; null = none, as SPiRL (v1: 10, a safeguard against alpha running away where delta is out of reach; README)
+  alpha_target: above_floor    # alpha tunes D - c towards delta: no policy gets the weighted KL below its floor c (maze: 8-12 nats > delta, alpha 1 -> 65 in 90 episodes); v1, v2: divergence
   skill_time_limit_done: true  # skill-space methods store the episode's last transition as done at the time limit, as SPiRL's sampler does (v1: false, bootstrap); flat SAC always bootstraps there (SB3)
   policy_min_log_std: -10.0  # floor of pi(z|s)'s log std, SPiRL's clamp [-10, 2] (v1: -2, the prior's floor, copied with its weights)
   target_entropy: -8.0       # flat SAC target entropy (-|A|)
@@ -183,6 +184,12 @@ maze:
     pd_kd: 0.4                   # action per m/s: about critical damping with kp = 1 (100 N on the 4.19 kg ball)
     probe_action_std: 0.3        # the probe's smoothed random force: 1.8 m/s mean speed (expert 2.2), touching a wall in ~55% of steps
     probe_corr_steps: 40         # its persistence in actions (2 s): one push carries the ball across a cell into walls and gates
+  rl:                            # stage 04 on the maze where it differs from the shared rl section (fixed before any maze RL run)
+    seeds: 5                     # 10 cost ~2.4 h on 2 cores at this budget; 5 is the fewest whose IQM trims a run each side
+    episodes: 100                # budget: <= 20,000 env steps at T = 200; the grid's cost is ~75 min on 2 cores (README)
+    warmup_episodes: 10          # 2,000 env steps before the first update (SPiRL's maze: 5,000 of its 3M steps; here a tenth of the budget)
+    target_divergence: 1.0       # delta: SPiRL's maze value (td_schedule_params p = 1); the peg keeps its kitchen value 5
+    eval_period: 10              # 10 points per curve, 20 episodes each (the shared eval_episodes)
   gates:                         # stage 03b, SPEC section 10's G1-G5
     episodes: 50                 # fixed episodes per prior source (SPEC's 50 left-room episodes)
     scripted_episodes: 20        # episodes of each scripted check (SPEC's 20)
@@ -219,16 +226,17 @@ profiles:
     domain: peg
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac], alpha_lr: 3.0e-3,
          skill_alpha_lr: 3.0e-3, max_alpha: 10.0, skill_time_limit_done: false, policy_min_log_std: -2.0,
-         warmup_episodes: 5, skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5}
+         warmup_episodes: 5, skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5, alpha_target: divergence}
     peg:
       artifacts_dir: artifacts_v1
       results_dir: results/v1
       env: {hole_estimate_error: 0.0}
       demos: {expert: spiral, estimate_error: 0.005}
-  # Experiment v2 (results/v2/): the peg grid of 66 runs made at 63ef83d. Today's peg defaults are v2's;
-  # peg v3 changes them, and this profile keeps v2 reproducible. `make all PROFILE=v2`.
+  # Experiment v2 (results/v2/): the peg grid of 66 runs made at 63ef83d. Peg v3 (in progress) changes the
+  # defaults; this profile keeps v2 reproducible. `make all PROFILE=v2`.
   v2:
     domain: peg
+    rl: {alpha_target: divergence}  # v2's alpha: tuned on the weighted KL itself, floor included
     peg:
       artifacts_dir: artifacts_v2
       results_dir: results/v2

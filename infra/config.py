@@ -244,6 +244,7 @@ RL_SCHEMA = {
     "init_alpha": Float(1e-8, 1e4),
     "target_divergence": Float(0.0, 1e4),
     "max_alpha": OrNone(Float(1e-8, 1e8)),
+    "alpha_target": Choice("divergence", "above_floor"),
     "skill_time_limit_done": Bool(),
     "policy_min_log_std": Float(-20.0, 1.0),
     "target_entropy": Float(-1e3, 1e3),

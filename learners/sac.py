@@ -6,7 +6,9 @@ Two learners share everything but their regulariser:
     weighted_kl    D(s) = sum_i w_i KL(pi(.|s) || p_i(.|s))          (the paper: Gamma = -D)
     product_prior  D(s) = KL(pi(.|s) || pi*(.|s)), pi* prop. to prod_i p_i^{w_i}
   Both have the same gradient in pi: sum_i w_i KL(pi || p_i) = KL(pi || pi*) + c(s), c >= 0 does not
-  depend on pi. They differ where D enters as a value: the critic target and the alpha loss.
+  depend on pi. They differ where D enters as a value: the critic target and the alpha loss. alpha_target
+  "above_floor" tunes alpha on D - c (= KL(pi || pi*) for both): no policy gets D below c, so where
+  c > delta, alpha tuned on D itself ("divergence", v1 and v2) grows without bound.
 - flat SAC (sac, bc_sac): a tanh-squashed actor (`nets.SquashedGaussianActor`), entropy
   regularised, alpha tuned towards a target entropy (Haarnoja et al. 2018).
 
@@ -28,6 +30,7 @@ from learners import fastmlp
 from learners.nets import LOG_STD_MAX, LOG_STD_MIN, gaussian_kl, squashed_log_prob
 
 REGULARIZERS = ("weighted_kl", "product_prior")
+ALPHA_TARGETS = ("divergence", "above_floor")  # what alpha tunes towards delta: D(s), or D(s) - c(s)
 MATMUL_PRECISIONS = ("fp32", "bf16")
 
 
@@ -267,9 +270,11 @@ class SkillSAC:
     """
 
     def __init__(self, policy, obs_dim, latent_dim, critic_hidden, in_scale, gamma, tau, critic_lr,
-                 actor_lr, alpha_lr, init_alpha, target_divergence, max_alpha=math.inf, regularizer="weighted_kl"):
-        assert regularizer in REGULARIZERS, regularizer
+                 actor_lr, alpha_lr, init_alpha, target_divergence, max_alpha=math.inf, regularizer="weighted_kl",
+                 alpha_target="divergence"):
+        assert regularizer in REGULARIZERS and alpha_target in ALPHA_TARGETS, (regularizer, alpha_target)
         self.policy, self.regularizer = policy, regularizer
+        self.tune_above_floor = alpha_target == "above_floor" and regularizer == "weighted_kl"
         self.pi_layers, self.pi_scale = mlp_layers(policy.net.net), policy.net.in_scale
         self.critic = TwinQ(obs_dim, latent_dim, critic_hidden, in_scale)
         self.critic_target = make_target(self.critic)
@@ -307,7 +312,7 @@ class SkillSAC:
                                                               torch.cat([b["z"], z[B:]])))
         q, q_pi = q_acts[-1].squeeze(-1).split(B, -1)
         q_loss = critic_loss(q, y)
-        # actor: E[alpha D(s) - min_j Q_j(s, z)], z ~ pi(.|s);  alpha: -log_alpha E[D(s) - delta], D fixed
+        # actor: E[alpha D(s) - min_j Q_j(s, z)], z ~ pi(.|s);  alpha: -log_alpha E[D(s) (- c(s)) - delta]
         q_pi_min, j_min = q_pi.min(0)
         pi_loss = actor_loss(q_pi_min, div[B:], alpha)
 
@@ -328,13 +333,14 @@ class SkillSAC:
         pi_grads, _ = fastmlp.backward(self.pi_layers, [h[B:] for h in pi_acts], torch.cat([g_mean, g_log_std], -1))
         set_grads(critic.layers, q_grads)
         set_grads(self.pi_layers, pi_grads)
-        self.log_alpha.grad = self.target_divergence - div[B:].mean()  # -(E[D(s)] - delta)
+        floor = prior_floor(*(p[B:] for p in priors), star=(star_mean, star_log_std))
+        tuned = div[B:] - floor if self.tune_above_floor else div[B:]  # what alpha holds at delta
+        self.log_alpha.grad = self.target_divergence - tuned.mean()  # -(E[D(s) (- c(s))] - delta)
 
         adam_step(self.optimizer)
         if self.log_max_alpha < math.inf:  # alpha <= max_alpha (projected step)
             self.log_alpha.clamp_(max=self.log_max_alpha)
         polyak_update(self.critic_target, critic, self.tau)
-        floor = prior_floor(*(p[B:] for p in priors), star=(star_mean, star_log_std))
         return {"critic_loss": q_loss, "q": q.mean(), "actor_loss": pi_loss, "alpha": alpha,
                 "divergence": div[B:].mean(), "floor": floor.mean()}
 

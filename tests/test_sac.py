@@ -286,11 +286,11 @@ def flat_batch(seed):
             "done": (torch.rand(B, generator=g) < 0.2).float()}
 
 
-def make_skill(regularizer, seed=0, m=3):
+def make_skill(regularizer, seed=0, m=3, alpha_target="divergence"):
     torch.manual_seed(seed)
     policy = with_clamped_log_stds(nets.GaussianMLP(OBS, NZ, HIDDEN, in_scale=SCALE, min_log_std=-2.0), -2.0, 2.0)
     return sac.SkillSAC(policy, OBS, NZ, HIDDEN, SCALE, GAMMA, TAU, *LRS, init_alpha=0.7, target_divergence=DELTA,
-                        regularizer=regularizer)
+                        regularizer=regularizer, alpha_target=alpha_target)
 
 
 def make_flat(seed=0):
@@ -393,6 +393,25 @@ def assert_same_params(agent, ref, atol, rtol):
 
 CASES = [("weighted_kl", 3, False), ("weighted_kl", 3, True), ("weighted_kl", 1, False),
          ("product_prior", 3, False), ("product_prior", 3, True), ("product_prior", 1, False), ("flat", 0, False)]
+
+
+@pytest.mark.parametrize("regularizer", sac.REGULARIZERS)
+def test_alpha_above_the_floor_tunes_the_kl_to_the_product_prior(regularizer):
+    """alpha_target above_floor: log alpha's gradient is delta - E[KL(pi || pi*)] for both regularisers (for the
+    weighted KL that is D - c), against torch.distributions; "divergence" keeps delta - E[D] (the weighted KL)."""
+    b = skill_batch(3, 5, False)
+    for target in sac.ALPHA_TARGETS:
+        agent = make_skill(regularizer, m=3, alpha_target=target)
+        with torch.no_grad():
+            mean, log_std = agent.policy(b["obs"])
+        pi, star = normal(mean, log_std), normal(*sac.product_prior(b["prior_mean"], b["prior_log_std"], b["w"]))
+        if target == "divergence" and regularizer == "weighted_kl":
+            tuned = sum(b["w"][:, i] * kl_divergence(pi, normal(b["prior_mean"][:, i], b["prior_log_std"][:, i]))
+                        for i in range(3))
+        else:
+            tuned = kl_divergence(pi, star)
+        agent.update(b)
+        torch.testing.assert_close(agent.log_alpha.grad, DELTA - tuned.mean(), atol=1e-5, rtol=1e-5)
 
 
 @pytest.mark.parametrize("regularizer,m,onehot", CASES)
