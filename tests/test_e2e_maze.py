@@ -14,7 +14,7 @@ from infra.artifacts import load_npz, save_npz
 CFG = config.load("smoke", ["domain=maze"])
 CASE = "T"  # the case the leak test reruns alone; T is also a prior of case C, so its demos are not unused
 PNG_MAGIC, GIF_MAGIC = b"\x89PNG\r\n\x1a\n", b"GIF89a"
-GATE_KINDS = {"expert", "own prior", "non-target prior", "discriminator (near)", "region switch (priors)",
+GATE_KINDS = {"expert", "own prior", "non-target prior", "discriminator (differ)", "region switch (priors)",
               *(f"scripted: {k}" for k in ("own expert", "single prior", "uniform average", "region switch"))}
 
 
@@ -42,7 +42,7 @@ def test_gate_table_has_every_kind_for_every_case(results):
     for case, rows in table.groupby("case"):
         assert set(rows["gate"]) == GATE_KINDS, case
         assert rows["value"].between(0, 1).all(), case
-        assert len(rows[rows.gate == "discriminator (near)"]) == 2  # demo-trained and dynamics
+        assert len(rows[rows.gate == "discriminator (differ)"]) == 2  # demo-trained and dynamics
     markdown = (results / "gates.md").read_text()
     for case in CFG.cases:
         assert f"### case `{case}`" in markdown
