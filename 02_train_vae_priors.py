@@ -10,9 +10,15 @@ For every target shape, the oracle skill model: a VAE and one prior on that shap
 
 Demos are split into train / held-out by episode (per shape, the same split as stage 03). Metrics
 on held-out episodes: reconstruction MSE against the mean-action-sequence baseline, KL, and the
-prior NLL matrix (prior of shape i on held-out windows of shape j). Outputs in artifacts_dir/skills/:
+prior NLL matrix (prior of shape i on held-out windows of shape j). The priors' fit (learners/skill_fit.py)
+on their training and held-out windows alike: fit_nll_<split>, the NLL of the posterior mean skill, and for
+each of the domain's optional FIT_CHANNELS {name: action index} fit_<c>_agree_<split>, the share of windows
+whose channel summed over the H actions decoded from the prior's mean has the sign of the demo's (windows
+with |demo sum| > skills.fit_min_channel_sum, counted in fit_<c>_windows_<split>), replay_<c>_agree_<split>
+the same decoded from the posterior mean. Outputs in artifacts_dir/skills/:
   <case>/skill_model.pt, <case>/bc_policy.pt, oracle_<shape>/skill_model.pt,
-  <model>/losses.png, <model>/metrics.csv, and metrics.csv (all models, written last).
+  <model>/losses.png, <model>/metrics.csv, <model>/fit_windows.csv (the fit of every window, with its
+  episode and step), and metrics.csv (all models, written last).
 
   python 02_train_vae_priors.py [--profile smoke] [--case hexagon] [--force] [key=value ...]
 """
@@ -27,8 +33,9 @@ from tqdm import tqdm
 
 import domains
 from infra import artifacts, config
-from learners import demo_data, nets
-from learners.demo_data import action_windows, demo_path, load_demos, split_episodes, transitions
+from learners import demo_data, nets, skill_fit
+from learners.demo_data import (action_windows, demo_path, load_demos, split_episodes, transitions,
+                                window_ids)
 
 # ---- arguments ----
 parser = config.make_parser(__doc__)
@@ -37,7 +44,9 @@ parser.add_argument("--case", default="all",
 parser.add_argument("--force", action="store_true", help="retrain models whose inputs and settings are unchanged")
 args, cfg = config.from_cli(parser)
 sk = cfg.skills
-OBS_SCALE, TASKS = domains.get(cfg.domain).obs_scale(cfg.env), domains.domain_tasks(cfg)
+DOMAIN = domains.get(cfg.domain)
+OBS_SCALE, TASKS = DOMAIN.obs_scale(cfg.env), domains.domain_tasks(cfg)
+FIT_CHANNELS = getattr(DOMAIN, "FIT_CHANNELS", {})  # {name: action index} of the fit's sign agreement
 torch.set_num_threads(cfg.torch_threads)
 if args.case != "all" and args.case not in cfg.cases:
     artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")
@@ -57,14 +66,28 @@ artifacts.save_config(cfg, out_dir)
 
 def fingerprint(name, shapes):
     """Hash of everything a model depends on: settings, seed, code, and its demo files' bytes."""
-    code = [__file__, nets.__file__, demo_data.__file__]  # a code change retrains too
-    return artifacts.fingerprint([name, shapes, cfg.seed, sk.to_dict()], code + [demo_path(cfg, s) for s in shapes])
+    code = [__file__, nets.__file__, demo_data.__file__, skill_fit.__file__]  # a code change retrains too
+    settings = [name, shapes, cfg.seed, sk.to_dict(), FIT_CHANNELS]
+    return artifacts.fingerprint(settings, code + [demo_path(cfg, s) for s in shapes])
 
 
 def batches(n, batch_size, steps, rng):
     """`steps` index batches drawn with replacement from range(n)."""
     for _ in range(steps):
         yield torch.as_tensor(rng.integers(0, n, batch_size))
+
+
+def window_data(part):
+    """One shape's windows as skill_fit.fit_tables reads them: obs, actions and their (episode, step)."""
+    return dict(obs=part["obs"], actions=part["actions"], episode=part["ids"][0], step=part["ids"][1])
+
+
+def fit_windows(vae, priors, shapes, train, held):
+    """skill_fit.fit_tables of every prior on the windows it was fitted to (train) or held out from (held):
+    a shape's prior on its shape's, the pooled prior on all of the model's shapes'."""
+    reads = {p: (prior, shapes if p == "pooled" else [p]) for p, prior in priors.items()}
+    parts = {split: {s: window_data(data[s]) for s in shapes} for split, data in (("train", train), ("held", held))}
+    return skill_fit.fit_tables(vae, reads, parts, FIT_CHANNELS)
 
 
 # ---- training loop of every model ----
@@ -83,7 +106,7 @@ for name in selected:
     print(f"[{name}] demos of {', '.join(shapes)}; seed {model_seed}")
 
     # ---- data: H-step windows (start obs, actions) and transitions, split by episode ----
-    train, held = {}, {}  # shape -> dict(obs [W,19], actions [W,H,8], t_obs [N,19], t_act [N,8])
+    train, held = {}, {}  # shape -> dict(obs [W,obs_dim], actions [W,H,8], t_obs [N,obs_dim], t_act [N,8])
     for shape in shapes:
         demo = load_demos(cfg, shape)
         train_eps, held_eps = split_episodes(demo, sk.held_out_fraction, cfg.seed, shape, TASKS)
@@ -92,10 +115,12 @@ for name in selected:
             t_obs, t_act, _ = transitions(demo, eps)
             part[shape] = {k: torch.as_tensor(v) for k, v in
                            dict(obs=obs, actions=acts, t_obs=t_obs, t_act=t_act).items()}
+            part[shape]["ids"] = window_ids(demo, eps, sk.horizon)  # (episode, step) of each window
         if len(train[shape]["actions"]) == 0 or len(held[shape]["actions"]) == 0:
             artifacts.fail(f"{shape}: no {sk.horizon}-step windows in the train or held-out demos")
-    pooled_train = {k: torch.cat([train[s][k] for s in shapes]) for k in train[shapes[0]]}
-    pooled_held = {k: torch.cat([held[s][k] for s in shapes]) for k in held[shapes[0]]}
+    tensors = ("obs", "actions", "t_obs", "t_act")
+    pooled_train = {k: torch.cat([train[s][k] for s in shapes]) for k in tensors}
+    pooled_held = {k: torch.cat([held[s][k] for s in shapes]) for k in tensors}
     act_dim, obs_dim = pooled_train["actions"].shape[-1], pooled_train["obs"].shape[-1]
     curves = {}  # name -> list of (step, value); "held" curves are on the held-out windows
     eval_steps = lambda steps: set(np.linspace(0, steps - 1, 41).astype(int).tolist())  # ~40 held-out points
@@ -215,6 +240,9 @@ for name in selected:
             if len(shapes) > 1:  # is the shape's own prior the best of the per-shape priors on its data?
                 nll = {p: nets.prior_loss(priors[p], h["obs"], h["q_mean"], h["q_log_std"]).item() for p in shapes}
                 add("own_prior_best", min(nll, key=nll.get) == shape, prior=shape, data=shape)
+        fit = fit_windows(vae, priors, shapes, train, held)
+        for prior, split, metric, value in skill_fit.fit_rows(fit, FIT_CHANNELS, sk.fit_min_channel_sum):
+            add(f"{metric}_{split}", value, prior=prior, data="all" if prior == "pooled" else prior)
         if bc is not None:
             mean, log_std = bc(pooled_held["t_obs"])
             add("bc_nll", -nets.squashed_log_prob(u_held, mean, log_std).mean(), data="all")
@@ -245,6 +273,7 @@ for name in selected:
     plt.close(fig)
 
     artifacts.save_csv(model_dir / "metrics.csv", pd.DataFrame(rows))
+    artifacts.save_csv(model_dir / "fit_windows.csv", fit)
     artifacts.save_config(cfg, model_dir)
     artifacts.mark_complete(model_dir, stamp)  # last: marks the model complete
 
@@ -264,6 +293,10 @@ for m in dict.fromkeys(metrics["model"]) if len(metrics) else []:
     if len(best):
         print("own prior best on its data: " + ", ".join(f"{r.data}={'yes' if r.value else 'no'}"
                                                         for r in best.itertuples()))
+    fit = t[t["metric"].str.match(r"(fit|replay)_")]
+    if len(fit):
+        print("fit of the priors on their training / held-out windows (learners/skill_fit.py):")
+        print(fit.pivot(index="prior", columns="metric", values="value").to_string(float_format="%.3f"))
     bc_part = t[t["metric"].str.startswith("bc_")]
     if len(bc_part):
         print("BC: " + ", ".join(f"{r.metric}={r.value:.4g}" for r in bc_part.itertuples()))

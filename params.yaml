@@ -21,6 +21,7 @@ skills:                      # stage 02: skill VAE, skill priors, oracle, BC pol
   lr: 1.0e-3                 # Adam learning rate for the VAE, priors and BC policy
   held_out_fraction: 0.2     # fraction of each shape's demo episodes held out for the metrics (split by episode, per shape)
   bc_action_clip: 0.999      # BC fits atanh(a); demo actions at exactly +-1 (clipped noise) are pulled in to this first
+  fit_min_channel_sum: 1.0   # fit: sign agreement where |demo channel sum| > this (peg yaw: 3x noise 0.32)
 
 discriminator:               # stage 03: task discriminator D(s, a, s') over a case's prior shapes (SPEC section 5)
   hidden: [256, 256]         # MLP hidden sizes; input is s / OBS_SCALE, a, (s' - s) / std(s' - s)
@@ -116,6 +117,7 @@ peg:
     hole_estimate_error: 0.005   # m, v2 information parity: the robot's hole estimate = true rim centre + error uniform in a disc of this radius, drawn at reset; the observed tip offset and the reward are relative to it (the expert's 5 mm of v1; real robots: error > clearance)
     reward_dist_scale: 10.0      # reward per step = -scale * |tip - estimated goal| (m); goal = estimated hole axis at success_depth
     success_bonus: 10.0          # reward added on the success step
+    observe_setpoint: true       # obs += setpoint minus tip (xyz, yaw): what the field expert reads (v1, v2: false)
   demos:
     per_task: 100                # successful demos kept per shape
     max_attempts: 300            # attempts per shape before stage 01 gives up (fails loudly)
@@ -223,7 +225,7 @@ profiles:
     peg:
       artifacts_dir: artifacts_v1
       results_dir: results/v1
-      env: {hole_estimate_error: 0.0}
+      env: {hole_estimate_error: 0.0, observe_setpoint: false}
       demos: {expert: spiral, estimate_error: 0.005}
   # Experiment v2 (results/v2/): the peg grid of 66 runs made at 63ef83d. Today's peg defaults are v2's;
   # peg v3 changes them, and this profile keeps v2 reproducible. `make all PROFILE=v2`.
@@ -232,4 +234,5 @@ profiles:
     peg:
       artifacts_dir: artifacts_v2
       results_dir: results/v2
+      env: {observe_setpoint: false}  # v2's 19-d observation
       demos: {expert: spiral}   # v2's expert: the phase machine with its spiral

@@ -4,9 +4,14 @@ A domain is a package domains/<name>/ with a section `<name>:` in params.yaml. T
 what they need (`get(cfg.domain)`) and know nothing else of it; adding a domain means adding its
 package and its section, not editing stages 02-04. Its module domain.py provides:
   TASKS or tasks(cfg)   the task names (cases pick a target and its priors among them)
-  OBS_DIM, ACT_DIM      observation and action sizes
-  obs_scale(env_cfg)    fixed scales the networks divide observations by (O(1) inputs)
+  OBS_DIM, ACT_DIM      observation and action sizes (OBS_DIM: the default profile's, if settings change it)
+  obs_scale(env_cfg)    fixed scales the networks divide observations by (O(1) inputs); its length is the
+                        observation's size under env_cfg
+  obs_dim(env_cfg)      optional: the observation's size under env_cfg where settings change it (peg:
+                        env.observe_setpoint); a stage reads it, else OBS_DIM
   CODE                  {"env": [files], "expert": [files]}: what its env and expert depend on (fingerprints)
+  FIT_CHANNELS          optional: {name: action index} whose sign over a skill's H actions stage 02's fit
+                        metrics compare between the decoded prior mean and the demo (peg: {"yaw": 3})
   make_env(task, env_cfg, starts="task", render_mode=None)   a gymnasium.Env with info["success"] and
                         EPISODE_INFO, the keys of an episode's last info that stage 04 logs besides success;
                         starts: "task" (the task's starts), "demos" (stage 01's demos), "probe" (its probes)

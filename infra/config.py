@@ -181,6 +181,7 @@ SKILLS_SCHEMA = {
     "lr": Float(1e-7, 1.0),
     "held_out_fraction": Float(0.01, 0.9),
     "bc_action_clip": Float(0.5, 1.0),
+    "fit_min_channel_sum": Float(0.0, 1000.0),
 }
 # --- discriminator: stage 03 (03_train_discriminator.py) and task weights (learners/weights.py) ---
 DISCRIMINATOR_SCHEMA = {

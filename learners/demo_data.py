@@ -67,3 +67,17 @@ def action_windows(demo, episodes, horizon):
     if not windows:
         return np.zeros((0, obs_dim), np.float32), np.zeros((0, horizon, act_dim), np.float32)
     return np.concatenate(start_obs), np.concatenate(windows)
+
+
+def window_ids(demo, episodes, horizon):
+    """(episode [W], step [W]) of action_windows' windows, in its order: where each window starts."""
+    ids = []
+    for e in episodes:
+        rows = episode_rows(demo, e)
+        n = len(rows) - horizon + 1
+        if n > 0:
+            ids.append(np.stack([demo["episode"][rows[:n]], demo["step"][rows[:n]]], 1))
+    if not ids:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    ids = np.concatenate(ids).astype(np.int64)
+    return ids[:, 0], ids[:, 1]

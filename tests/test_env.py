@@ -24,17 +24,36 @@ def test_check_env_passes(shape):
 
 def test_spaces_obs_info_and_scale():
     env = PegInHoleEnv("hexagon")
-    assert env.observation_space.shape == (OBS_DIM,) == (19,)
+    assert env.observation_space.shape == (OBS_DIM,) == (23,)   # the default: observe_setpoint
     assert env.action_space.shape == (ACT_DIM,) == (8,)
     assert env.action_space.low.min() == -1 and env.action_space.high.max() == 1
     obs, info = env.reset(seed=3)
-    assert obs.dtype == np.float32 and obs.shape == (19,)
+    assert obs.dtype == np.float32 and obs.shape == (23,)
     assert set(info) >= {"success", "insertion_depth", "contact_force_z"}
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     assert isinstance(info["success"], bool) and isinstance(info["insertion_depth"], float)
     assert isinstance(reward, float) and reward < 0
-    assert OBS_SCALE.shape == (19,) and OBS_SCALE.dtype == np.float32 and np.all(OBS_SCALE > 0)
+    assert OBS_SCALE.shape == (23,) and OBS_SCALE.dtype == np.float32 and np.all(OBS_SCALE > 0)
     env.close()
+
+
+def test_the_setpoint_is_observed_only_with_observe_setpoint():
+    """v3 appends the setpoint minus the tip (x y z yaw) after f_z; v1 and v2 keep the 19-d observation."""
+    with_sp, without = PegInHoleEnv("square"), PegInHoleEnv("square", observe_setpoint=False)
+    rng = np.random.default_rng(0)
+    obs, _ = with_sp.reset(seed=5)
+    old, _ = without.reset(seed=5)
+    for _ in range(6):
+        action = rng.uniform(-1, 1, 8).astype(np.float32)
+        obs, old = with_sp.step(action)[0], without.step(action)[0]
+        sp, sp_yaw = with_sp.setpoint()
+        np.testing.assert_allclose(obs[19:22], sp - obs[14:17], atol=1e-6)
+        assert obs[22] == pytest.approx(sp_yaw - obs[17], abs=1e-6)
+        np.testing.assert_array_equal(obs[:19], old)   # the same physics, the same 19 entries
+    assert old.shape == (19,) and without.observation_space.shape == (19,)
+    assert with_sp.obs_scale.shape == (23,) and without.obs_scale.shape == (19,)
+    with_sp.close()
+    without.close()
 
 
 def test_reset_samples_the_configured_initial_distribution():

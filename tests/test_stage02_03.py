@@ -8,9 +8,11 @@ import pandas as pd
 import pytest
 import torch
 
+import domains
 from infra import config
 from learners import nets
 from infra.artifacts import load_npz, save_npz
+from learners.demo_data import split_episodes
 from learners.weights import next_skill_weights
 from conftest import run_stage
 
@@ -98,6 +100,34 @@ def test_skills_metrics_table(smoke):
         assert np.isfinite(t["value"]).all()
         oracle = table[table["model"] == f"oracle_{case}"]
         assert set(oracle["data"]) - {"all"} == {case}
+
+
+def test_prior_fit_is_measured_on_training_and_held_out_episodes(smoke):
+    """fit_windows.csv: every prior's windows of both splits, the held-out ones exactly split_episodes' held-out
+    episodes (disjoint from the training ones); metrics.csv: the fit rows per prior and split, finite."""
+    table = pd.read_csv(smoke / "skills" / "metrics.csv", keep_default_na=False, na_values={"value": [""]})
+    for model, shapes in [*CFG.cases.items(), *((f"oracle_{t}", [t]) for t in CFG.cases)]:
+        fit = pd.read_csv(smoke / "skills" / model / "fit_windows.csv")
+        priors = [*shapes, "pooled"] if len(shapes) > 1 else shapes
+        assert set(fit["prior"]) == set(priors) and set(fit["split"]) == {"train", "held"}
+        for shape in shapes:
+            demo = load_npz(smoke / "demos" / f"{shape}.npz")
+            train_eps, held_eps = split_episodes(demo, CFG.skills.held_out_fraction, CFG.seed, shape,
+                                               domains.domain_tasks(CFG))
+            rows = fit[(fit["prior"] == shape) & (fit["task"] == shape)]
+            held, train = set(rows[rows.split == "held"]["episode"]), set(rows[rows.split == "train"]["episode"])
+            assert held and train and not held & train
+            assert held <= set(held_eps) and train <= set(train_eps)
+        assert np.isfinite(fit.drop(columns=["prior", "split", "task"]).to_numpy(float)).all()
+        t = table[table["model"] == model]
+        for prior in priors:
+            for split in ("train", "held"):
+                rows = t[(t["prior"] == prior) & t["metric"].str.endswith(f"_{split}")].set_index("metric")["value"]
+                assert {f"fit_nll_{split}", f"fit_windows_{split}", f"fit_yaw_agree_{split}",
+                        f"replay_yaw_agree_{split}", f"fit_yaw_windows_{split}"} <= set(rows.index)
+                assert np.isfinite(rows[f"fit_nll_{split}"]) and rows[f"fit_windows_{split}"] > 0
+                counted = rows[f"fit_yaw_windows_{split}"]
+                assert counted == 0 or 0 <= rows[f"fit_yaw_agree_{split}"] <= 1
 
 
 def test_discriminator_metrics_and_confusion(smoke):

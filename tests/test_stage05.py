@@ -284,21 +284,21 @@ def test_peg_figures(tmp_path):
     from infra import artifacts
     from learners import nets
     from domains.peg import figures
-    from domains.peg.env import OBS_SCALE, PegInHoleEnv
+    from domains.peg.env import OBS_DIM, OBS_SCALE, PegInHoleEnv
     case = "hexagon"
     prior_shapes = CASES[case]
     torch.manual_seed(0)
     vae = nets.SkillVAE(horizon=10, act_dim=8, latent_dim=4, hidden=[16])
-    priors = {name: nets.GaussianMLP(19, 4, [16], in_scale=OBS_SCALE) for name in [*prior_shapes, "pooled"]}
+    priors = {name: nets.GaussianMLP(OBS_DIM, 4, [16], in_scale=OBS_SCALE) for name in [*prior_shapes, "pooled"]}
     artifacts.save_torch(tmp_path / "skills" / case / "skill_model.pt", nets.skill_model_blob(vae, priors, prior_shapes))
     run_dir = tmp_path / "rl" / case / "mprrl_adaptive" / "seed0"
     write_run(run_dir, case, "mprrl_adaptive", 0)
-    policy = nets.GaussianMLP(19, 4, [8, 8], in_scale=OBS_SCALE)
+    policy = nets.GaussianMLP(OBS_DIM, 4, [8, 8], in_scale=OBS_SCALE)
     # replay rows (yaw offset obs[17], weights): two within 5 deg of a hexagon alignment (1 deg; 63 deg
     # is 3 deg from 60), one at 7 deg, and an episode's first skill (uniform weights: left out)
     yaw = np.radians([1.0, 7.0, 63.0, 25.0])
     w = torch.tensor([[0.6, 0.2, 0.2], [0.2, 0.6, 0.2], [0.2, 0.2, 0.6], [1 / 3, 1 / 3, 1 / 3]])
-    obs = torch.zeros(4, 19)
+    obs = torch.zeros(4, OBS_DIM)
     obs[:, 17] = torch.as_tensor(yaw, dtype=torch.float32)
     checkpoint = {"agent": {"policy": policy.state_dict()}, "buffer": {"data": {"obs": obs, "w": w}}, "episode": 3}
     artifacts.save_torch_checked(run_dir / "checkpoint.pt", checkpoint)

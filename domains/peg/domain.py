@@ -7,16 +7,23 @@ that only a peg has (10 waypoints, weights against yaw misalignment) in figures.
 from pathlib import Path
 
 from domains.peg import expert as _expert
-from domains.peg.env import ACT_DIM, OBS_DIM, OBS_SCALE, PegInHoleEnv  # noqa: F401 (the interface)
+from domains.peg.env import ACT_DIM, FORCE_Z, OBS_DIM, PegInHoleEnv, observation_scale  # noqa: F401
 from domains.peg.shapes import SHAPES as TASKS  # noqa: F401
 
 _HERE = Path(__file__).resolve().parent
+FIT_CHANNELS = {"yaw": 3}  # stage 02's fit metrics: the sign of the yaw command (env.py's action layout)
 CODE = {"env": [_HERE / f"{m}.py" for m in ("shapes", "sim", "env")], "expert": [_HERE / "expert.py"]}
 
 
 def obs_scale(env_cfg):
-    """The observation's fixed physical scales (env.OBS_SCALE: 1 rad, 0.5 rad/s, 2 cm, 1 rad, 20 N)."""
-    return OBS_SCALE
+    """The observation's fixed physical scales (1 rad, 0.5 rad/s, 2 cm, 1 rad, 20 N; with
+    env.observe_setpoint the setpoint's lead: 1 cm, 0.05 rad)."""
+    return observation_scale(env_cfg.observe_setpoint)
+
+
+def obs_dim(env_cfg):
+    """The observation's size under these settings: 19, or 23 with env.observe_setpoint (OBS_DIM: the default's)."""
+    return len(obs_scale(env_cfg))
 
 
 def make_env(task, env_cfg, starts="task", render_mode=None):
@@ -35,7 +42,8 @@ def split(cfg, priors, obs, act, next_obs):
     """Transitions in contact (|f_z| above discriminator.contact_threshold at s or s') and in free space:
     the shapes differ only in contact, so that is where D can tell them apart."""
     threshold = cfg.discriminator.contact_threshold
-    return (abs(obs[:, -1]) > threshold) | (abs(next_obs[:, -1]) > threshold), ("contact", "free")
+    force, force_next = abs(obs[:, FORCE_Z]), abs(next_obs[:, FORCE_Z])
+    return (force > threshold) | (force_next > threshold), ("contact", "free")
 
 
 def results(cfg, runs, results_dir):

@@ -7,7 +7,9 @@ Action (8,) in [-1, 1]:  dx, dy, dz (x max_step_xyz m), dyaw (x max_step_yaw rad
 Observation (19,) float32:  q (7, rad), qdot (7, rad/s), peg-tip position minus the robot's
     ESTIMATE of the hole's rim centre (3, m), peg yaw minus hole yaw wrapped to [-pi, pi) (1, rad),
     contact force z on the peg (1, N, upward external force on the peg from the wrist force sensor,
-    averaged over the control step).
+    averaged over the control step); with env.observe_setpoint (peg v3) (23,): then the controller's
+    setpoint minus the tip (3, m; yaw 1, rad), the equilibrium the robot's own actions have integrated,
+    which the robot knows and the field expert acts on (v1 and v2: not observed).
 Hole estimate (information parity, SPEC section 9): at reset the robot's estimate of the rim centre
     is drawn as the true one plus an error uniform in a disc of radius hole_estimate_error (xy only:
     the height and the yaw are exact). Whatever acts or learns sees the hole only through it;
@@ -40,14 +42,36 @@ from domains.peg.sim import PandaSim, quat_yaw
 
 # Fixed physical scales of the observation (networks divide by these to see O(1) inputs):
 # joint angles ~1 rad, joint speeds ~0.5 rad/s, tip offset ~2 cm (the initial offsets),
-# yaw offset ~1 rad (the initial range, +-60 deg; aligned square +-90 deg), contact force ~20 N.
-OBS_SCALE = np.array([1.0] * 7 + [0.5] * 7 + [0.02, 0.02, 0.02] + [1.0] + [20.0], dtype=np.float32)
-OBS_DIM, ACT_DIM = 19, 8
+# yaw offset ~1 rad (the initial range, +-60 deg; aligned square +-90 deg), contact force ~20 N;
+# with observe_setpoint the setpoint's lead ~1 cm (pressing: descend_force / k_z = 1 cm below the tip;
+# search: 4-7 mm ahead) and ~0.05 rad in yaw (about one max_step_yaw).
+BASE_OBS_SCALE = np.array([1.0] * 7 + [0.5] * 7 + [0.02, 0.02, 0.02] + [1.0] + [20.0], dtype=np.float32)
+SETPOINT_OBS_SCALE = np.array([0.01, 0.01, 0.01, 0.05], dtype=np.float32)
+FORCE_Z = 18  # the index of f_z in either layout (the setpoint's lead is appended after it)
+ACT_DIM = 8
+
+
+def observation_scale(observe_setpoint):
+    """The observation's fixed scales under env.observe_setpoint (its length is the observation's size)."""
+    return np.concatenate([BASE_OBS_SCALE, SETPOINT_OBS_SCALE]) if observe_setpoint else BASE_OBS_SCALE
 
 
 def env_config(overrides):
     """params.yaml's env section (default profile) with `overrides` applied and validated."""
     return config.load(overrides={"env": dict(overrides)}).env if overrides else config.load().env
+
+
+def default_observe_setpoint():
+    """The default profile's env.observe_setpoint (True if params.yaml is broken: the stage reports that)."""
+    try:
+        return config.load().env.observe_setpoint
+    except config.ConfigError:
+        return True
+
+
+# The default profile's layout (gymnasium registration, outside learners); an env's own is env.obs_scale.
+OBS_SCALE = observation_scale(default_observe_setpoint())
+OBS_DIM = len(OBS_SCALE)
 
 
 class PegInHoleEnv(gym.Env):
@@ -62,7 +86,8 @@ class PegInHoleEnv(gym.Env):
         self.cfg = c = env_config(overrides)
         self.sim = PandaSim(shape, c)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
+        self.obs_scale = observation_scale(c.observe_setpoint)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, self.obs_scale.shape, np.float32)
         self.hole_estimate = self.sim.hole_pos.copy()   # redrawn at every reset
         self.k_trans, self.k_yaw = np.array(c.stiffness_trans), np.array(c.stiffness_yaw)
         self.t, self.force_z = 0, 0.0
@@ -93,7 +118,12 @@ class PegInHoleEnv(gym.Env):
     def _obs(self):
         q, qdot = self.sim.joint_state()
         offset, yaw = self.tip()
-        return np.concatenate([q, qdot, offset, [yaw, self.force_z]]).astype(np.float32)
+        parts = [q, qdot, offset, [yaw, self.force_z]]
+        if self.cfg.observe_setpoint:
+            sp, sp_yaw = self.setpoint()
+            lead_yaw = (sp_yaw - yaw + math.pi) % (2 * math.pi) - math.pi
+            parts.append(np.append(sp - offset, lead_yaw))   # the setpoint's lead over the tip
+        return np.concatenate(parts).astype(np.float32)
 
     def _info(self, tip_pos):
         depth = float(self.sim.hole_pos[2] - tip_pos[2])   # the estimate's height is exact
@@ -155,7 +185,7 @@ class ScaledObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, env.observation_space.shape, np.float32)
 
     def observation(self, obs):
-        return (obs / OBS_SCALE).astype(np.float32)
+        return (obs / self.env.unwrapped.obs_scale).astype(np.float32)
 
 
 def make_env(shape, render_mode=None, scaled_obs=False, **overrides):

@@ -3,7 +3,7 @@
 infra/config.py validates them beside the shared keys when `domain: peg`; the values live in params.yaml.
 """
 from domains.peg.shapes import SHAPES as TASKS  # noqa: F401 (the domain's tasks)
-from infra.config import Choice, Float, Int, Range
+from infra.config import Bool, Choice, Float, Int, Range
 
 # --- env: simulation, controller, shapes, task (sim.py, shapes.py, env.py) ---
 ENV_SCHEMA = {
@@ -40,6 +40,7 @@ ENV_SCHEMA = {
     "hole_estimate_error": Float(0.0, 0.05),
     "reward_dist_scale": Float(0.0, 1000.0),
     "success_bonus": Float(0.0, 1000.0),
+    "observe_setpoint": Bool(),
 }
 # --- demos: the scripted expert (expert.py) and stage 01 ---
 DEMOS_SCHEMA = {

@@ -1,0 +1,140 @@
+"""Where a shape's own skill prior loses the expert (peg v3, P2): four policies on the same fixed episodes.
+
+For every shape, on the gates' reset seeds (artifacts.eval_reset_seeds, gates.episodes of them):
+  expert     the scripted expert as stage 01 runs it (its noise from rng [seed, 1])
+  replay     posterior replay: at each skill start, the expert's own next H actions from this state (a
+             look-ahead in a saved copy of the simulation, then restored), encoded by the skill VAE and
+             decoded from the posterior mean, run open loop: what the VAE and open-loop decoding cost
+  mean       the shape's own prior alone at its mean skill (stage 03b's own-prior gate)
+  sample     the same with z sampled from the prior (torch seed = the reset seed)
+The skill model of a shape: its oracle if it is a case's target, else the first case that has it as a prior.
+Per policy: success, and of the failed episodes where they ended (the field expert's mode of the last
+observation: approach, descend, hold, search, insert) and the final yaw error to the nearest fit (mean, rad).
+Reads stage 01-02's artifacts; writes nothing but stdout (and --csv PATH, a table).
+
+  python bench/prior_fit_rollouts.py [--shapes hexagon,square] [--csv out.csv] [key=value ...]
+"""
+import sys
+from collections import Counter
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pybullet as p  # noqa: E402
+import torch  # noqa: E402
+
+import domains  # noqa: E402
+from domains.peg.expert import field_mode, nearest_symmetric_yaw  # noqa: E402
+from infra import artifacts, config  # noqa: E402
+from learners import nets, rollout  # noqa: E402
+
+POLICIES = ("expert", "replay", "mean", "sample")
+
+
+def model_of(cfg, shape):
+    """(folder, skill model) whose prior of `shape` is that shape's own (as stage 03b's gates pick it)."""
+    skills = Path(cfg.artifacts_dir) / "skills"
+    folder = f"oracle_{shape}" if shape in cfg.cases else next(c for c, ps in cfg.cases.items() if shape in ps)
+    return folder, nets.load_skill_model(skills / folder / "skill_model.pt")
+
+
+def snapshot(env):
+    """The simulation's and the env's state: pybullet's saved state, the setpoint, the force, the step."""
+    sim = env.sim
+    return (p.saveState(physicsClientId=sim.client), sim.setpoint.copy(), sim.setpoint_yaw,
+            sim.last_tau.copy(), env.force_z, env.t)
+
+
+def restore(env, snap):
+    sim = env.sim
+    state, sim.setpoint, sim.setpoint_yaw, sim.last_tau, env.force_z, env.t = snap
+    p.restoreState(state, physicsClientId=sim.client)
+    p.removeState(state, physicsClientId=sim.client)
+
+
+def expert_window(env, expert, obs, horizon):
+    """The expert's next `horizon` actions from this state (the last one repeated if the episode ends)."""
+    snap, actions = snapshot(env), []
+    for _ in range(horizon):
+        actions.append(expert.act(obs))
+        obs, _, terminated, truncated, _ = env.step(actions[-1])
+        if terminated or truncated:
+            break
+    restore(env, snap)
+    return np.stack(actions + [actions[-1]] * (horizon - len(actions)))
+
+
+def replay_actor(env, expert, vae):
+    """obs -> the H actions decoded from the posterior mean of the expert's own next window."""
+    @torch.no_grad()
+    def act(obs):
+        window = torch.as_tensor(expert_window(env, expert, obs, vae.horizon))[None]
+        return vae.decode(vae.encode(window)[0])[0].numpy()
+    return act
+
+
+def sample_actor(skill_model, prior, generator):
+    """obs -> the H actions decoded from z ~ p(z | obs) of one prior."""
+    vae, net = skill_model["vae"], skill_model["priors"][prior]
+
+    @torch.no_grad()
+    def act(obs):
+        mean, log_std = net(torch.as_tensor(obs, dtype=torch.float32)[None])
+        z = mean + log_std.exp() * torch.randn(mean.shape, generator=generator)
+        return vae.decode(z)[0].numpy()
+    return act
+
+
+def run(env, act, seed):
+    """One episode of chunked actions (as rollout.episode); returns (success, last observation)."""
+    obs, _ = env.reset(seed=seed)
+    while True:
+        for a in act(obs):
+            obs, _, terminated, truncated, info = env.step(a)
+            if terminated or truncated:
+                return bool(info["success"]), obs
+
+
+def shape_rows(cfg, domain, shape, seeds):
+    """One row per policy: success and where the failures ended."""
+    folder, model = model_of(cfg, shape)
+    env = domain.make_env(shape, cfg.env)
+    expert, generator = domain.make_expert(env, cfg.demos), torch.Generator()
+    actors = {"expert": lambda obs: expert.act(obs)[None], "replay": replay_actor(env, expert, model["vae"]),
+              "mean": rollout.prior_actor(model, shape), "sample": sample_actor(model, shape, generator)}
+    rows = []
+    for policy in POLICIES:
+        ends, yaw_errors, wins = Counter(), [], 0
+        for seed in seeds:
+            expert.reset(np.random.default_rng([seed, 1]))
+            generator.manual_seed(seed)
+            success, obs = run(env, actors[policy], seed)
+            wins += success
+            if not success:
+                ends[field_mode(obs, shape, cfg.demos)] += 1
+                yaw_errors.append(abs(float(obs[17]) - nearest_symmetric_yaw(float(obs[17]), shape)))
+        rows.append(dict(shape=shape, model=folder, policy=policy, success=wins / len(seeds),
+                         failed_ends=" ".join(f"{k}:{v}" for k, v in sorted(ends.items())),
+                         failed_yaw_error=float(np.mean(yaw_errors)) if yaw_errors else 0.0))
+        print(rows[-1], flush=True)
+    env.close()
+    return rows
+
+
+def main():
+    parser = config.make_parser(__doc__)
+    parser.add_argument("--shapes", default="circle,hexagon,square,triangle", help="comma-separated shapes")
+    parser.add_argument("--csv", default=None, help="also write the table here")
+    args, cfg = config.from_cli(parser)
+    torch.set_num_threads(cfg.torch_threads)
+    domain, seeds = domains.get(cfg.domain), artifacts.eval_reset_seeds(cfg.seed, cfg.gates.episodes)
+    rows = [r for shape in args.shapes.split(",") for r in shape_rows(cfg, domain, shape, seeds)]
+    table = pd.DataFrame(rows)
+    print(table.to_string(index=False, float_format="%.2f"))
+    if args.csv:
+        table.to_csv(args.csv, index=False)
+
+
+if __name__ == "__main__":
+    main()
