@@ -117,7 +117,7 @@ peg:
     hole_estimate_error: 0.005   # m, v2 information parity: the robot's hole estimate = true rim centre + error uniform in a disc of this radius, drawn at reset; the observed tip offset and the reward are relative to it (the expert's 5 mm of v1; real robots: error > clearance)
     reward_dist_scale: 10.0      # reward per step = -scale * |tip - estimated goal| (m); goal = estimated hole axis at success_depth
     success_bonus: 10.0          # reward added on the success step
-    observe_setpoint: true       # obs += setpoint minus tip (xyz, yaw): what the field expert reads (v1, v2: false)
+    observe_setpoint: false      # obs += setpoint minus tip (xyz, yaw); true: P2 no better (NOTES_expert.md)
   demos:
     per_task: 100                # successful demos kept per shape
     max_attempts: 300            # attempts per shape before stage 01 gives up (fails loudly)

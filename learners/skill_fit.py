@@ -36,13 +36,14 @@ def sign_agreement(decoded, demo, min_abs):
 
 
 def fit_summary(table, channels, min_abs):
-    """[(metric, value)] of one prior's windows of one split: fit_nll, and per channel fit_<c>_agree
-    (prior mean), replay_<c>_agree (posterior mean), fit_<c>_windows (windows counted)."""
+    """[(metric, value)] of one prior's windows of one split: fit_nll, and per channel fit_<c>_windows (windows
+    counted) and, if any, fit_<c>_agree (prior mean) and replay_<c>_agree (posterior mean)."""
     rows = [("fit_nll", float(np.mean(table["nll"]))), ("fit_windows", len(table))]
     for name in channels:
         agree, n = sign_agreement(table[f"{name}_prior"].to_numpy(), table[f"{name}_demo"].to_numpy(), min_abs)
         replay, _ = sign_agreement(table[f"{name}_replay"].to_numpy(), table[f"{name}_demo"].to_numpy(), min_abs)
-        rows += [(f"fit_{name}_agree", agree), (f"replay_{name}_agree", replay), (f"fit_{name}_windows", n)]
+        rows.append((f"fit_{name}_windows", n))
+        rows += [(f"fit_{name}_agree", agree), (f"replay_{name}_agree", replay)] if n else []
     return rows
 
 

@@ -24,22 +24,23 @@ def test_check_env_passes(shape):
 
 def test_spaces_obs_info_and_scale():
     env = PegInHoleEnv("hexagon")
-    assert env.observation_space.shape == (OBS_DIM,) == (23,)   # the default: observe_setpoint
+    assert env.observation_space.shape == (OBS_DIM,) == (19,)   # the default: no setpoint
     assert env.action_space.shape == (ACT_DIM,) == (8,)
     assert env.action_space.low.min() == -1 and env.action_space.high.max() == 1
     obs, info = env.reset(seed=3)
-    assert obs.dtype == np.float32 and obs.shape == (23,)
+    assert obs.dtype == np.float32 and obs.shape == (19,)
     assert set(info) >= {"success", "insertion_depth", "contact_force_z"}
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     assert isinstance(info["success"], bool) and isinstance(info["insertion_depth"], float)
     assert isinstance(reward, float) and reward < 0
-    assert OBS_SCALE.shape == (23,) and OBS_SCALE.dtype == np.float32 and np.all(OBS_SCALE > 0)
+    assert OBS_SCALE.shape == (19,) and OBS_SCALE.dtype == np.float32 and np.all(OBS_SCALE > 0)
     env.close()
 
 
 def test_the_setpoint_is_observed_only_with_observe_setpoint():
-    """v3 appends the setpoint minus the tip (x y z yaw) after f_z; v1 and v2 keep the 19-d observation."""
-    with_sp, without = PegInHoleEnv("square"), PegInHoleEnv("square", observe_setpoint=False)
+    """observe_setpoint appends the setpoint minus the tip (x y z yaw) after f_z; else the 19-d observation."""
+    with_sp = PegInHoleEnv("square", observe_setpoint=True)
+    without = PegInHoleEnv("square", observe_setpoint=False)
     rng = np.random.default_rng(0)
     obs, _ = with_sp.reset(seed=5)
     old, _ = without.reset(seed=5)

@@ -123,11 +123,10 @@ def test_prior_fit_is_measured_on_training_and_held_out_episodes(smoke):
         for prior in priors:
             for split in ("train", "held"):
                 rows = t[(t["prior"] == prior) & t["metric"].str.endswith(f"_{split}")].set_index("metric")["value"]
-                assert {f"fit_nll_{split}", f"fit_windows_{split}", f"fit_yaw_agree_{split}",
-                        f"replay_yaw_agree_{split}", f"fit_yaw_windows_{split}"} <= set(rows.index)
+                assert {f"fit_nll_{split}", f"fit_windows_{split}", f"fit_yaw_windows_{split}"} <= set(rows.index)
                 assert np.isfinite(rows[f"fit_nll_{split}"]) and rows[f"fit_windows_{split}"] > 0
-                counted = rows[f"fit_yaw_windows_{split}"]
-                assert counted == 0 or 0 <= rows[f"fit_yaw_agree_{split}"] <= 1
+                if rows[f"fit_yaw_windows_{split}"] > 0:  # the agreement is defined where a window counts
+                    assert 0 <= rows[f"fit_yaw_agree_{split}"] <= 1 and 0 <= rows[f"replay_yaw_agree_{split}"] <= 1
 
 
 def test_discriminator_metrics_and_confusion(smoke):

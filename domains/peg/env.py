@@ -7,9 +7,9 @@ Action (8,) in [-1, 1]:  dx, dy, dz (x max_step_xyz m), dyaw (x max_step_yaw rad
 Observation (19,) float32:  q (7, rad), qdot (7, rad/s), peg-tip position minus the robot's
     ESTIMATE of the hole's rim centre (3, m), peg yaw minus hole yaw wrapped to [-pi, pi) (1, rad),
     contact force z on the peg (1, N, upward external force on the peg from the wrist force sensor,
-    averaged over the control step); with env.observe_setpoint (peg v3) (23,): then the controller's
+    averaged over the control step); with env.observe_setpoint (23,): then the controller's
     setpoint minus the tip (3, m; yaw 1, rad), the equilibrium the robot's own actions have integrated,
-    which the robot knows and the field expert acts on (v1 and v2: not observed).
+    which the robot knows and the field expert acts on (default false: measured no better for P2).
 Hole estimate (information parity, SPEC section 9): at reset the robot's estimate of the rim centre
     is drawn as the true one plus an error uniform in a disc of radius hole_estimate_error (xy only:
     the height and the yaw are exact). Whatever acts or learns sees the hole only through it;
