@@ -24,7 +24,7 @@ def test_check_env_passes(shape):
 
 def test_spaces_obs_info_and_scale():
     env = PegInHoleEnv("hexagon")
-    assert env.observation_space.shape == (OBS_DIM,) == (19,)
+    assert env.observation_space.shape == (OBS_DIM,) == (19,)   # the default: no setpoint
     assert env.action_space.shape == (ACT_DIM,) == (8,)
     assert env.action_space.low.min() == -1 and env.action_space.high.max() == 1
     obs, info = env.reset(seed=3)
@@ -35,6 +35,26 @@ def test_spaces_obs_info_and_scale():
     assert isinstance(reward, float) and reward < 0
     assert OBS_SCALE.shape == (19,) and OBS_SCALE.dtype == np.float32 and np.all(OBS_SCALE > 0)
     env.close()
+
+
+def test_the_setpoint_is_observed_only_with_observe_setpoint():
+    """observe_setpoint appends the setpoint minus the tip (x y z yaw) after f_z; else the 19-d observation."""
+    with_sp = PegInHoleEnv("square", observe_setpoint=True)
+    without = PegInHoleEnv("square", observe_setpoint=False)
+    rng = np.random.default_rng(0)
+    obs, _ = with_sp.reset(seed=5)
+    old, _ = without.reset(seed=5)
+    for _ in range(6):
+        action = rng.uniform(-1, 1, 8).astype(np.float32)
+        obs, old = with_sp.step(action)[0], without.step(action)[0]
+        sp, sp_yaw = with_sp.setpoint()
+        np.testing.assert_allclose(obs[19:22], sp - obs[14:17], atol=1e-6)
+        assert obs[22] == pytest.approx(sp_yaw - obs[17], abs=1e-6)
+        np.testing.assert_array_equal(obs[:19], old)   # the same physics, the same 19 entries
+    assert old.shape == (19,) and without.observation_space.shape == (19,)
+    assert with_sp.obs_scale.shape == (23,) and without.obs_scale.shape == (19,)
+    with_sp.close()
+    without.close()
 
 
 def test_reset_samples_the_configured_initial_distribution():
