@@ -153,7 +153,8 @@ def load_method(cfg, case, method):
 
 def make_agent(cfg, method, models):
     r, domain = cfg.rl, domains.get(cfg.domain)
-    OBS_DIM, ACT_DIM, OBS_SCALE = domain.OBS_DIM, domain.ACT_DIM, domain.obs_scale(cfg.env)
+    OBS_SCALE, ACT_DIM = domain.obs_scale(cfg.env), domain.ACT_DIM
+    OBS_DIM = len(OBS_SCALE)  # the observation under these settings (peg: env.observe_setpoint adds 4)
     common = dict(obs_dim=OBS_DIM, critic_hidden=r.critic_hidden, in_scale=OBS_SCALE, gamma=r.gamma, tau=r.tau,
                   critic_lr=r.critic_lr, actor_lr=r.actor_lr, init_alpha=r.init_alpha)
     if METHODS[method]["learner"] == "flat":
