@@ -143,6 +143,8 @@ peg:
     compliant_yaw: 8.0           # Nm/rad, yaw stiffness while searching and inserting
     rim_height: 0.002            # m, field: a tip below this above the rim (not in the hole) is on the rim: search
     search_radius: 0.013         # m, field: beyond this offset from the estimate the search heads back to it
+  rl:                            # stage 04 on the peg where it differs from the shared rl section (peg v3)
+    skill_updates_per_step: 4    # HL compute: the most a grid that fits a session allows (~2 h 10 min on 2 cores, README); v2's 1 gave ~3,500 updates a run, flat SAC 40,000
   gates:                         # stage 03b: measured before any RL run (README "Gates")
     episodes: 50                 # fixed episodes per prior source: +-0.07 at a rate of 0.5
     expert_min: 0.9              # SPEC: the expert inserts in >= 90% of episodes on every shape
@@ -238,7 +240,7 @@ profiles:
   # defaults; this profile keeps v2 reproducible. `make all PROFILE=v2`.
   v2:
     domain: peg
-    rl: {alpha_target: divergence}  # v2's alpha: tuned on the weighted KL itself, floor included
+    rl: {alpha_target: divergence, skill_updates_per_step: 1}  # v2's alpha (on the weighted KL, floor included), v2's compute
     peg:
       artifacts_dir: artifacts_v2
       results_dir: results/v2
