@@ -217,7 +217,7 @@ profiles:
     maze:
       artifacts_dir: artifacts_smoke/maze
       results_dir: artifacts_smoke/maze/results
-      demos: {per_task: 4, max_attempts: 20, probe_episodes: 3}
+      demos: {per_task: 4, max_attempts: 20, probe_episodes: 15}  # 15 short probes: held-out transitions where s' differs (G5's side)
       gates: {scripted_episodes: 2}
     peg:
       artifacts_dir: artifacts_smoke/peg
