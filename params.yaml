@@ -143,6 +143,12 @@ peg:
     compliant_yaw: 8.0           # Nm/rad, yaw stiffness while searching and inserting
     rim_height: 0.002            # m, field: a tip below this above the rim (not in the hole) is on the rim: search
     search_radius: 0.013         # m, field: beyond this offset from the estimate the search heads back to it
+    # ---- the dynamics discriminator's probe (probe.py) ----
+    probe: sweep                 # sweep: press and sweep the yaw so each hole's symmetry shows (peg v3) | spiral: v1/v2's
+    probe_force: 8.0             # N, sweep: pressing force on the rim and in the hole (the expert's descend_force)
+    probe_sweep_amplitude: 0.6   # rad, sweep: +-34 deg about the drawn centre: every window holds a hexagon fit (60)
+    probe_sweep_rate: 0.04       # rad per action, sweep: the yaw setpoint's speed (max_step_yaw: the fastest allowed)
+    probe_yaw_stiffness: 8.0     # Nm/rad, sweep: yaw compliant as the expert's search, so walls can stop the turn
   rl:                            # stage 04 on the peg where it differs from the shared rl section (peg v3)
     skill_updates_per_step: 4    # HL compute: the most a grid that fits a session allows (~2 h 10 min on 2 cores, README); v2's 1 gave ~3,500 updates a run, flat SAC 40,000
   gates:                         # stage 03b: measured before any RL run (README "Gates")
@@ -235,7 +241,7 @@ profiles:
       artifacts_dir: artifacts_v1
       results_dir: results/v1
       env: {hole_estimate_error: 0.0, observe_setpoint: false}
-      demos: {expert: spiral, estimate_error: 0.005}
+      demos: {expert: spiral, estimate_error: 0.005, probe: spiral}
   # Experiment v2 (results/v2/): the peg grid of 66 runs made at 63ef83d. Peg v3 (in progress) changes the
   # defaults; this profile keeps v2 reproducible. `make all PROFILE=v2`.
   v2:
@@ -245,4 +251,4 @@ profiles:
       artifacts_dir: artifacts_v2
       results_dir: results/v2
       env: {observe_setpoint: false}  # v2's 19-d observation
-      demos: {expert: spiral}   # v2's expert: the phase machine with its spiral
+      demos: {expert: spiral, probe: spiral}   # v2's expert: the phase machine with its spiral; its probe

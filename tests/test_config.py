@@ -153,7 +153,8 @@ RENAMED = {"demos.per_shape": "demos.per_task"}
 # Keys added after an experiment was run, with the value that reproduces it (None: read by nothing it runs).
 V2_NEW_KEYS = {"domain": "peg", "plots.bootstrap_reps": None, "demos.expert": "spiral",
                "demos.rim_height": None, "demos.search_radius": None, "rl.alpha_target": "divergence",
-               "skills.fit_min_channel_sum": None, "env.observe_setpoint": False}
+               "skills.fit_min_channel_sum": None, "env.observe_setpoint": False, "demos.probe": "spiral",
+               **{f"demos.probe_{k}": None for k in ("force", "sweep_amplitude", "sweep_rate", "yaw_stiffness")}}
 V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "plots.prior_rollout_episodes": None,
                "rl.skill_time_limit_done": False, "rl.policy_min_log_std": -2.0, "rl.matmul_precision": "fp32",
                "rl.skill_alpha_lr": 3.0e-3, "plots.video_every": None, "plots.video_width": None, **V2_NEW_KEYS}

@@ -1,6 +1,7 @@
 """Stages 02 and 03 end to end on the smoke profile: artifacts load with the shared loaders, the
 metrics tables have their rows, same seed -> identical weights, the input check, skip on rerun,
 and the leak test: nothing of a case but its oracle reads the target shape's demos."""
+import json
 import shutil
 
 import numpy as np
@@ -177,6 +178,8 @@ def test_target_demos_never_leak_into_a_case(smoke, tmp_path):
     discriminators are bit-identical, its oracle changes. With the target's demo and probe files
     deleted, stage 03 still trains both of the case's discriminators."""
     folder = copy_demos(smoke, tmp_path)
+    probe_stats = json.loads((folder / "demos" / f"probe_{CASE}.json").read_text())
+    assert probe_stats["settings"]["demos"]["probe"] == CFG.demos.probe == "sweep"  # the probe poisoned is the sweep
     rng = np.random.default_rng(0)
     for name in (CASE, f"probe_{CASE}"):
         demo = load_npz(folder / "demos" / f"{name}.npz")

@@ -12,7 +12,8 @@ from domains.peg.shapes import SHAPES as TASKS  # noqa: F401
 
 _HERE = Path(__file__).resolve().parent
 FIT_CHANNELS = {"yaw": 3}  # stage 02's fit metrics: the sign of the yaw command (env.py's action layout)
-CODE = {"env": [_HERE / f"{m}.py" for m in ("shapes", "sim", "env")], "expert": [_HERE / "expert.py"]}
+CODE = {"env": [_HERE / f"{m}.py" for m in ("shapes", "sim", "env")],
+        "expert": [_HERE / f"{m}.py" for m in ("expert", "probe")]}  # the experts and the probe (probe.py)
 
 
 def obs_scale(env_cfg):

@@ -34,6 +34,7 @@ import math
 
 import numpy as np
 
+from domains.peg.probe import SweepProbe
 from domains.peg.shapes import SYMMETRY
 
 
@@ -183,7 +184,10 @@ class FieldExpert:
 
 
 def make_expert(env, demos_cfg, probe=False):
-    """demos.expert's expert of env's shape; the probe is always the spiral script with its drawn yaw goal."""
+    """demos.expert's expert of env's shape, or the probe of demos.probe (sweep: probe.py; spiral: the script
+    with its drawn yaw goal)."""
+    if probe and demos_cfg.probe == "sweep":
+        return SweepProbe(env, demos_cfg)
     if probe or demos_cfg.expert == "spiral":
         return ScriptedExpert(env, demos_cfg, probe=probe)
     return FieldExpert(env, demos_cfg)

@@ -63,6 +63,12 @@ DEMOS_SCHEMA = {
     "compliant_yaw": Float(0.5, 200.0),
     "rim_height": Float(0.0, 0.1),
     "search_radius": Float(1e-4, 0.05),
+    # ---- the dynamics discriminator's probe (probe.py) ----
+    "probe": Choice("sweep", "spiral"),
+    "probe_force": Float(0.0, 100.0),
+    "probe_sweep_amplitude": Float(0.0, 1.75),
+    "probe_sweep_rate": Float(1e-4, 0.5),
+    "probe_yaw_stiffness": Float(0.5, 200.0),
 }
 SCHEMA = {**{f"env.{k}": v for k, v in ENV_SCHEMA.items()}, **{f"demos.{k}": v for k, v in DEMOS_SCHEMA.items()},
           "discriminator.contact_threshold": Float(0.0, 1000.0),  # the split of D's accuracy table
