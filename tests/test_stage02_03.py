@@ -179,7 +179,8 @@ def test_target_demos_never_leak_into_a_case(smoke, tmp_path):
     deleted, stage 03 still trains both of the case's discriminators."""
     folder = copy_demos(smoke, tmp_path)
     probe_stats = json.loads((folder / "demos" / f"probe_{CASE}.json").read_text())
-    assert probe_stats["settings"]["demos"]["probe"] == CFG.demos.probe == "sweep"  # the probe poisoned is the sweep
+    # the probe files poisoned below are the sweep probe's (smoke inherits the default demos.probe)
+    assert probe_stats["settings"]["demos"]["probe"] == CFG.demos.probe == "sweep"
     rng = np.random.default_rng(0)
     for name in (CASE, f"probe_{CASE}"):
         demo = load_npz(folder / "demos" / f"{name}.npz")

@@ -95,5 +95,6 @@ class SweepProbe:
             k_xy, k_z, k_yaw = c.compliant_trans, c.insert_trans_z, c.probe_yaw_stiffness
         move = np.append((np.append(xy, z) - sp) / ec.max_step_xyz, (yaw_goal - sp_yaw) / ec.max_step_yaw)
         move = np.clip(move, -1, 1) + c.action_noise * self.rng.standard_normal(4)
-        stiff = self.env.stiffness_action([k_xy, k_xy, k_z], k_yaw) + c.stiffness_noise * self.rng.standard_normal(4)
+        stiff = self.env.stiffness_action([k_xy, k_xy, k_z], k_yaw)
+        stiff = stiff + c.stiffness_noise * self.rng.standard_normal(4)
         return np.clip(np.concatenate([move, stiff]), -1, 1).astype(np.float32)
