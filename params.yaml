@@ -146,7 +146,7 @@ peg:
     # ---- the dynamics discriminator's probe (probe.py) ----
     probe: sweep                 # sweep: press and sweep the yaw so each hole's symmetry shows (peg v3) | spiral: v1/v2's
     probe_force: 8.0             # N, sweep: pressing force on the rim and in the hole (the expert's descend_force)
-    probe_sweep_amplitude: 0.6   # rad, sweep: +-34 deg about the drawn centre: every window holds a hexagon fit (60)
+    probe_sweep_amplitude: 0.6   # rad, sweep: +-34 deg about the first yaw: every window holds a hexagon fit (60 deg)
     probe_sweep_rate: 0.04       # rad per action, sweep: the yaw setpoint's speed (max_step_yaw: the fastest allowed)
     probe_yaw_stiffness: 8.0     # Nm/rad, sweep: yaw compliant as the expert's search, so walls can stop the turn
   rl:                            # stage 04 on the peg where it differs from the shared rl section (peg v3)
