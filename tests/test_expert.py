@@ -233,7 +233,8 @@ def test_the_expert_is_selected_by_demos_expert_and_an_unknown_one_is_refused():
     env = PegInHoleEnv("circle")
     assert isinstance(domain.make_expert(env, CFG.demos), FieldExpert)          # the default
     assert isinstance(domain.make_expert(env, SPIRAL), ScriptedExpert)
-    assert isinstance(domain.make_expert(env, CFG.demos, probe=True), ScriptedExpert)  # the probe stays
+    spiral_probe = config.load(overrides=["demos.probe=spiral"]).demos
+    assert isinstance(domain.make_expert(env, spiral_probe, probe=True), ScriptedExpert)  # demos.probe picks it
     assert config.load("v1").demos.expert == config.load("v2").demos.expert == "spiral"
     with pytest.raises(config.ConfigError, match=r"demos.expert: must be one of \['field', 'spiral'\]"):
         config.load(overrides=["demos.expert=magic"])
