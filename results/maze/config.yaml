@@ -22,6 +22,7 @@ skills:
   lr: 0.001
   held_out_fraction: 0.2
   bc_action_clip: 0.999
+  fit_min_channel_sum: 1.0
 discriminator:
   hidden:
   - 256
@@ -31,8 +32,8 @@ discriminator:
   lr: 0.001
   held_out_fraction: 0.2
 rl:
-  seeds: 3
-  episodes: 400
+  seeds: 5
+  episodes: 100
   methods:
   - mprrl_adaptive
   - mprrl_hardmax
@@ -61,15 +62,16 @@ rl:
   - 256
   policy_init: prior
   init_alpha: 1.0
-  target_divergence: 5.0
+  target_divergence: 1.0
   max_alpha: null
+  alpha_target: above_floor
   skill_time_limit_done: true
   policy_min_log_std: -10.0
   target_entropy: -8.0
-  warmup_episodes: 50
+  warmup_episodes: 10
   skill_updates_per_step: 1
   flat_updates_per_step: 1
-  eval_period: 20
+  eval_period: 10
   eval_episodes: 20
   checkpoint_period: 10
   matmul_precision: fp32
