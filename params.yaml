@@ -130,7 +130,7 @@ peg:
     probe_episodes: 100          # episodes per shape of the shared probe policy (dynamics discriminator), same reset seeds for every shape, all kept
     approach_height: 0.004       # m, tip height above the rim while moving over the hole and aligning yaw
     xy_tolerance: 0.0015         # m, approach done when within this of the estimated hole centre
-    yaw_tolerance: 0.03          # rad, and the yaw within this of the nearest symmetric angle
+    yaw_tolerance: 0.03          # rad, spiral: and the yaw within this of the nearest symmetric angle (field: below)
     descend_force: 8.0           # N, how hard the expert presses down (setpoint below the tip by force / k_z)
     stuck_depth: 0.003           # m, still above this depth after stuck_steps of pressing -> search
     stuck_steps: 3               # actions
@@ -143,6 +143,8 @@ peg:
     compliant_yaw: 8.0           # Nm/rad, yaw stiffness while searching and inserting
     rim_height: 0.002            # m, field: a tip below this above the rim (not in the hole) is on the rim: search
     search_radius: 0.013         # m, field: beyond this offset from the estimate the search heads back to it
+    descend_yaw_tolerance: 0.3   # rad, field: descend, still turning, within this of the fit (demos meet the rim misaligned)
+    rim_yaw_tolerance: 0.1       # rad, field: on the rim further off the fit -> lift, turn (search drifts <= 0.011; P2 fails: 0.26)
   gates:                         # stage 03b: measured before any RL run (README "Gates")
     episodes: 50                 # fixed episodes per prior source: +-0.07 at a rate of 0.5
     expert_min: 0.9              # SPEC: the expert inserts in >= 90% of episodes on every shape

@@ -12,7 +12,8 @@ import pytest
 from infra import config
 from domains.peg import domain, shapes
 from domains.peg.env import PegInHoleEnv
-from domains.peg.expert import FieldExpert, ScriptedExpert, nearest_symmetric_yaw, spiral_field
+from domains.peg.expert import (FieldExpert, ScriptedExpert, field_action, field_mode, nearest_symmetric_yaw,
+                               spiral_field)
 
 CFG = config.load()
 SPIRAL = config.load(overrides=["demos.expert=spiral"]).demos
@@ -209,6 +210,34 @@ def test_field_expert_succeeds_within_the_episode(shape):
                 break
         assert info["success"] and t + 1 < CFG.env.episode_steps, (shape, seed)
     env.close()
+
+
+@pytest.mark.parametrize("shape", ["hexagon", "square", "triangle"])
+def test_field_expert_lifts_off_the_rim_when_misaligned_and_then_inserts(shape):
+    """The own prior's failure state (P2): the peg on the rim over the hole, 0.27 rad off its fit. The expert
+    lifts (stiff yaw, up to approach height), turns and inserts, where it used to search on the rim."""
+    env, c = PegInHoleEnv(shape), CFG.demos
+    expert = FieldExpert(env, c)
+    for seed in range(2):
+        env.reset(seed=seed)
+        env.sim.reset(env.sim.hole_pos + [0.0, 0.0, 0.001], 0.27)
+        obs = env._obs()
+        assert field_mode(obs, shape, c) == "lift"
+        action = field_action_of(expert, obs)
+        assert action[2] > 0 and action[7] > 0.5            # up, stiff yaw
+        expert.reset(np.random.default_rng(seed))
+        for t in range(CFG.env.episode_steps):
+            obs, _, terminated, truncated, info = env.step(expert.act(obs))
+            if terminated or truncated:
+                break
+        assert info["success"], (shape, seed)
+    env.close()
+
+
+def field_action_of(expert, obs):
+    """The field expert's noiseless action at obs (its env's setpoint)."""
+    env = expert.env
+    return field_action(obs, env.setpoint(), expert.shape, expert.c, env.cfg, env.stiffness_action)
 
 
 def test_spiral_field_steps_along_an_archimedean_spiral_and_returns_beyond_its_radius():

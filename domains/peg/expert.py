@@ -4,10 +4,12 @@ field (FieldExpert, the default from peg v3): a stationary policy. Its noiseless
 the observation and the controller's setpoint alone (field_action): the same (obs, setpoint) gives the same
 action whatever came before, so a skill prior p(z|s) can represent it. The setpoint is not in the
 observation (q, qdot, tip offset, yaw, f_z); the expert reads it as the spiral one does. The mode is read off
-the observation (field_mode): insert when deeper than stuck_depth; on the rim (tip below rim_height) search if
-pressed, else hold; above it descend when over the estimate and aligned, else approach. The yaw goal is the
-nearest symmetric yaw of the current yaw; the search moves the setpoint one step along the Archimedean
-spiral through the setpoint's own offset (spiral_field), so its angle is where the setpoint is.
+the observation (field_mode): insert when deeper than stuck_depth; on the rim (tip below rim_height) lift if
+the yaw is off its fit by more than rim_yaw_tolerance, else search if pressed, else hold; above it descend
+when over the estimate and within descend_yaw_tolerance (still turning, stiff yaw), else approach: demos meet
+the rim misaligned and recover, as a skill prior that descends early must. The yaw goal is the nearest
+symmetric yaw of the current yaw; the search moves the setpoint one step along the Archimedean spiral
+through the setpoint's own offset (spiral_field), so its angle is where the setpoint is.
 
 spiral (ScriptedExpert, v1 and v2): a phase machine with hidden state (phase, stuck counter, spiral angle,
 yaw goal fixed at the first step). It knows the hole only through the observation, whose tip offset is
@@ -126,17 +128,26 @@ def spiral_field(offset, pitch, step, radius):
 
 
 def field_mode(obs, shape, c):
-    """What the field expert does at this observation: approach | descend | hold | search | insert.
+    """What the field expert does at this observation: approach | descend | lift | hold | search | insert.
 
-    hold: on the rim but not pressed (a bounce), press down where the setpoint is; search: pressed on it."""
-    tip, yaw, force_z = obs[14:17], float(obs[17]), float(obs[18])
+    On the rim: lift when the yaw is off its fit by more than rim_yaw_tolerance (it turns above the rim, where
+    no rim friction holds it), else search when pressed, hold when not (a bounce). Above the rim: descend when
+    over the estimate and within descend_yaw_tolerance (still turning, stiff yaw), else approach."""
+    tip, force_z, yaw_error = obs[14:17], float(obs[18]), fit_error(float(obs[17]), shape)
     if -tip[2] > c.stuck_depth:
         return "insert"
     if tip[2] < c.rim_height:
+        if yaw_error > c.rim_yaw_tolerance:
+            return "lift"
         return "search" if force_z > 0.5 * c.descend_force else "hold"
-    aligned = SYMMETRY[shape] == 0 or abs(nearest_symmetric_yaw(yaw, shape) - yaw) < c.yaw_tolerance
     close = np.hypot(*tip[:2]) < c.xy_tolerance
-    return "descend" if close and aligned and tip[2] < c.approach_height + 0.002 else "approach"
+    low = tip[2] < c.approach_height + 0.002
+    return "descend" if close and low and yaw_error < c.descend_yaw_tolerance else "approach"
+
+
+def fit_error(yaw, shape):
+    """|yaw - its nearest fitting yaw| (rad): 0 for the circle."""
+    return abs(yaw - nearest_symmetric_yaw(yaw, shape))
 
 
 def field_action(obs, setpoint, shape, c, ec, stiffness_action):
@@ -148,7 +159,7 @@ def field_action(obs, setpoint, shape, c, ec, stiffness_action):
     sp, sp_yaw = setpoint
     mode = field_mode(obs, shape, c)
     z, k_z = tip[2] - c.descend_force / c.insert_trans_z, c.insert_trans_z    # press down with descend_force
-    if mode == "approach":
+    if mode in ("approach", "lift"):          # lift: off the rim to approach height, turning there
         xy, z, k_xy, k_z, k_yaw = np.zeros(2), c.approach_height, c.stiff_trans, c.stiff_trans, c.stiff_yaw
     elif mode == "descend":
         xy, k_xy, k_yaw = np.zeros(2), c.compliant_trans, c.stiff_yaw

@@ -63,6 +63,8 @@ DEMOS_SCHEMA = {
     "compliant_yaw": Float(0.5, 200.0),
     "rim_height": Float(0.0, 0.1),
     "search_radius": Float(1e-4, 0.05),
+    "descend_yaw_tolerance": Float(1e-4, 1.0),
+    "rim_yaw_tolerance": Float(1e-4, 1.0),
 }
 SCHEMA = {**{f"env.{k}": v for k, v in ENV_SCHEMA.items()}, **{f"demos.{k}": v for k, v in DEMOS_SCHEMA.items()},
           "discriminator.contact_threshold": Float(0.0, 1000.0),  # the split of D's accuracy table
