@@ -152,7 +152,8 @@ def test_rewriting_identical_bytes_keeps_the_file_time(tmp_path):
 RENAMED = {"demos.per_shape": "demos.per_task"}
 # Keys added after an experiment was run, with the value that reproduces it (None: read by nothing it runs).
 V2_NEW_KEYS = {"domain": "peg", "plots.bootstrap_reps": None, "demos.expert": "spiral",
-               "demos.rim_height": None, "demos.search_radius": None, "rl.alpha_target": "divergence",
+               "demos.rim_height": None, "demos.search_radius": None, "demos.descend_yaw_tolerance": None,
+               "demos.rim_yaw_tolerance": None, "rl.alpha_target": "divergence",
                "skills.fit_min_channel_sum": None, "env.observe_setpoint": False}
 V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "plots.prior_rollout_episodes": None,
                "rl.skill_time_limit_done": False, "rl.policy_min_log_std": -2.0, "rl.matmul_precision": "fp32",
