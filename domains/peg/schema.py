@@ -63,6 +63,8 @@ DEMOS_SCHEMA = {
     "compliant_yaw": Float(0.5, 200.0),
     "rim_height": Float(0.0, 0.1),
     "search_radius": Float(1e-4, 0.05),
+    "descend_yaw_tolerance": Float(1e-4, 1.0),
+    "rim_yaw_tolerance": Float(1e-4, 1.0),
     # ---- the dynamics discriminator's probe (probe.py) ----
     "probe": Choice("sweep", "spiral"),
     "probe_force": Float(0.0, 100.0),
