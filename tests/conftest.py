@@ -1,16 +1,37 @@
-"""Shared test helpers: run a stage script as a user would, and a lazily built smoke chain."""
+"""Shared test helpers: run a stage as a user would, compare saved tensors, lazily built smoke chains."""
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 STAGES = {1: "01_collect_demos.py", 2: "02_train_vae_priors.py", 3: "03_train_discriminator.py",
           3.5: "03b_check_gates.py", 4: "04_train_mprrl.py", 5: "05_eval_plots.py"}
+
+
+def saved_tensors(path):
+    """Every tensor saved in a stage-02/03 artifact, by dotted name."""
+    out = {}
+
+    def walk(node, prefix):
+        if isinstance(node, torch.Tensor):
+            out[prefix] = node
+        elif isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{prefix}.{k}" if prefix else str(k))
+    walk(torch.load(path, weights_only=False), "")
+    return out
+
+
+def identical(path_a, path_b):
+    """Two artifacts hold the same tensors under the same names, bit for bit (the leak tests)."""
+    a, b = saved_tensors(path_a), saved_tensors(path_b)
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
 def run_stage(script, *args, check=True, timeout=900):

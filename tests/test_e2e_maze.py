@@ -5,9 +5,8 @@ import shutil
 import numpy as np
 import pandas as pd
 import pytest
-import torch
 
-from conftest import run_stage
+from conftest import identical, run_stage
 from infra import config
 from infra.artifacts import load_npz, save_npz
 
@@ -104,25 +103,6 @@ def test_weights_along_the_trajectory_follow_stage_04s_rule(results):
 
 
 # ---- the leak test ----
-def tensors(path):
-    """Every tensor saved in a stage-02/03 artifact, by dotted name."""
-    out = {}
-
-    def walk(node, prefix):
-        if isinstance(node, torch.Tensor):
-            out[prefix] = node
-        elif isinstance(node, dict):
-            for k, v in node.items():
-                walk(v, f"{prefix}.{k}" if prefix else str(k))
-    walk(torch.load(path, weights_only=False), "")
-    return out
-
-
-def identical(path_a, path_b):
-    a, b = tensors(path_a), tensors(path_b)
-    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
-
-
 def test_target_demos_reach_only_its_oracle(maze, tmp_path):
     """Poison the target maze's demos and probes: the case's skill model and BC policy are bit-identical and
     their fingerprints (which hash every input file) unchanged, its oracle changes. With the target's demo and

@@ -15,7 +15,7 @@ from learners import nets
 from infra.artifacts import load_npz, save_npz
 from learners.demo_data import split_episodes
 from learners.weights import next_skill_weights
-from conftest import run_stage
+from conftest import identical, run_stage
 
 CFG = config.load("smoke")
 CASE = "hexagon"  # the case the leak and determinism tests rerun alone
@@ -29,26 +29,6 @@ def smoke(smoke_chain):
 
 def stage_args(folder):
     return ["--profile", "smoke", f"artifacts_dir={folder}"]
-
-
-def state_dicts(path):
-    """Every tensor saved in a stage-02/03 artifact, by dotted name."""
-    blob = torch.load(path, weights_only=False)
-    out = {}
-
-    def walk(node, prefix):
-        if isinstance(node, torch.Tensor):
-            out[prefix] = node
-        elif isinstance(node, dict):
-            for k, v in node.items():
-                walk(v, f"{prefix}.{k}" if prefix else str(k))
-    walk(blob, "")
-    return out
-
-
-def identical(path_a, path_b):
-    a, b = state_dicts(path_a), state_dicts(path_b)
-    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
 def copy_demos(src, dst):
