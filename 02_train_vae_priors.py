@@ -1,6 +1,6 @@
 """Stage 02: skill models (SPiRL skill VAE + skill priors), oracle skill models and BC policies.
 
-For every case (target shape -> prior shapes, `cases` in params.yaml):
+For every case (target shape -> prior shapes, `cases` and the family card's `card_cases` in params.yaml):
   1. a skill VAE q(z | a_t..a_t+H-1), p(a_t..a_t+H-1 | z) on the prior shapes' demos only,
   2. one skill prior p_i(z | s_t) per prior shape, on that shape's demos, and a pooled prior on all
      of them (for `spirl`), all fitted to the frozen VAE's q(z | a) (detached),
@@ -48,12 +48,13 @@ DOMAIN = domains.get(cfg.domain)
 OBS_SCALE, TASKS = DOMAIN.obs_scale(cfg.env), domains.domain_tasks(cfg)
 FIT_CHANNELS = getattr(DOMAIN, "FIT_CHANNELS", {})  # {name: action index} of the fit's sign agreement
 torch.set_num_threads(cfg.torch_threads)
-if args.case != "all" and args.case not in cfg.cases:
-    artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")
+MODEL_CASES = {**cfg.cases, **cfg.card_cases}  # the grid's cases and the family card's other targets
+if args.case != "all" and args.case not in MODEL_CASES:
+    artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases, card_cases: {', '.join(MODEL_CASES)})")
 # ---- which models: name -> the shapes whose demos it reads ----
 # A case's model reads only its prior shapes; an oracle only its own shape (the leak test checks it).
 all_models = {}
-for target, prior_shapes in cfg.cases.items():
+for target, prior_shapes in MODEL_CASES.items():
     all_models[target] = list(prior_shapes)
     all_models[f"oracle_{target}"] = [target]
 selected = [m for m in all_models if args.case == "all" or m in (args.case, f"oracle_{args.case}")]
@@ -158,6 +159,7 @@ for name in selected:
                                   min_log_std=sk.prior_min_log_std) for p in prior_data}
     # One Adam over all priors: their losses touch disjoint parameters, so this equals one Adam each.
     opt = torch.optim.Adam([w for p in priors.values() for w in p.parameters()], lr=sk.lr)
+    decay = torch.optim.lr_scheduler.CosineAnnealingLR(opt, sk.prior_steps) if sk.prior_lr_schedule == "cosine" else None
     for p in priors:
         curves[f"prior {p} train"], curves[f"prior {p} held"] = [], []
     held_prior_data = {shape: held[shape] for shape in shapes}
@@ -173,6 +175,8 @@ for name in selected:
         opt.zero_grad(set_to_none=True)
         sum(losses.values()).backward()
         opt.step()
+        if decay is not None:
+            decay.step()
         for p, v in losses.items():
             curves[f"prior {p} train"].append((step, v.item()))
             if step in checkpoints:

@@ -19,14 +19,24 @@ shared by every source (artifacts.eval_reset_seeds: the evaluation episodes and 
   own            region switch of the learned priors, and the scripted experts' checks), and its figures
                  (domain.gates_figures(cfg, results_dir) -> markdown lines), if it has any
 A gate that fails is reported, not enforced: it changes the family or the skill stage, never a method.
-Writes into results_dir: gates.csv (gate, case, source, task, value, threshold, holds) and gates.md
-(the table, last: the Makefile's target), with config.yaml beside them.
+
+The family card: for every target of `cases` and `card_cases`, each prior source alone on the target, on
+the same seeds: each other task's prior, the pooled and the uniform product prior (the target's case model),
+and the target's own prior (its oracle). A target tests transfer when no single other task's prior reaches
+gates.non_target_max_ratio x the own (and, if set, stays at most gates.non_target_max).
+
+Writes into results_dir: gates.csv (gate, case, source, task, value, threshold, holds), family_card.csv
+(target, source, success), family_card.png (the heatmap) and gates.md (both tables, last: the Makefile's
+target), with config.yaml beside them.
 
   python 03b_check_gates.py [--profile smoke] [key=value ...]
 """
 import json
 from pathlib import Path
 
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 import pandas as pd
 import torch
 
@@ -38,12 +48,23 @@ COLUMNS = ["gate", "case", "source", "task", "value", "threshold", "holds"]
 
 
 # ---- inputs: every file a gate reads, checked before any work ----
-def inputs(cfg, case):
-    art = Path(cfg.artifacts_dir)
-    tasks = [case, *cfg.cases[case]]
-    return ([art / "demos" / f"{t}.json" for t in tasks]
-            + [art / "skills" / case / "skill_model.pt", art / "skills" / f"oracle_{case}" / "skill_model.pt"]
-            + [art / "discriminator" / name / "metrics.csv" for name in (case, f"{case}_dynamics")])
+def card_targets(cfg):
+    """{target: its prior tasks} of the family card: the grid's cases, then card_cases (no RL grid)."""
+    return {**cfg.cases, **cfg.card_cases}
+
+
+def skill_models(cfg, target):
+    """The target's case model (its prior tasks' priors, pooled) and its oracle (its own prior)."""
+    skills = Path(cfg.artifacts_dir) / "skills"
+    return [skills / target / "skill_model.pt", skills / f"oracle_{target}" / "skill_model.pt"]
+
+
+def inputs(cfg):
+    art, files = Path(cfg.artifacts_dir), []
+    for case in cfg.cases:
+        files += [art / "demos" / f"{t}.json" for t in [case, *cfg.cases[case]]]
+        files += [art / "discriminator" / name / "metrics.csv" for name in (case, f"{case}_dynamics")]
+    return files + [path for target in card_targets(cfg) for path in skill_models(cfg, target)]
 
 
 def gate_row(gate, case, source, task, value, threshold, at_least=True):
@@ -62,27 +83,89 @@ def expert_gates(cfg, case):
     return rows
 
 
-def prior_gates(cfg, case, domain, models, seeds):
-    """Own priors on their own tasks, then every non-target prior and the pooled one on the target."""
+def prior_gates(cfg, case, domain, models, seeds, card):
+    """Own priors on their own tasks, then every non-target prior and the pooled one on the target (the
+    target's rows read from the family card, measured on the same seeds)."""
     g, rows, own = cfg.gates, [], {}
+    on_target = card[card.target == case].set_index("source")["success"]
     for task in [*cfg.cases[case], case]:
-        model = models["oracle"] if task == case else models["case"]
-        env = domain.make_env(task, cfg.env)
-        own[task] = rollout.success_rate(env, rollout.prior_actor(model, task), seeds)
-        env.close()
+        if task == case:
+            own[task] = on_target["own"]
+        else:
+            env = domain.make_env(task, cfg.env)
+            own[task] = rollout.success_rate(env, rollout.prior_actor(models["case"], task), seeds)
+            env.close()
         source = f"{task} (oracle)" if task == case else task
         rows.append(gate_row("own prior", case, source, task, own[task], g.own_prior_min))
-    env = domain.make_env(case, cfg.env)
     for source in [*cfg.cases[case], "pooled"]:
-        value = rollout.success_rate(env, rollout.prior_actor(models["case"], source), seeds)
+        value = on_target[source]
         if g.non_target_max is not None:
             rows.append(gate_row("non-target prior", case, source, case, value, g.non_target_max, at_least=False))
         if g.non_target_max_ratio is not None:
             ratio = value / own[case] if own[case] > 0 else (0.0 if value == 0 else float("inf"))
             rows.append(gate_row("non-target / own", case, f"{source} ({value:.2f} / {own[case]:.2f})", case,
                                  ratio, g.non_target_max_ratio, at_least=False))
-    env.close()
     return rows
+
+
+# ---- the family card: every prior source alone on every target, the same seeds for each ----
+def family_card(cfg, domain, seeds):
+    """DataFrame (target, source, success): each other task's prior, the pooled and the uniform product
+    prior (from the target's case model) and the target's own prior (its oracle) alone on the target."""
+    rows = []
+    for target, prior_tasks in card_targets(cfg).items():
+        case_model, oracle = (nets.load_skill_model(path) for path in skill_models(cfg, target))
+        actors = {task: rollout.prior_actor(case_model, task) for task in prior_tasks}
+        actors["pooled"] = rollout.prior_actor(case_model, "pooled")
+        actors["product"] = rollout.product_actor(case_model, prior_tasks)
+        actors["own"] = rollout.prior_actor(oracle, target)
+        env = domain.make_env(target, cfg.env)
+        for source, act in actors.items():
+            rows.append(dict(target=target, source=source, success=rollout.success_rate(env, act, seeds)))
+            print(f"family card: {source:>8} prior alone on {target}: {rows[-1]['success']:.2f}")
+        env.close()
+    return pd.DataFrame(rows, columns=["target", "source", "success"])
+
+
+def transfer_verdicts(cfg, card):
+    """{target: (best single other task, its success, own success, tests transfer)}: a target tests transfer
+    when no single other task's prior reaches gates.non_target_max_ratio x the own (or non_target_max)."""
+    g, verdicts = cfg.gates, {}
+    for target in dict.fromkeys(card.target):
+        prior_tasks, value = card_targets(cfg)[target], card[card.target == target].set_index("source")["success"]
+        best = max(prior_tasks, key=lambda task: value[task])
+        tests = ((g.non_target_max_ratio is None or value[best] < g.non_target_max_ratio * value["own"])
+                 and (g.non_target_max is None or value[best] <= g.non_target_max))
+        verdicts[target] = (best, value[best], value["own"], bool(tests))
+    return verdicts
+
+
+def card_grid(cfg, card):
+    """The card as a targets x sources table: a column per task (the target's own prior on the diagonal),
+    then pooled and product."""
+    tasks = [t for t in domains.domain_tasks(cfg) if t in {s for s in card.source} | set(card.target)]
+    grid = card.assign(source=[t if s == "own" else s for t, s in zip(card.target, card.source)])
+    grid = grid.pivot(index="target", columns="source", values="success")
+    return grid.reindex(index=[t for t in tasks if t in grid.index], columns=tasks + ["pooled", "product"])
+
+
+def card_figure(cfg, card, path):
+    grid = card_grid(cfg, card)
+    fig, ax = plt.subplots(figsize=(1.0 + 0.9 * grid.shape[1], 0.9 + 0.6 * grid.shape[0]))
+    ax.imshow(grid.to_numpy(dtype=float), vmin=0, vmax=1, cmap="viridis")
+    for (i, j), value in pd.DataFrame(grid.to_numpy()).stack().items():
+        own = grid.index[i] == grid.columns[j]
+        ax.text(j, i, f"{value:.2f}", ha="center", va="center", fontsize=9, fontweight="bold" if own else None,
+                color="black" if value > 0.6 else "white")
+        if own:
+            ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, lw=2, color="red"))
+    ax.set_xticks(range(grid.shape[1]), grid.columns)
+    ax.set_yticks(range(grid.shape[0]), grid.index)
+    ax.set_xlabel("prior source (red: the target's own prior, its oracle)")
+    ax.set_ylabel("target")
+    ax.set_title(f"{cfg.domain}: each prior alone on the target ({cfg.gates.episodes} fixed episodes)", fontsize=9)
+    artifacts.save_figure(path, fig)
+    plt.close(fig)
 
 
 def discriminator_gates(cfg, case, domain):
@@ -103,6 +186,22 @@ def discriminator_gates(cfg, case, domain):
 def escape_bars(text):
     """A markdown table cell: "|" would end it."""
     return text.replace("|", "\\|")
+
+
+def card_markdown(cfg, card):
+    grid, verdicts = card_grid(cfg, card), transfer_verdicts(cfg, card)
+    lines = ["## The family card", "", f"Each prior alone on the target (mean skill, open loop), success over "
+             f"{cfg.gates.episodes} fixed episodes shared by every source; bold: the target's own prior (its "
+             "oracle). Figure: `family_card.png`.", "",
+             "| target | " + " | ".join(grid.columns) + " | best other / own | tests transfer |",
+             "|---|" + "---|" * (len(grid.columns) + 2)]
+    for target, row in grid.iterrows():
+        best, value, own, tests = verdicts[target]
+        cells = [f"**{v:.2f}**" if c == target else f"{v:.2f}" for c, v in row.items()]
+        ratio = f"{value / own:.2f}" if own > 0 else "-"
+        lines.append(f"| {target} | " + " | ".join(cells) + f" | {best}: {value:.2f} / {own:.2f} = {ratio} | "
+                     f"{'yes' if tests else '**no**'} |")
+    return lines + [""]
 
 
 def gates_markdown(cfg, table):
@@ -126,16 +225,14 @@ def gates_markdown(cfg, table):
 def main():
     args, cfg = config.from_cli(config.make_parser(__doc__))
     torch.set_num_threads(cfg.torch_threads)
-    for case in cfg.cases:
-        for path in inputs(cfg, case):
-            artifacts.require(path)
+    for path in inputs(cfg):
+        artifacts.require(path)
     domain, seeds = domains.get(cfg.domain), artifacts.eval_reset_seeds(cfg.seed, cfg.gates.episodes)
+    card = family_card(cfg, domain, seeds)
     rows = []
     for case in cfg.cases:
-        skills = Path(cfg.artifacts_dir) / "skills"
-        models = {"case": nets.load_skill_model(skills / case / "skill_model.pt"),
-                  "oracle": nets.load_skill_model(skills / f"oracle_{case}" / "skill_model.pt")}
-        rows += expert_gates(cfg, case) + prior_gates(cfg, case, domain, models, seeds)
+        models = {"case": nets.load_skill_model(skill_models(cfg, case)[0])}
+        rows += expert_gates(cfg, case) + prior_gates(cfg, case, domain, models, seeds, card)
         rows += discriminator_gates(cfg, case, domain)
         if hasattr(domain, "gates"):
             rows += domain.gates(cfg, case, models["case"], seeds)
@@ -143,8 +240,10 @@ def main():
     table = pd.DataFrame(rows, columns=COLUMNS)
     results_dir = Path(cfg.results_dir)
     artifacts.save_csv(results_dir / "gates.csv", table)
+    artifacts.save_csv(results_dir / "family_card.csv", card)
+    card_figure(cfg, card, results_dir / "family_card.png")
     artifacts.save_config(cfg, results_dir)
-    markdown = gates_markdown(cfg, table)
+    markdown = gates_markdown(cfg, table) + "\n" + "\n".join(card_markdown(cfg, card)) + "\n"
     if hasattr(domain, "gates_figures"):  # e.g. the maze's layouts with the region switch's trajectories
         markdown += "\n" + "\n".join(domain.gates_figures(cfg, results_dir)) + "\n"
     artifacts.write_text(results_dir / "gates.md", markdown)  # last: the Makefile's target

@@ -19,6 +19,7 @@ skills:                      # stage 02: skill VAE, skill priors, oracle, BC pol
   bc_steps: 3000             # BC policy gradient steps (held-out NLL nearly flat from ~3000)
   batch_size: 256            # sequences (VAE, priors) or transitions (BC) per gradient step
   lr: 1.0e-3                 # Adam learning rate for the VAE, priors and BC policy
+  prior_lr_schedule: constant  # constant | cosine: the priors' learning rate decays to 0 over prior_steps (P2 variant)
   held_out_fraction: 0.2     # fraction of each shape's demo episodes held out for the metrics (split by episode, per shape)
   bc_action_clip: 0.999      # BC fits atanh(a); demo actions at exactly +-1 (clipped noise) are pulled in to this first
   fit_min_channel_sum: 1.0   # fit: sign agreement where |demo channel sum| > this (peg yaw: 3x noise 0.32)
@@ -78,6 +79,10 @@ peg:
   cases:
     hexagon: [circle, square, triangle]
     square: [circle, hexagon, triangle]
+  # The family card's other targets (stage 03b): a case model and an oracle each in stage 02, no RL grid.
+  card_cases:
+    circle: [hexagon, square, triangle]
+    triangle: [circle, hexagon, square]
   env:
     # ---- physics and control step (sim.py) ----
     physics_hz: 240              # physics steps per second (PyBullet time step 1/240 s; SPEC: the damping law is validated here)
@@ -174,6 +179,7 @@ maze:
   cases:
     T: [A, B, C]
     C: [A, B, T]
+  card_cases: {}                 # the maze's family card: its two cases (G2-G4 measure the rest)
   env:
     layouts: {A: [1, 0, 1, 0], B: [0, 1, 0, 1], C: [0, 1, 1, 0], T: [1, 0, 0, 1]}  # open gates (U1, L1, U2, L2): column 4's upper and lower, column 7's (SPEC)
     grid_shape: [7, 11]          # rows, columns of 1-m cells: outer walls, rooms at columns 1-3, 5-6, 8-9 (SPEC)
@@ -242,6 +248,7 @@ profiles:
     peg:
       artifacts_dir: artifacts_v1
       results_dir: results/v1
+      card_cases: {}            # v1 had no family card
       env: {hole_estimate_error: 0.0, observe_setpoint: false}
       demos: {expert: spiral, estimate_error: 0.005, probe: spiral}
   # Experiment v2 (results/v2/): the peg grid of 66 runs made at 63ef83d. Peg v3 (in progress) changes the
@@ -252,5 +259,6 @@ profiles:
     peg:
       artifacts_dir: artifacts_v2
       results_dir: results/v2
+      card_cases: {}            # v2 had no family card
       env: {observe_setpoint: false}  # v2's 19-d observation
       demos: {expert: spiral, probe: spiral}   # v2's expert: the phase machine with its spiral; its probe

@@ -124,11 +124,11 @@ def Range(lo, hi):
     return check
 
 
-def Cases(tasks=None):
+def Cases(tasks=None, may_be_empty=False):
     """cases: {target task: [prior tasks]} among the domain's tasks (None: any names, checked later
     against the tasks the resolved config defines); the target is never its own prior."""
     def check(key, v):
-        if not isinstance(v, dict) or not v:
+        if not isinstance(v, dict) or (not v and not may_be_empty):
             _fail(key, v, "expected a mapping target -> list of prior tasks")
         for target, priors in v.items():
             task = Choice(*tasks) if tasks else Str()
@@ -151,7 +151,7 @@ SCHEMA = {
     "seed": Int(0, 2**31 - 1),
     "torch_threads": Int(1, 64),
 }
-PER_DOMAIN = {  # and `cases`, checked against the domain's tasks
+PER_DOMAIN = {  # and `cases`, `card_cases`, checked against the domain's tasks
     "artifacts_dir": Str(),                   # where every stage writes (one folder per stage)
     "results_dir": Str(),                     # where stage 05 writes the figures and tables
     "demos.per_task": Int(1, 100000),         # stage 01: successful demos kept per task
@@ -179,6 +179,7 @@ SKILLS_SCHEMA = {
     "bc_steps": Int(1, 10**7),
     "batch_size": Int(1, 65536),
     "lr": Float(1e-7, 1.0),
+    "prior_lr_schedule": Choice("constant", "cosine"),
     "held_out_fraction": Float(0.01, 0.9),
     "bc_action_clip": Float(0.5, 1.0),
     "fit_min_channel_sum": Float(0.0, 1000.0),
@@ -273,7 +274,7 @@ for _section, _schema in [("skills", SKILLS_SCHEMA),
                           ("plots", PLOTS_SCHEMA)]:
     SCHEMA.update({f"{_section}.{k}": v for k, v in _schema.items()})
 # Keys whose value is itself a mapping checked as a whole (not descended into).
-_LEAF_MAPPINGS = {"cases", "env.layouts"}  # the maze's layouts are data too
+_LEAF_MAPPINGS = {"cases", "card_cases", "env.layouts"}  # the maze's layouts are data too
 
 
 # ----------------------------------------------------------------------------------------------
@@ -312,7 +313,7 @@ def _check_keys(flat, schema, where):
 
 def schema_for(domain):
     """Every key of a config of `domain`: the shared ones, the per-domain ones and the domain's own."""
-    return {**SCHEMA, **PER_DOMAIN, "cases": Cases(), **domain_schema(domain)}
+    return {**SCHEMA, **PER_DOMAIN, "cases": Cases(), "card_cases": Cases(may_be_empty=True), **domain_schema(domain)}
 
 
 def _split_domains(raw, where):
@@ -389,6 +390,10 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
     flat = {key: schema[key](key, v) for key, v in flat.items()}
     cfg = _unflatten(flat)
     Cases(domain_tasks(cfg))("cases", cfg.cases)  # the tasks may be data of the config (the maze's layouts)
+    Cases(domain_tasks(cfg), may_be_empty=True)("card_cases", cfg.card_cases)
+    if set(cfg.cases) & set(cfg.card_cases):
+        raise ConfigError(f"card_cases: {sorted(set(cfg.cases) & set(cfg.card_cases))} already a case (the card "
+                          "reads every case; card_cases adds targets that have no RL grid)")
     cfg["profile"] = profile
     return cfg
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import torch
 
 from infra import artifacts
-from learners import nets
+from learners import nets, sac
 from infra.config import METHODS
 
 
@@ -91,6 +91,20 @@ def prior_actor(skill_model, prior):
     def act(obs):
         name = prior(obs) if callable(prior) else prior
         return vae.decode(priors[name](torch.as_tensor(obs, dtype=torch.float32)[None])[0])[0].numpy()
+    return act
+
+
+def product_actor(skill_model, priors):
+    """obs -> the H actions decoded from the mean of the uniform product prior of these priors (names of
+    skill_model["priors"]): the multi-prior policy's centre with equal weights, p* prop. to prod_i p_i^(1/m)."""
+    vae, models = skill_model["vae"], [skill_model["priors"][p] for p in priors]
+
+    @torch.no_grad()
+    def act(obs):
+        obs = torch.as_tensor(obs, dtype=torch.float32)[None]
+        mean, log_std = (torch.stack(g, 1) for g in zip(*(prior(obs) for prior in models)))  # [1, m, nz]
+        star_mean, _ = sac.product_prior(mean, log_std, torch.full((1, len(models)), 1 / len(models)))
+        return vae.decode(star_mean)[0].numpy()
     return act
 
 

@@ -133,7 +133,7 @@ def test_discriminator_metrics_and_confusion(smoke):
 def test_rerun_skips_up_to_date_models(smoke):
     before = (smoke / "skills" / CASE / "skill_model.pt").stat().st_mtime_ns
     out = run_stage("02_train_vae_priors.py", *stage_args(smoke)).stdout
-    assert out.count("up to date") == 2 * len(CFG.cases)
+    assert out.count("up to date") == 2 * len(CFG.cases) + 2 * len(CFG.card_cases)  # the card's models too
     assert (smoke / "skills" / CASE / "skill_model.pt").stat().st_mtime_ns == before
     out = run_stage("03_train_discriminator.py", *stage_args(smoke)).stdout
     assert out.count("up to date") == 2 * len(CFG.cases)  # demo-trained and dynamics discriminators

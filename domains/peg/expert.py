@@ -40,10 +40,16 @@ from domains.peg.probe import SweepProbe
 from domains.peg.shapes import SYMMETRY
 
 
-def nearest_symmetric_yaw(yaw, shape):
-    """The yaw (hole frame) closest to `yaw` at which the peg of `shape` fits."""
+def nearest_symmetric_yaw(yaw, shape, limit=math.inf):
+    """The yaw (hole frame) closest to `yaw` at which the peg of `shape` fits, among those within +-limit (the
+    setpoint's reach, env.workspace_yaw: at an init_yaw_range of +-90 deg the triangle's 120 deg is not)."""
     sym = SYMMETRY[shape]
-    return yaw if sym == 0 else sym * round(yaw / sym)
+    if sym == 0:
+        return yaw
+    k = round(yaw / sym)
+    while abs(k * sym) > limit:  # 0 always fits, so this ends
+        k -= int(math.copysign(1, k))
+    return k * sym
 
 
 class ScriptedExpert:
@@ -128,13 +134,14 @@ def spiral_field(offset, pitch, step, radius):
     return r * np.array([math.cos(phi), math.sin(phi)])
 
 
-def field_mode(obs, shape, c):
+def field_mode(obs, shape, c, limit=math.inf):
     """What the field expert does at this observation: approach | descend | lift | hold | search | insert.
 
     On the rim: lift when the yaw is off its fit by more than rim_yaw_tolerance (it turns above the rim, where
     no rim friction holds it), else search when pressed, hold when not (a bounce). Above the rim: descend when
-    over the estimate and within descend_yaw_tolerance (still turning, stiff yaw), else approach."""
-    tip, force_z, yaw_error = obs[14:17], float(obs[18]), fit_error(float(obs[17]), shape)
+    over the estimate and within descend_yaw_tolerance (still turning, stiff yaw), else approach. limit: the
+    reachable fits' bound (nearest_symmetric_yaw)."""
+    tip, force_z, yaw_error = obs[14:17], float(obs[18]), fit_error(float(obs[17]), shape, limit)
     if -tip[2] > c.stuck_depth:
         return "insert"
     if tip[2] < c.rim_height:
@@ -146,9 +153,9 @@ def field_mode(obs, shape, c):
     return "descend" if close and low and yaw_error < c.descend_yaw_tolerance else "approach"
 
 
-def fit_error(yaw, shape):
-    """|yaw - its nearest fitting yaw| (rad): 0 for the circle."""
-    return abs(yaw - nearest_symmetric_yaw(yaw, shape))
+def fit_error(yaw, shape, limit=math.inf):
+    """|yaw - its nearest fitting yaw (within +-limit)| (rad): 0 for the circle."""
+    return abs(yaw - nearest_symmetric_yaw(yaw, shape, limit))
 
 
 def field_action(obs, setpoint, shape, c, ec, stiffness_action):
@@ -158,7 +165,7 @@ def field_action(obs, setpoint, shape, c, ec, stiffness_action):
     symmetric yaw of the current yaw, so it needs no memory either."""
     tip, yaw = obs[14:17].astype(np.float64), float(obs[17])
     sp, sp_yaw = setpoint
-    mode = field_mode(obs, shape, c)
+    mode = field_mode(obs, shape, c, ec.workspace_yaw)
     z, k_z = tip[2] - c.descend_force / c.insert_trans_z, c.insert_trans_z    # press down with descend_force
     if mode in ("approach", "lift"):          # lift: off the rim to approach height, turning there
         xy, z, k_xy, k_z, k_yaw = np.zeros(2), c.approach_height, c.stiff_trans, c.stiff_trans, c.stiff_yaw
@@ -169,7 +176,7 @@ def field_action(obs, setpoint, shape, c, ec, stiffness_action):
         k_xy, k_yaw = c.compliant_trans, c.compliant_yaw
     else:                                     # hold: stay; insert: follow the walls
         xy, k_xy, k_yaw = (sp[:2] if mode == "hold" else tip[:2]), c.compliant_trans, c.compliant_yaw
-    yaw_goal = nearest_symmetric_yaw(yaw, shape)
+    yaw_goal = nearest_symmetric_yaw(yaw, shape, ec.workspace_yaw)
     move = np.append((np.append(xy, z) - sp) / ec.max_step_xyz, (yaw_goal - sp_yaw) / ec.max_step_yaw)
     return np.concatenate([np.clip(move, -1, 1), stiffness_action([k_xy, k_xy, k_z], k_yaw)])
 

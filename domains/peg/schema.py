@@ -36,7 +36,7 @@ ENV_SCHEMA = {
     "success_depth": Float(0.001, 0.15),
     "init_height": Float(0.0, 0.2),
     "init_xy_radius": Float(0.0, 0.1),
-    "init_yaw_range": Float(0.0, 1.5),
+    "init_yaw_range": Float(0.0, 1.5708),
     "hole_estimate_error": Float(0.0, 0.05),
     "reward_dist_scale": Float(0.0, 1000.0),
     "success_bonus": Float(0.0, 1000.0),
