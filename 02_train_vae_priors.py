@@ -159,7 +159,6 @@ for name in selected:
                                   min_log_std=sk.prior_min_log_std) for p in prior_data}
     # One Adam over all priors: their losses touch disjoint parameters, so this equals one Adam each.
     opt = torch.optim.Adam([w for p in priors.values() for w in p.parameters()], lr=sk.lr)
-    decay = torch.optim.lr_scheduler.CosineAnnealingLR(opt, sk.prior_steps) if sk.prior_lr_schedule == "cosine" else None
     for p in priors:
         curves[f"prior {p} train"], curves[f"prior {p} held"] = [], []
     held_prior_data = {shape: held[shape] for shape in shapes}
@@ -175,8 +174,6 @@ for name in selected:
         opt.zero_grad(set_to_none=True)
         sum(losses.values()).backward()
         opt.step()
-        if decay is not None:
-            decay.step()
         for p, v in losses.items():
             curves[f"prior {p} train"].append((step, v.item()))
             if step in checkpoints:

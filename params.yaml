@@ -19,7 +19,6 @@ skills:                      # stage 02: skill VAE, skill priors, oracle, BC pol
   bc_steps: 3000             # BC policy gradient steps (held-out NLL nearly flat from ~3000)
   batch_size: 256            # sequences (VAE, priors) or transitions (BC) per gradient step
   lr: 1.0e-3                 # Adam learning rate for the VAE, priors and BC policy
-  prior_lr_schedule: constant  # constant | cosine: the priors' learning rate decays to 0 over prior_steps (P2 variant)
   held_out_fraction: 0.2     # fraction of each shape's demo episodes held out for the metrics (split by episode, per shape)
   bc_action_clip: 0.999      # BC fits atanh(a); demo actions at exactly +-1 (clipped noise) are pulled in to this first
   fit_min_channel_sum: 1.0   # fit: sign agreement where |demo channel sum| > this (peg yaw: 3x noise 0.32)

@@ -179,7 +179,6 @@ SKILLS_SCHEMA = {
     "bc_steps": Int(1, 10**7),
     "batch_size": Int(1, 65536),
     "lr": Float(1e-7, 1.0),
-    "prior_lr_schedule": Choice("constant", "cosine"),
     "held_out_fraction": Float(0.01, 0.9),
     "bc_action_clip": Float(0.5, 1.0),
     "fit_min_channel_sum": Float(0.0, 1000.0),

@@ -154,7 +154,7 @@ RENAMED = {"demos.per_shape": "demos.per_task"}
 V2_NEW_KEYS = {"domain": "peg", "card_cases": {}, "plots.bootstrap_reps": None, "demos.expert": "spiral",
                "demos.rim_height": None, "demos.search_radius": None, "demos.descend_yaw_tolerance": None,
                "demos.rim_yaw_tolerance": None, "rl.alpha_target": "divergence",
-               "skills.fit_min_channel_sum": None, "skills.prior_lr_schedule": "constant", "env.observe_setpoint": False, "demos.probe": "spiral",
+               "skills.fit_min_channel_sum": None, "env.observe_setpoint": False, "demos.probe": "spiral",
                **{f"demos.probe_{k}": None for k in ("force", "sweep_amplitude", "sweep_rate", "yaw_stiffness")}}
 V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "plots.prior_rollout_episodes": None,
                "rl.skill_time_limit_done": False, "rl.policy_min_log_std": -2.0, "rl.matmul_precision": "fp32",
