@@ -24,6 +24,17 @@ def test_results_table_has_one_row_per_case_and_method(smoke_results):
     assert (smoke_results / "results.md").read_text().count("|") > 10
 
 
+def test_family_card_has_every_target_and_source(smoke_results):
+    cfg = config.load("smoke")
+    card = pd.read_csv(smoke_results / "family_card.csv")
+    targets = {**cfg.cases, **cfg.card_cases}
+    assert set(card["target"]) == set(targets) and card["success"].between(0, 1).all()
+    for target, priors in targets.items():
+        assert list(card[card.target == target]["source"]) == [*priors, "pooled", "product", "own"]
+    assert "## The family card" in (smoke_results / "gates.md").read_text()
+    assert (smoke_results / "family_card.png").read_bytes()[:8] == PNG_MAGIC
+
+
 def test_figures_are_pngs(smoke_results):
     cfg = config.load("smoke")
     for case in cfg.cases:

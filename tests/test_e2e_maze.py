@@ -47,6 +47,9 @@ def test_gate_table_has_every_kind_for_every_case(results):
         assert f"### case `{case}`" in markdown
     assert "](family.png)" in markdown
     assert_image(results / "family.png")
+    card = pd.read_csv(results / "family_card.csv")  # the maze's card: its two cases (no card_cases)
+    assert set(card["target"]) == set(CFG.cases) and len(card) == sum(len(p) + 3 for p in CFG.cases.values())
+    assert "## The family card" in markdown
 
 
 def test_scripted_region_switch_solves_what_single_experts_do_not(results):

@@ -67,9 +67,9 @@ def test_artifacts_load_with_the_shared_loaders(smoke):
 def test_skills_metrics_table(smoke):
     table = pd.read_csv(smoke / "skills" / "metrics.csv", keep_default_na=False, na_values={"value": [""]})
     assert list(table.columns) == ["model", "metric", "prior", "data", "value"]
-    models = set(CFG.cases) | {f"oracle_{t}" for t in CFG.cases}
-    assert set(table["model"]) == models
-    for case, prior_shapes in CFG.cases.items():
+    targets = {**CFG.cases, **CFG.card_cases}  # the family card's targets get a model and an oracle too
+    assert set(table["model"]) == set(targets) | {f"oracle_{t}" for t in targets}
+    for case, prior_shapes in targets.items():
         t = table[table["model"] == case]
         for metric in ("rec_mse", "baseline_mse", "rec_ratio", "kl"):
             assert set(t[t["metric"] == metric]["data"]) == set(prior_shapes) | {"all"}, metric
@@ -87,7 +87,8 @@ def test_prior_fit_is_measured_on_training_and_held_out_episodes(smoke):
     """fit_windows.csv: every prior's windows of both splits, the held-out ones exactly split_episodes' held-out
     episodes (disjoint from the training ones); metrics.csv: the fit rows per prior and split, finite."""
     table = pd.read_csv(smoke / "skills" / "metrics.csv", keep_default_na=False, na_values={"value": [""]})
-    for model, shapes in [*CFG.cases.items(), *((f"oracle_{t}", [t]) for t in CFG.cases)]:
+    targets = {**CFG.cases, **CFG.card_cases}
+    for model, shapes in [*targets.items(), *((f"oracle_{t}", [t]) for t in targets)]:
         fit = pd.read_csv(smoke / "skills" / model / "fit_windows.csv")
         priors = [*shapes, "pooled"] if len(shapes) > 1 else shapes
         assert set(fit["prior"]) == set(priors) and set(fit["split"]) == {"train", "held"}
