@@ -95,6 +95,7 @@ cases:
   - A
   - B
   - T
+card_cases: {}
 env:
   layouts:
     A:
