@@ -35,7 +35,7 @@ import domains
 from infra import artifacts, config
 from learners import demo_data, nets, skill_fit
 from learners.demo_data import (action_windows, demo_path, load_demos, split_episodes, transitions,
-                                window_ids)
+                                window_ids, window_states)
 
 # ---- arguments ----
 parser = config.make_parser(__doc__)
@@ -80,7 +80,8 @@ def batches(n, batch_size, steps, rng):
 
 def window_data(part):
     """One shape's windows as skill_fit.fit_tables reads them: obs, actions and their (episode, step)."""
-    return dict(obs=part["obs"], actions=part["actions"], episode=part["ids"][0], step=part["ids"][1])
+    return dict(obs=part["obs"], actions=part["actions"], states=part["states"], episode=part["ids"][0],
+                step=part["ids"][1])
 
 
 def fit_windows(vae, priors, shapes, train, held):
@@ -107,7 +108,7 @@ for name in selected:
     print(f"[{name}] demos of {', '.join(shapes)}; seed {model_seed}")
 
     # ---- data: H-step windows (start obs, actions) and transitions, split by episode ----
-    train, held = {}, {}  # shape -> dict(obs [W,obs_dim], actions [W,H,8], t_obs [N,obs_dim], t_act [N,8])
+    train, held = {}, {}  # shape -> dict(obs [W,obs_dim], actions [W,H,8], states [W,H,obs_dim], t_obs, t_act)
     for shape in shapes:
         demo = load_demos(cfg, shape)
         train_eps, held_eps = split_episodes(demo, sk.held_out_fraction, cfg.seed, shape, TASKS)
@@ -115,11 +116,12 @@ for name in selected:
             obs, acts = action_windows(demo, eps, sk.horizon)
             t_obs, t_act, _ = transitions(demo, eps)
             part[shape] = {k: torch.as_tensor(v) for k, v in
-                           dict(obs=obs, actions=acts, t_obs=t_obs, t_act=t_act).items()}
+                           dict(obs=obs, actions=acts, states=window_states(demo, eps, sk.horizon), t_obs=t_obs,
+                                t_act=t_act).items()}
             part[shape]["ids"] = window_ids(demo, eps, sk.horizon)  # (episode, step) of each window
         if len(train[shape]["actions"]) == 0 or len(held[shape]["actions"]) == 0:
             artifacts.fail(f"{shape}: no {sk.horizon}-step windows in the train or held-out demos")
-    tensors = ("obs", "actions", "t_obs", "t_act")
+    tensors = ("obs", "actions", "states", "t_obs", "t_act")
     pooled_train = {k: torch.cat([train[s][k] for s in shapes]) for k in tensors}
     pooled_held = {k: torch.cat([held[s][k] for s in shapes]) for k in tensors}
     act_dim, obs_dim = pooled_train["actions"].shape[-1], pooled_train["obs"].shape[-1]
@@ -127,22 +129,24 @@ for name in selected:
     eval_steps = lambda steps: set(np.linspace(0, steps - 1, 41).astype(int).tolist())  # ~40 held-out points
 
     # ---- 1. skill VAE: reconstruction + beta * KL(q || N(0, I)) on all of the model's windows ----
-    vae = nets.SkillVAE(sk.horizon, act_dim, sk.latent_dim, sk.vae_hidden)
+    closed_loop = dict(obs_dim=obs_dim, obs_scale=OBS_SCALE) if sk.decoder == "closed_loop" else {}
+    vae = nets.SkillVAE(sk.horizon, act_dim, sk.latent_dim, sk.vae_hidden, **closed_loop)
     opt = torch.optim.Adam(vae.parameters(), lr=sk.lr)
     curves["VAE rec MSE train"], curves["VAE rec MSE held"] = [], []
     checkpoints = eval_steps(sk.vae_steps)
     bar = tqdm(batches(len(pooled_train["actions"]), sk.batch_size, sk.vae_steps, rng), total=sk.vae_steps,
                desc=f"{name} VAE", mininterval=1.0)
     for step, idx in enumerate(bar):
-        loss, rec, kl = nets.vae_loss(vae, pooled_train["actions"][idx], sk.beta)
+        loss, rec, kl = nets.vae_loss(vae, pooled_train["actions"][idx], sk.beta, pooled_train["states"][idx])
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         curves["VAE rec MSE train"].append((step, rec.item()))
         if step in checkpoints:
             with torch.no_grad():
-                held_actions = pooled_held["actions"]
-                held_rec = ((vae.decode(vae.encode(held_actions)[0]) - held_actions) ** 2).mean().item()
+                held_actions, held_states = pooled_held["actions"], pooled_held["states"]
+                held_rec = ((vae.decode(vae.encode(held_actions, held_states)[0], held_states)
+                             - held_actions) ** 2).mean().item()
             curves["VAE rec MSE held"].append((step, held_rec))
         bar.set_postfix(rec=f"{rec.item():.4f}", kl=f"{kl.item():.1f}", refresh=False)
     nets.frozen(vae)
@@ -151,7 +155,8 @@ for name in selected:
     with torch.no_grad():
         for part in (train, held):
             for shape in shapes:
-                part[shape]["q_mean"], part[shape]["q_log_std"] = vae.encode(part[shape]["actions"])
+                part[shape]["q_mean"], part[shape]["q_log_std"] = vae.encode(part[shape]["actions"],
+                                                                              part[shape]["states"])
     prior_data = {shape: train[shape] for shape in shapes}
     if not is_oracle:
         prior_data["pooled"] = {k: torch.cat([train[s][k] for s in shapes]) for k in ("obs", "q_mean", "q_log_std")}
@@ -220,8 +225,8 @@ for name in selected:
     with torch.no_grad():
         for shape in shapes + (["all"] if len(shapes) > 1 else []):
             h = pooled_held if shape == "all" else held[shape]
-            q_mean, q_log_std = vae.encode(h["actions"])
-            rec = ((vae.decode(q_mean) - h["actions"]) ** 2).mean().item()  # decoded from the mean of q
+            q_mean, q_log_std = vae.encode(h["actions"], h["states"])
+            rec = ((vae.decode(q_mean, h["states"]) - h["actions"]) ** 2).mean().item()  # from the mean of q
             base = ((mean_sequence - h["actions"]) ** 2).mean().item()
             zeros = torch.zeros_like(q_mean)
             add("rec_mse", rec, data=shape)

@@ -213,21 +213,21 @@ def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=Fal
         kls.append(float(sac.weighted_kl(sac.prior_kls(mean, log_std, p_mean[None], p_log_std[None]),
                                          torch.as_tensor(w)[None])))
         ws.append(w)
-        actions = models["vae"].decode(z)[0].numpy()
-        skill_obs, skill_next = [], []
+        skill = nets.skill_policy(models["vae"], z)  # open loop, or closed loop at each step's observation
+        skill_obs, actions, skill_next = [], [], []
         skill_return, next_obs = 0.0, obs
-        for a in actions:  # the skill, open loop; it ends early if the episode does
+        for k in range(models["horizon"]):  # the skill; it ends early if the episode does
             skill_obs.append(next_obs)
-            next_obs, reward, terminated, truncated, info = env.step(a)
+            actions.append(skill(next_obs, k))
+            next_obs, reward, terminated, truncated, info = env.step(actions[-1])
             skill_next.append(next_obs)
             skill_return += reward
             ep_steps += 1
             if terminated or truncated:
                 done = True
                 break
-        n = len(skill_obs)
         if "discriminator" in models:  # mprrl: weights for the next skill from this skill's transitions
-            next_w = weights.next_skill_weights(models["discriminator"], np.array(skill_obs), actions[:n],
+            next_w = weights.next_skill_weights(models["discriminator"], np.array(skill_obs), np.array(actions),
                                                 np.array(skill_next), models["weight_mode"])
         else:
             next_w = weights.uniform_weights(m)  # m = 1: the single prior has weight 1

@@ -428,8 +428,7 @@ def prior_rollouts(cfg, domain, case):
     env, rows = domain.make_env(case, cfg.env), []
     seeds = artifacts.eval_reset_seeds(cfg.seed, cfg.plots.prior_rollout_episodes)  # the eval seeds and more
     for name, model in sources:
-        vae, prior = model["vae"], model["priors"][name]
-        act = torch.no_grad()(lambda obs: vae.decode(prior(torch.as_tensor(obs)[None])[0])[0].numpy())
+        act = rollout.prior_actor(model, name)
         results = [rollout.episode(env, act, seed) for seed in seeds]  # the high-level policy at the prior's mean
         label = f"{name} (oracle)" if name == case else name
         rows.append(dict(prior=label, episodes=len(seeds),

@@ -9,6 +9,7 @@ torch_threads: 1             # threads per process; `make -j2` runs two processe
 skills:                      # stage 02: skill VAE, skill priors, oracle, BC policy (SPEC section 4)
   horizon: 10                # H, actions per skill (SPEC, firm)
   latent_dim: 10             # nz, size of the skill latent z (SPEC, firm)
+  decoder: open_loop         # open_loop: z -> H actions (SPiRL) | closed_loop: (s_t, z) -> a_t each step (SPiRL's ClSPiRLMdl; P2: NOTES_expert.md)
   beta: 5.0e-4               # KL weight of the VAE; as in SPiRL's code both terms are means (MSE per action entry, KL per latent dim)
   vae_hidden: [256, 256]     # encoder and decoder MLP hidden sizes (open: MLP on the flattened H x 8 sequence, not SPiRL's LSTM; faster on CPU, H fixed)
   prior_hidden: [256, 256]   # skill prior p_i(z|s) MLP hidden sizes (raw obs in, scaled by OBS_SCALE inside)
@@ -241,6 +242,7 @@ profiles:
   # searched with a private 5 mm error, and the learner used v1's settings. `make all PROFILE=v1`.
   v1:
     domain: peg
+    skills: {decoder: open_loop}
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac], alpha_lr: 3.0e-3,
          skill_alpha_lr: 3.0e-3, max_alpha: 10.0, skill_time_limit_done: false, policy_min_log_std: -2.0,
          warmup_episodes: 5, skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5, alpha_target: divergence}
@@ -255,6 +257,7 @@ profiles:
   v2:
     domain: peg
     rl: {alpha_target: divergence, skill_updates_per_step: 1}  # v2's alpha (on the weighted KL, floor included), v2's compute
+    skills: {decoder: open_loop}  # v2's open-loop skill decoder
     peg:
       artifacts_dir: artifacts_v2
       results_dir: results/v2

@@ -20,26 +20,30 @@ import torch  # noqa: E402
 import domains  # noqa: E402
 from infra import artifacts, config  # noqa: E402
 from learners import nets, rollout  # noqa: E402
-from learners.demo_data import action_windows, load_demos, split_episodes  # noqa: E402
+from learners.demo_data import action_windows, load_demos, split_episodes, window_states  # noqa: E402
 from prior_fit_rollouts import expert_window, model_of  # noqa: E402
 
 
 def labelled_rollouts(env, expert, act, seeds, horizon):
     """The prior's closed-loop skills on these episodes; at every visited state the expert's next window."""
-    obs_rows, windows, wins = [], [], 0
+    obs_rows, windows, window_obs, wins = [], [], [], 0
     for seed in seeds:
         obs, _ = env.reset(seed=seed)
         expert.reset(np.random.default_rng([seed, 1]))
         done = False
         while not done:
-            for a in act(obs):
+            for k in range(act.horizon):
+                a = act(obs, k)
                 obs_rows.append(obs.copy())
-                windows.append(expert_window(env, expert, obs, horizon))
+                actions, states = expert_window(env, expert, obs, horizon, with_states=True)
+                windows.append(actions)
+                window_obs.append(states)
                 obs, _, terminated, truncated, info = env.step(a)
                 if terminated or truncated:
                     done, wins = True, wins + info["success"]
                     break
-    return np.stack(obs_rows).astype(np.float32), np.stack(windows).astype(np.float32), wins / len(seeds)
+    as32 = lambda rows: np.stack(rows).astype(np.float32)
+    return as32(obs_rows), as32(windows), as32(window_obs), wins / len(seeds)
 
 
 def finetune(prior, obs, q_mean, q_log_std, steps, batch_size, lr, rng):
@@ -71,6 +75,7 @@ def main():
     train_eps, _ = split_episodes(demo, sk.held_out_fraction, cfg.seed, shape, domain.TASKS)
     obs, acts = action_windows(demo, train_eps, sk.horizon)
     obs, acts = torch.as_tensor(obs), torch.as_tensor(acts)
+    states = torch.as_tensor(window_states(demo, train_eps, sk.horizon))
     env = domain.make_env(shape, cfg.env)
     expert, rng = domain.make_expert(env, cfg.demos), np.random.default_rng(7)
     print(f"{shape} ({folder}): {len(obs)} demo windows", flush=True)
@@ -82,11 +87,12 @@ def main():
         if it == args.iterations:
             break
         seeds = [artifacts.derive_seed(cfg.seed, "dagger", shape, it, j) for j in range(args.episodes)]
-        new_obs, new_acts, rate = labelled_rollouts(env, expert, rollout.prior_actor(model, shape), seeds,
-                                                    sk.horizon)
+        new_obs, new_acts, new_states, rate = labelled_rollouts(env, expert, rollout.prior_actor(model, shape),
+                                                                seeds, sk.horizon)
         obs, acts = torch.cat([obs, torch.as_tensor(new_obs)]), torch.cat([acts, torch.as_tensor(new_acts)])
+        states = torch.cat([states, torch.as_tensor(new_states)])
         with torch.no_grad():
-            q_mean, q_log_std = vae.encode(acts)
+            q_mean, q_log_std = vae.encode(acts, states)
         prior.train()
         loss = finetune(prior, obs, q_mean, q_log_std, args.steps, sk.batch_size, sk.lr, rng)
         print(f"  rollouts {rate:.2f} success, +{len(new_obs)} labelled states ({len(obs)} in all); "

@@ -53,45 +53,46 @@ def restore(env, snap):
     p.removeState(state, physicsClientId=sim.client)
 
 
-def expert_window(env, expert, obs, horizon):
-    """The expert's next `horizon` actions from this state (the last one repeated if the episode ends)."""
-    snap, actions = snapshot(env), []
+def expert_window(env, expert, obs, horizon, with_states=False):
+    """The expert's next `horizon` actions from this state (the last one repeated if the episode ends), and
+    (with_states) the observations they were taken at."""
+    snap, actions, states = snapshot(env), [], []
     for _ in range(horizon):
+        states.append(obs)
         actions.append(expert.act(obs))
         obs, _, terminated, truncated, _ = env.step(actions[-1])
         if terminated or truncated:
             break
     restore(env, snap)
-    return np.stack(actions + [actions[-1]] * (horizon - len(actions)))
+    pad = horizon - len(actions)
+    actions, states = np.stack(actions + [actions[-1]] * pad), np.stack(states + [states[-1]] * pad)
+    return (actions, states) if with_states else actions
 
 
 def replay_actor(env, expert, vae):
-    """obs -> the H actions decoded from the posterior mean of the expert's own next window."""
-    @torch.no_grad()
-    def act(obs):
-        window = torch.as_tensor(expert_window(env, expert, obs, vae.horizon))[None]
-        return vae.decode(vae.encode(window)[0])[0].numpy()
-    return act
+    """The actor of the posterior mean skill of the expert's own next window (rollout's actor protocol)."""
+    def choose(obs):
+        actions, states = expert_window(env, expert, obs, vae.horizon, with_states=True)
+        return vae.encode(torch.as_tensor(actions)[None], torch.as_tensor(states, dtype=torch.float32)[None])[0]
+    return rollout.skill_actor(vae, choose)
 
 
 def sample_actor(skill_model, prior, generator):
-    """obs -> the H actions decoded from z ~ p(z | obs) of one prior."""
-    vae, net = skill_model["vae"], skill_model["priors"][prior]
+    """The actor of z ~ p(z | obs) of one prior."""
+    net = skill_model["priors"][prior]
 
-    @torch.no_grad()
-    def act(obs):
-        mean, log_std = net(torch.as_tensor(obs, dtype=torch.float32)[None])
-        z = mean + log_std.exp() * torch.randn(mean.shape, generator=generator)
-        return vae.decode(z)[0].numpy()
-    return act
+    def choose(obs):
+        mean, log_std = net(rollout.as_batch(obs))
+        return mean + log_std.exp() * torch.randn(mean.shape, generator=generator)
+    return rollout.skill_actor(skill_model["vae"], choose)
 
 
 def run(env, act, seed):
-    """One episode of chunked actions (as rollout.episode); returns (success, last observation)."""
+    """One episode of an actor (as rollout.episode); returns (success, last observation)."""
     obs, _ = env.reset(seed=seed)
     while True:
-        for a in act(obs):
-            obs, _, terminated, truncated, info = env.step(a)
+        for k in range(act.horizon):
+            obs, _, terminated, truncated, info = env.step(act(obs, k))
             if terminated or truncated:
                 return bool(info["success"]), obs
 
@@ -101,7 +102,9 @@ def shape_rows(cfg, domain, shape, seeds):
     folder, model = model_of(cfg, shape)
     env = domain.make_env(shape, cfg.env)
     expert, generator = domain.make_expert(env, cfg.demos), torch.Generator()
-    actors = {"expert": lambda obs: expert.act(obs)[None], "replay": replay_actor(env, expert, model["vae"]),
+    expert_actor = lambda obs, k: expert.act(obs)
+    expert_actor.horizon = 1
+    actors = {"expert": expert_actor, "replay": replay_actor(env, expert, model["vae"]),
               "mean": rollout.prior_actor(model, shape), "sample": sample_actor(model, shape, generator)}
     rows = []
     for policy in POLICIES:

@@ -168,6 +168,7 @@ PER_DOMAIN = {  # and `cases`, `card_cases`, checked against the domain's tasks
 # --- skills: stage 02 (02_train_vae_priors.py, learners/nets.py) ---
 SKILLS_SCHEMA = {
     "prior_min_log_std": Float(-10.0, 1.0),
+    "decoder": Choice("open_loop", "closed_loop"),
     "horizon": Int(1, 100),
     "latent_dim": Int(1, 64),
     "beta": Float(0.0, 10.0),

@@ -69,6 +69,20 @@ def action_windows(demo, episodes, horizon):
     return np.concatenate(start_obs), np.concatenate(windows)
 
 
+def window_states(demo, episodes, horizon):
+    """The observations [W, H, obs_dim] at every step of action_windows' windows, in its order (the closed-loop
+    decoder's inputs)."""
+    states = []
+    for e in episodes:
+        rows = episode_rows(demo, e)
+        n = len(rows) - horizon + 1
+        if n > 0:
+            states.append(demo["obs"][rows[np.arange(n)[:, None] + np.arange(horizon)[None, :]]])
+    if not states:
+        return np.zeros((0, horizon, demo["obs"].shape[1]), np.float32)
+    return np.concatenate(states)
+
+
 def window_ids(demo, episodes, horizon):
     """(episode [W], step [W]) of action_windows' windows, in its order: where each window starts."""
     ids = []

@@ -114,39 +114,63 @@ def gaussian_entropy(log_std):
 # Skill model (SPiRL, Pertsch et al. 2020): VAE over H-step action sequences + skill priors p_i(z|s)
 # ----------------------------------------------------------------------------------------------
 class SkillVAE(nn.Module):
-    """q(z | a_t..a_{t+H-1}) and an open-loop decoder z -> a_t..a_{t+H-1} in [-1, 1].
+    """q(z | a_t..a_{t+H-1}) and a decoder into actions in [-1, 1]: open loop z -> a_t..a_{t+H-1}, or (obs_dim > 0)
+    closed loop (s_t, z) -> a_t at every step, as SPiRL's ClSPiRLMdl, whose encoder then also reads the
+    window's observations, q(z | a_t.., s_t..) (skills.decoder).
 
-    MLPs on the flattened H x act_dim sequence (an open choice; SPiRL uses LSTMs): H is fixed and
-    small (10 x 8 = 80 numbers), so an MLP fits it as well and is several times faster on a CPU.
+    MLPs on the flattened H-step sequence (an open choice; SPiRL uses LSTMs): H is fixed and small
+    (10 x 8 = 80 numbers), so an MLP fits it as well and is several times faster on a CPU. Observations
+    are divided by obs_scale (the domain's fixed physical scales) first.
     """
 
-    def __init__(self, horizon, act_dim, latent_dim, hidden):
+    def __init__(self, horizon, act_dim, latent_dim, hidden, obs_dim=0, obs_scale=None):
         super().__init__()
         self.horizon, self.act_dim, self.latent_dim, self.hidden = horizon, act_dim, latent_dim, list(hidden)
-        self.encoder = mlp(horizon * act_dim, 2 * latent_dim, hidden)
-        self.decoder = mlp(latent_dim, horizon * act_dim, hidden)
+        self.obs_dim, self.closed_loop = obs_dim, obs_dim > 0
+        self.encoder = mlp(horizon * (act_dim + obs_dim), 2 * latent_dim, hidden)
+        if self.closed_loop:
+            self.decoder = mlp(obs_dim + latent_dim, act_dim, hidden)
+            scale = torch.ones(obs_dim) if obs_scale is None else torch.as_tensor(obs_scale, dtype=torch.float32)
+            self.register_buffer("obs_scale", scale.clone())
+        else:  # no obs_scale buffer: open-loop models keep the state_dict they always had
+            self.decoder = mlp(latent_dim, horizon * act_dim, hidden)
 
-    def encode(self, actions):
-        """actions [B, H, act_dim] -> (mean, log_std) of q(z | actions), each [B, latent_dim]."""
-        mean, log_std = self.encoder(actions.flatten(-2)).chunk(2, dim=-1)
+    def encode(self, actions, states=None):
+        """actions [B, H, act_dim] (closed loop: and states [B, H, obs_dim]) -> (mean, log_std) of q(z | ...),
+        each [B, latent_dim]."""
+        x = torch.cat([actions, states / self.obs_scale], -1) if self.closed_loop else actions
+        mean, log_std = self.encoder(x.flatten(-2)).chunk(2, dim=-1)
         return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
-    def decode(self, z):
-        """z [B, latent_dim] -> actions [B, H, act_dim] in [-1, 1] (tanh output)."""
-        out = torch.tanh(self.decoder(z))
-        return out.unflatten(-1, (self.horizon, self.act_dim))
+    def decode(self, z, states=None):
+        """z [B, latent_dim] -> actions [B, H, act_dim] (tanh output). Closed loop: the action at each of
+        states [B, H, obs_dim] (or at one state [B, obs_dim] -> [B, act_dim]); open loop ignores states."""
+        if not self.closed_loop:
+            return torch.tanh(self.decoder(z)).unflatten(-1, (self.horizon, self.act_dim))
+        if states.dim() == 3:
+            z = z[:, None].expand(-1, states.shape[1], -1)
+        return torch.tanh(self.decoder(torch.cat([states / self.obs_scale, z], -1)))
 
 
-def vae_loss(vae, actions, beta):
+def skill_policy(vae, z):
+    """(obs, k) -> the k-th action (numpy) of skill z [1, latent_dim]: open loop the k-th of the H actions
+    decoded at once, closed loop the decoder at this observation. Call it under torch.no_grad()."""
+    if not vae.closed_loop:
+        actions = vae.decode(z)[0].numpy()
+        return lambda obs, k: actions[k]
+    return lambda obs, k: vae.decode(z, torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
+
+
+def vae_loss(vae, actions, beta, states=None):
     """SPiRL's objective: reconstruction MSE + beta * KL(q(z|a) || N(0, I)).
 
     As SPiRL's code does, both terms are means: the MSE over batch, steps and action entries, the
     KL over batch and latent dimensions (so beta = 5e-4 has SPiRL's meaning). Returns
     (loss, rec_mse, kl) with kl in nats summed over the latent dimensions (batch mean), for logs.
     """
-    mean, log_std = vae.encode(actions)
+    mean, log_std = vae.encode(actions, states)
     z = mean + log_std.exp() * torch.randn_like(mean)
-    rec_mse = ((vae.decode(z) - actions) ** 2).mean()
+    rec_mse = ((vae.decode(z, states) - actions) ** 2).mean()
     zeros = torch.zeros_like(mean)
     kl = gaussian_kl(mean, log_std, zeros, zeros).mean()
     return rec_mse + beta * kl / vae.latent_dim, rec_mse, kl
@@ -194,6 +218,8 @@ def packed(net):
     """{'kwargs', 'state_dict'} of one of the networks above (buffers such as in_scale included)."""
     if isinstance(net, SkillVAE):
         kwargs = dict(horizon=net.horizon, act_dim=net.act_dim, latent_dim=net.latent_dim, hidden=net.hidden)
+        if net.closed_loop:  # open-loop blobs stay as they were
+            kwargs.update(obs_dim=net.obs_dim)
     elif isinstance(net, GaussianMLP):
         kwargs = dict(in_dim=net.in_dim, out_dim=net.out_dim, hidden=net.hidden, min_log_std=net.min_log_std)
     elif isinstance(net, SquashedGaussianActor):

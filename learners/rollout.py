@@ -2,8 +2,12 @@
 
 Stage 05 uses it for the rollout videos and the weights the agent saw. An episode here is stage 04's
 evaluation episode: flat methods act with tanh(mean) every step; skill-space methods take the mean z of
-pi(z|s), decode it into H actions with the case's skill VAE and run them open loop (a skill ends early
-if the episode does). The task weights do not change the mean z, so the discriminator is not needed.
+pi(z|s) every H actions and run skill z through the case's skill decoder (nets.skill_policy: open loop,
+or closed loop at each step's observation; a skill ends early if the episode does). The task weights do
+not change the mean z, so the discriminator is not needed.
+
+An actor is act(obs, k) -> the action at step k of the current decision (k = 0 chooses), with
+act.horizon its decision length: H for skill-space actors, 1 for flat ones.
 """
 from pathlib import Path
 
@@ -43,20 +47,38 @@ def policy_from_state(state, flat):
     return policy.eval()
 
 
+def as_batch(obs):
+    return torch.as_tensor(obs, dtype=torch.float32)[None]
+
+
+def skill_actor(vae, choose):
+    """An actor (module docstring) that picks z = choose(obs) [1, latent_dim] at k = 0 (obs as the env gives it)
+    and runs skill z through the decoder for vae.horizon steps."""
+    current = {}
+
+    @torch.no_grad()
+    def act(obs, k):
+        if k == 0:
+            current["skill"] = nets.skill_policy(vae, choose(obs))
+        return current["skill"](obs, k)
+    act.horizon = vae.horizon
+    return act
+
+
 def deterministic_actor(checkpoint, method, skill_model=None):
-    """obs -> the actions to run open loop: [tanh(mean)] (flat) or the H actions decoded from the mean z.
+    """The run's deterministic actor: tanh(mean) every step (flat) or the skill of the mean z every H steps.
 
     checkpoint: a stage-04 checkpoint.pt as loaded (ckpt["agent"]["policy"] is the policy's state_dict
     for both kinds); skill_model: nets.load_skill_model's dict, for skill-space methods."""
     flat = METHODS[method]["learner"] == "flat"
     policy = policy_from_state(checkpoint["agent"]["policy"], flat)
+    if not flat:
+        return skill_actor(skill_model["vae"], lambda obs: policy(as_batch(obs))[0])
 
     @torch.no_grad()
-    def act(obs):
-        obs = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0)
-        if flat:
-            return policy.act(obs).numpy()
-        return skill_model["vae"].decode(policy(obs)[0])[0].numpy()
+    def act(obs, k):
+        return policy.act(as_batch(obs))[0].numpy()
+    act.horizon = 1
     return act
 
 
@@ -69,8 +91,8 @@ def episode(env, act, reset_seed, on_step=None):
     ep_return, t, done = 0.0, 0, False
     while not done:
         chunk_return = 0.0  # stage 04 adds a skill's summed reward to the return (same float sums)
-        for a in act(obs):
-            obs, reward, terminated, truncated, info = env.step(a)
+        for k in range(act.horizon):
+            obs, reward, terminated, truncated, info = env.step(act(obs, k))
             chunk_return, t = chunk_return + reward, t + 1
             if on_step is not None:
                 on_step(t, info)
@@ -83,29 +105,23 @@ def episode(env, act, reset_seed, on_step=None):
 
 
 def prior_actor(skill_model, prior):
-    """obs -> the H actions decoded from one prior's mean skill: the high-level policy fixed at that prior.
+    """The actor of one prior's mean skill: the high-level policy fixed at that prior.
     prior: a name of skill_model["priors"], or a function obs -> name (the prior chosen by the state)."""
-    vae, priors = skill_model["vae"], skill_model["priors"]
-
-    @torch.no_grad()
-    def act(obs):
-        name = prior(obs) if callable(prior) else prior
-        return vae.decode(priors[name](torch.as_tensor(obs, dtype=torch.float32)[None])[0])[0].numpy()
-    return act
+    priors = skill_model["priors"]
+    chosen = lambda obs: priors[prior(obs) if callable(prior) else prior]
+    return skill_actor(skill_model["vae"], lambda obs: chosen(obs)(as_batch(obs))[0])
 
 
 def product_actor(skill_model, priors):
-    """obs -> the H actions decoded from the mean of the uniform product prior of these priors (names of
-    skill_model["priors"]): the multi-prior policy's centre with equal weights, p* prop. to prod_i p_i^(1/m)."""
-    vae, models = skill_model["vae"], [skill_model["priors"][p] for p in priors]
+    """The actor of the mean of the uniform product prior of these priors (names of skill_model["priors"]): the
+    multi-prior policy's centre with equal weights, p* prop. to prod_i p_i^(1/m)."""
+    models = [skill_model["priors"][p] for p in priors]
 
-    @torch.no_grad()
-    def act(obs):
-        obs = torch.as_tensor(obs, dtype=torch.float32)[None]
+    def choose(obs):
+        obs = as_batch(obs)
         mean, log_std = (torch.stack(g, 1) for g in zip(*(prior(obs) for prior in models)))  # [1, m, nz]
-        star_mean, _ = sac.product_prior(mean, log_std, torch.full((1, len(models)), 1 / len(models)))
-        return vae.decode(star_mean)[0].numpy()
-    return act
+        return sac.product_prior(mean, log_std, torch.full((1, len(models)), 1 / len(models)))[0]
+    return skill_actor(skill_model["vae"], choose)
 
 
 def success_rate(env, act, reset_seeds):

@@ -14,12 +14,13 @@ from learners import nets
 
 
 @torch.no_grad()
-def window_fit(vae, prior, obs, actions, channels):
-    """{column: [W] array} of every window: nll, and per channel <c>_demo, <c>_prior, <c>_replay sums."""
-    q_mean = vae.encode(actions)[0]
+def window_fit(vae, prior, obs, actions, states, channels):
+    """{column: [W] array} of every window: nll, and per channel <c>_demo, <c>_prior, <c>_replay sums. A
+    closed-loop decoder decodes at the demo's own states (states [W, H, obs_dim])."""
+    q_mean = vae.encode(actions, states)[0]
     p_mean, p_log_std = prior(obs)
     out = {"nll": nets.gaussian_nll(q_mean, p_mean, p_log_std).numpy()}
-    from_prior, replayed = vae.decode(p_mean), vae.decode(q_mean)
+    from_prior, replayed = vae.decode(p_mean, states), vae.decode(q_mean, states)
     for name, index in channels.items():
         out[f"{name}_demo"] = actions[:, :, index].sum(1).numpy()
         out[f"{name}_prior"] = from_prior[:, :, index].sum(1).numpy()
@@ -50,13 +51,13 @@ def fit_summary(table, channels, min_abs):
 def fit_tables(vae, priors, parts, channels):
     """One DataFrame of every window a prior was fitted to or held out from: columns prior, split, task,
     episode, step and window_fit's. priors: {name: (prior, [tasks whose windows it reads])};
-    parts: {split: {task: dict(obs, actions, episode, step)}}."""
+    parts: {split: {task: dict(obs, actions, states, episode, step)}}."""
     frames = []
     for split, data in parts.items():
         for name, (prior, tasks) in priors.items():
             for task in tasks:
                 d = data[task]
-                fit = window_fit(vae, prior, d["obs"], d["actions"], channels)
+                fit = window_fit(vae, prior, d["obs"], d["actions"], d["states"], channels)
                 ids = dict(prior=name, split=split, task=task, episode=np.asarray(d["episode"]),
                            step=np.asarray(d["step"]))
                 frames.append(pd.DataFrame({**ids, **fit}))

@@ -3,6 +3,7 @@ source; the uniform product prior's actor against a hand-computed product; reach
 import importlib
 import math
 
+import numpy as np
 import pandas as pd
 import pytest
 import torch
@@ -62,11 +63,12 @@ def test_product_actor_decodes_the_precision_weighted_mean():
     v1, v2 = (2 * s1).exp(), (2 * s2).exp()
     mean = (m1 / v1 + m2 / v2) / (1 / v1 + 1 / v2)  # equal weights: the 1/2s cancel in the mean
     expected = vae.decode(mean)[0].detach().numpy()
-    got = rollout.product_actor(model, ["a", "b"])(obs.numpy())
-    assert got.shape == (4, 3) and torch.allclose(torch.as_tensor(got), torch.as_tensor(expected), atol=1e-6)
+    act = rollout.product_actor(model, ["a", "b"])
+    got = np.stack([act(obs.numpy(), k) for k in range(act.horizon)])  # open loop: the k-th of the H decoded at k = 0
+    assert act.horizon == 4 and torch.allclose(torch.as_tensor(got), torch.as_tensor(expected), atol=1e-6)
     same = rollout.product_actor({"vae": vae, "priors": {"a": priors["a"], "b": priors["a"]}}, ["a", "b"])
-    assert torch.allclose(torch.as_tensor(same(obs.numpy())),
-                          torch.as_tensor(rollout.prior_actor(model, "a")(obs.numpy())), atol=1e-6)
+    alone = rollout.prior_actor(model, "a")
+    assert torch.allclose(torch.as_tensor(same(obs.numpy(), 0)), torch.as_tensor(alone(obs.numpy(), 0)), atol=1e-6)
 
 
 def test_card_cases_must_not_repeat_a_case():

@@ -155,3 +155,54 @@ def test_prior_log_std_floor_is_kept_and_survives_saving():
     again = nets.unpacked(nets.GaussianMLP, nets.packed(prior))
     assert again.min_log_std == -2.0 and torch.equal(again(torch.zeros(3, 19))[1], log_std)
     assert torch.all(nets.GaussianMLP(19, 10, [16])(torch.zeros(1, 19))[1] >= nets.LOG_STD_MIN)
+
+
+# ---- the closed-loop skill decoder (skills.decoder: closed_loop, SPiRL's ClSPiRLMdl) ----
+def closed_loop_vae(seed=0):
+    torch.manual_seed(seed)
+    return nets.SkillVAE(4, 3, 2, [16], obs_dim=5, obs_scale=np.linspace(0.5, 2, 5).astype(np.float32))
+
+
+def test_closed_loop_vae_reads_the_states_step_by_step():
+    vae = closed_loop_vae()
+    actions, states, z = torch.rand(6, 4, 3) * 2 - 1, torch.randn(6, 4, 5), torch.randn(6, 2)
+    window = vae.decode(z, states)
+    assert window.shape == (6, 4, 3) and window.abs().max() <= 1
+    for k in range(4):  # the window's k-th action is the decoder at the k-th state alone
+        torch.testing.assert_close(window[:, k], vae.decode(z, states[:, k]))
+    x = torch.cat([states[:, 0] / vae.obs_scale, z], -1)  # by hand: tanh(MLP(s / scale, z))
+    torch.testing.assert_close(window[:, 0], torch.tanh(vae.decoder(x)))
+    other = states.clone()
+    other[:, 2] += 1.0
+    assert not torch.allclose(vae.encode(actions, states)[0], vae.encode(actions, other)[0])  # q reads the states
+    torch.testing.assert_close(vae.decode(z, other)[:, :2], window[:, :2])   # each action only its own state
+
+
+def test_skill_policy_runs_a_skill_open_or_closed_loop():
+    torch.manual_seed(0)
+    open_vae, z, obs = nets.SkillVAE(4, 3, 2, [16]), torch.randn(1, 2), np.random.default_rng(0).normal(size=5)
+    with torch.no_grad():
+        run = nets.skill_policy(open_vae, z)
+        torch.testing.assert_close(torch.as_tensor(np.stack([run(obs, k) for k in range(4)])), open_vae.decode(z)[0])
+        vae = closed_loop_vae()
+        run = nets.skill_policy(vae, z)
+        at = lambda o: vae.decode(z, torch.as_tensor(o, dtype=torch.float32)[None])[0]
+        torch.testing.assert_close(torch.as_tensor(run(obs, 0)), at(obs))
+        torch.testing.assert_close(torch.as_tensor(run(obs + 1, 3)), at(obs + 1))  # the state it is given
+
+
+def test_closed_loop_vae_loss_and_round_trip(tmp_path):
+    vae = closed_loop_vae()
+    actions, states = torch.rand(6, 4, 3) * 2 - 1, torch.randn(6, 4, 5)
+    torch.manual_seed(1)
+    loss, rec, kl = nets.vae_loss(vae, actions, 5e-4, states)
+    torch.manual_seed(1)
+    mean, log_std = vae.encode(actions, states)
+    z = mean + log_std.exp() * torch.randn_like(mean)
+    torch.testing.assert_close(rec, torch.nn.functional.mse_loss(vae.decode(z, states), actions))
+    save_torch(tmp_path / "skill_model.pt", nets.skill_model_blob(vae, {"a": nets.GaussianMLP(5, 2, [8])}, ["a"]))
+    loaded = nets.load_skill_model(tmp_path / "skill_model.pt")["vae"]
+    assert loaded.closed_loop and loaded.obs_dim == 5
+    torch.testing.assert_close(loaded.obs_scale, vae.obs_scale)
+    torch.testing.assert_close(loaded.decode(z, states), vae.decode(z, states))
+    assert "obs_scale" not in nets.SkillVAE(4, 3, 2, [16]).state_dict()  # open-loop blobs are as before

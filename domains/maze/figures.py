@@ -97,7 +97,9 @@ def expert_actor(agent, reset_seed):
     """A scripted policy as rollout.episode's actor (one action a call), its noise drawn from
     default_rng(reset_seed) as check_family draws it: the figure's episodes are the gate table's kind."""
     agent.reset(np.random.default_rng(reset_seed))
-    return lambda obs: [agent.act(obs)]
+    act = lambda obs, k: agent.act(obs)
+    act.horizon = 1
+    return act
 
 
 def legend_handles():
@@ -297,18 +299,19 @@ def weighted_episode(env, act, discriminator, m, reset_seed):
     w, mode = weights.uniform_weights(m), METHODS[WEIGHTS_METHOD]["weights"]
     rows, t, skill, done, info = [dict(step=0, skill=0, x=obs[0], y=obs[1], w=w)], 0, 0, False, {}
     while not done:
-        actions, skill_obs, skill_next = act(obs), [], []
-        for a in actions:  # the skill, open loop; it ends early if the episode does
+        actions, skill_obs, skill_next = [], [], []
+        for k in range(act.horizon):  # the skill; it ends early if the episode does
             skill_obs.append(obs)
-            obs, _, terminated, truncated, info = env.step(a)
+            actions.append(act(obs, k))
+            obs, _, terminated, truncated, info = env.step(actions[-1])
             skill_next.append(obs)
             t += 1
             rows.append(dict(step=t, skill=skill, x=obs[0], y=obs[1], w=w))
             if terminated or truncated:
                 done = True
                 break
-        n = len(skill_obs)
-        w = weights.next_skill_weights(discriminator, np.array(skill_obs), actions[:n], np.array(skill_next), mode)
+        w = weights.next_skill_weights(discriminator, np.array(skill_obs), np.array(actions), np.array(skill_next),
+                                       mode)
         skill += 1
     return rows, bool(info.get("success", False))
 

@@ -92,7 +92,8 @@ def initial_state(cfg, case):
 
 
 def decoded_skills(cfg, case, model, runs, obs):
-    """{source: the H actions [H, 8] decoded from its mean z at obs}: each prior, the pooled prior, the
+    """{source: the H actions [H, 8] decoded from its mean z at obs (a closed-loop decoder: as if the state stayed
+    obs)}: each prior, the pooled prior, the
     product prior with uniform weights (an episode's start: the discriminator needs a transition) and
     the trained mprrl_adaptive policy (its first complete seed) when there is one."""
     obs_t = torch.as_tensor(obs, dtype=torch.float32)[None]
@@ -110,7 +111,8 @@ def decoded_skills(cfg, case, model, runs, obs):
         if paths:
             policy = rollout.policy_from_state(rollout.load_checkpoint(paths[0])["agent"]["policy"], flat=False)
             z[f"{ADAPTIVE_POLICY} policy"] = policy(obs_t)[0]
-        return {name: model["vae"].decode(zz)[0].numpy() for name, zz in z.items()}
+        states = obs_t[:, None].expand(-1, model["horizon"], -1)  # closed loop: the plan at this one state
+        return {name: model["vae"].decode(zz, states)[0].numpy() for name, zz in z.items()}
 
 
 def waypoint_figure(cfg, case, model, runs, results_dir):
