@@ -6,7 +6,7 @@ shared by every source (artifacts.eval_reset_seeds: the evaluation episodes and 
   expert         the scripted expert's success on each task (stage 01: kept demos over attempts)
                  >= gates.expert_min
   own prior      each task's own prior alone on its own task (the high-level policy fixed at the prior's
-                 mean skill, decoded open loop): a prior task's from the case's skill model, the target's
+                 mean skill, through the skill decoder): a prior task's from the case's skill model, the target's
                  from its oracle skill model; >= gates.own_prior_min
   non-target     each prior task's prior and the pooled prior alone on the target: at most
                  gates.non_target_max (absolute, if set) and gates.non_target_max_ratio x the own prior
@@ -190,7 +190,8 @@ def escape_bars(text):
 
 def card_markdown(cfg, card):
     grid, verdicts = card_grid(cfg, card), transfer_verdicts(cfg, card)
-    lines = ["## The family card", "", f"Each prior alone on the target (mean skill, open loop), success over "
+    decoding = "open loop" if cfg.skills.decoder == "open_loop" else "decoded closed loop"
+    lines = ["## The family card", "", f"Each prior alone on the target (mean skill, {decoding}), success over "
              f"{cfg.gates.episodes} fixed episodes shared by every source; bold: the target's own prior (its "
              "oracle). Figure: `family_card.png`.", "",
              "| target | " + " | ".join(grid.columns) + " | best other / own | tests transfer |",
