@@ -116,7 +116,8 @@ def shape_rows(cfg, domain, shape, seeds):
             wins += success
             if not success:
                 ends[field_mode(obs, shape, cfg.demos, cfg.env.workspace_yaw)] += 1
-                yaw_errors.append(abs(float(obs[17]) - nearest_symmetric_yaw(float(obs[17]), shape, cfg.env.workspace_yaw)))
+                yaw = float(obs[17])
+                yaw_errors.append(abs(yaw - nearest_symmetric_yaw(yaw, shape, cfg.env.workspace_yaw)))
         rows.append(dict(shape=shape, model=folder, policy=policy, success=wins / len(seeds),
                          failed_ends=" ".join(f"{k}:{v}" for k, v in sorted(ends.items())),
                          failed_yaw_error=float(np.mean(yaw_errors)) if yaw_errors else 0.0))

@@ -313,7 +313,8 @@ def _check_keys(flat, schema, where):
 
 def schema_for(domain):
     """Every key of a config of `domain`: the shared ones, the per-domain ones and the domain's own."""
-    return {**SCHEMA, **PER_DOMAIN, "cases": Cases(), "card_cases": Cases(may_be_empty=True), **domain_schema(domain)}
+    cases = {"cases": Cases(), "card_cases": Cases(may_be_empty=True)}
+    return {**SCHEMA, **PER_DOMAIN, **cases, **domain_schema(domain)}
 
 
 def _split_domains(raw, where):

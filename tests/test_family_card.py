@@ -64,7 +64,7 @@ def test_product_actor_decodes_the_precision_weighted_mean():
     mean = (m1 / v1 + m2 / v2) / (1 / v1 + 1 / v2)  # equal weights: the 1/2s cancel in the mean
     expected = vae.decode(mean)[0].detach().numpy()
     act = rollout.product_actor(model, ["a", "b"])
-    got = np.stack([act(obs.numpy(), k) for k in range(act.horizon)])  # open loop: the k-th of the H decoded at k = 0
+    got = np.stack([act(obs.numpy(), k) for k in range(act.horizon)])  # open loop: the k-th decoded at k = 0
     assert act.horizon == 4 and torch.allclose(torch.as_tensor(got), torch.as_tensor(expected), atol=1e-6)
     same = rollout.product_actor({"vae": vae, "priors": {"a": priors["a"], "b": priors["a"]}}, ["a", "b"])
     alone = rollout.prior_actor(model, "a")

@@ -183,7 +183,8 @@ def test_skill_policy_runs_a_skill_open_or_closed_loop():
     open_vae, z, obs = nets.SkillVAE(4, 3, 2, [16]), torch.randn(1, 2), np.random.default_rng(0).normal(size=5)
     with torch.no_grad():
         run = nets.skill_policy(open_vae, z)
-        torch.testing.assert_close(torch.as_tensor(np.stack([run(obs, k) for k in range(4)])), open_vae.decode(z)[0])
+        steps = torch.as_tensor(np.stack([run(obs, k) for k in range(4)]))
+        torch.testing.assert_close(steps, open_vae.decode(z)[0])
         vae = closed_loop_vae()
         run = nets.skill_policy(vae, z)
         at = lambda o: vae.decode(z, torch.as_tensor(o, dtype=torch.float32)[None])[0]
