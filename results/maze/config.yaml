@@ -4,6 +4,7 @@ torch_threads: 1
 skills:
   horizon: 10
   latent_dim: 10
+  decoder: open_loop
   beta: 0.0005
   vae_hidden:
   - 256
