@@ -125,8 +125,8 @@ peg:
     success_bonus: 10.0          # reward added on the success step
     observe_setpoint: false      # obs += setpoint minus tip (xyz, yaw); true: P2 no better (NOTES_expert.md)
   demos:
-    per_task: 100                # successful demos kept per shape
-    max_attempts: 300            # attempts per shape before stage 01 gives up (fails loudly)
+    per_task: 300                # successful demos kept per shape (P2: 100 -> 300 with 30,000 prior steps, NOTES_expert.md)
+    max_attempts: 400            # attempts per shape before stage 01 gives up (fails loudly; the circle keeps ~95%)
     action_noise: 0.1            # std of Gaussian noise added to the expert's motion actions (then clipped to [-1, 1])
     stiffness_noise: 0.1         # std of Gaussian noise added to the expert's stiffness actions
     # ---- the scripted expert (expert.py) ----
@@ -156,6 +156,9 @@ peg:
     probe_sweep_amplitude: 0.6   # rad, sweep: +-34 deg about the first yaw: every window holds a hexagon fit (60 deg)
     probe_sweep_rate: 0.04       # rad per action, sweep: the yaw setpoint's speed (max_step_yaw: the fastest allowed)
     probe_yaw_stiffness: 8.0     # Nm/rad, sweep: yaw compliant as the expert's search, so walls can stop the turn
+  skills:                        # stage 02 on the peg where it differs from the shared skills section (peg v3, gate P2)
+    decoder: closed_loop         # P2 with C's demos and steps: open loop 0.74/0.72/0.74/0.76, closed 0.84/0.80/0.80/0.86
+    prior_steps: 30000           # the priors underfit the first turn at 3000 (hexagon wrong 33-42%); ~6 min per case model
   rl:                            # stage 04 on the peg where it differs from the shared rl section (peg v3)
     skill_updates_per_step: 4    # HL compute: the most a grid that fits a session allows (~2 h 10 min on 2 cores, README); v2's 1 gave ~3,500 updates a run, flat SAC 40,000
   gates:                         # stage 03b: measured before any RL run (README "Gates")
@@ -242,7 +245,7 @@ profiles:
   # searched with a private 5 mm error, and the learner used v1's settings. `make all PROFILE=v1`.
   v1:
     domain: peg
-    skills: {decoder: open_loop}
+    skills: {decoder: open_loop, prior_steps: 3000}
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac], alpha_lr: 3.0e-3,
          skill_alpha_lr: 3.0e-3, max_alpha: 10.0, skill_time_limit_done: false, policy_min_log_std: -2.0,
          warmup_episodes: 5, skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5, alpha_target: divergence}
@@ -251,16 +254,16 @@ profiles:
       results_dir: results/v1
       card_cases: {}            # v1 had no family card
       env: {hole_estimate_error: 0.0, observe_setpoint: false}
-      demos: {expert: spiral, estimate_error: 0.005, probe: spiral}
+      demos: {expert: spiral, estimate_error: 0.005, probe: spiral, per_task: 100, max_attempts: 300}
   # Experiment v2 (results/v2/): the peg grid of 66 runs made at 63ef83d. Peg v3 (in progress) changes the
   # defaults; this profile keeps v2 reproducible. `make all PROFILE=v2`.
   v2:
     domain: peg
     rl: {alpha_target: divergence, skill_updates_per_step: 1}  # v2's alpha (on the weighted KL, floor included), v2's compute
-    skills: {decoder: open_loop}  # v2's open-loop skill decoder
+    skills: {decoder: open_loop, prior_steps: 3000}  # v2's open-loop skill decoder and prior steps
     peg:
       artifacts_dir: artifacts_v2
       results_dir: results/v2
       card_cases: {}            # v2 had no family card
       env: {observe_setpoint: false}  # v2's 19-d observation
-      demos: {expert: spiral, probe: spiral}   # v2's expert: the phase machine with its spiral; its probe
+      demos: {expert: spiral, probe: spiral, per_task: 100, max_attempts: 300}  # v2's expert (the phase machine), probe, demos

@@ -46,7 +46,8 @@ def test_artifacts_load_with_the_shared_loaders(smoke):
         obs = torch.as_tensor(demo["obs"][:5])
         mean, log_std = model["priors"]["pooled"](obs)
         assert mean.shape == (5, CFG.skills.latent_dim) and torch.isfinite(log_std).all()
-        actions = model["vae"].decode(mean)
+        states = obs[:, None].expand(-1, CFG.skills.horizon, -1)  # a closed-loop decoder reads a state per step
+        actions = model["vae"].decode(mean, states)
         assert actions.shape == (5, CFG.skills.horizon, 8) and actions.abs().max() <= 1
 
         bc = nets.load_bc_policy(smoke / "skills" / case / "bc_policy.pt")

@@ -315,12 +315,15 @@ def test_peg_figures(tmp_path):
     sources = set(points.source)
     assert set(prior_shapes) | {"pooled (SPiRL)", "multi-prior (uniform w)", "mprrl_adaptive policy"} == sources
     assert all(len(points[points.source == s]) == 11 for s in sources)  # start + H = 10 waypoints
-    # recompute one prior's waypoints: the state after reset(seed), its mean z, decoded, accumulated
+    # recompute one prior's waypoints: the state after reset(seed), its mean z, decoded (closed loop: at that
+    # state throughout), accumulated
     env = PegInHoleEnv(case, **CFG.env)
     obs, _ = env.reset(seed=CFG.plots.waypoint_seed)
     env.close()
     with torch.no_grad():
-        actions = vae.decode(priors[prior_shapes[0]](torch.as_tensor(obs)[None])[0])[0].numpy()
+        obs_t = torch.as_tensor(obs)[None]
+        states = obs_t[:, None].expand(-1, CFG.skills.horizon, -1)
+        actions = vae.decode(priors[prior_shapes[0]](obs_t)[0], states)[0].numpy()
     expected = 1000 * (obs[14:17] + np.vstack([np.zeros(3), np.cumsum(actions[:, :3], 0)]) * CFG.env.max_step_xyz)
     got = points[points.source == prior_shapes[0]].sort_values("waypoint")[["x_mm", "y_mm", "z_mm"]].to_numpy()
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-4)
