@@ -5,6 +5,7 @@ import shutil
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 
 from conftest import identical, run_stage
 from infra import config
@@ -47,6 +48,8 @@ def test_gate_table_has_every_kind_for_every_case(results):
         assert f"### case `{case}`" in markdown
     assert "](family.png)" in markdown
     assert_image(results / "family.png")
+    vae = torch.load(results.parent / "skills" / "T" / "skill_model.pt", weights_only=False)["vae"]
+    assert CFG.skills.decoder == "open_loop" and "obs_dim" not in vae["kwargs"]  # the maze decodes open loop
     card = pd.read_csv(results / "family_card.csv")  # the maze's card: its two cases (no card_cases)
     assert set(card["target"]) == set(CFG.cases) and len(card) == sum(len(p) + 3 for p in CFG.cases.values())
     assert "## The family card" in markdown

@@ -189,18 +189,9 @@ def test_rerun_redoes_a_run_only_when_its_settings_change(smoke_chain, tmp_path)
     assert json.loads(summary.read_text())["episodes"] == 2
 
 
-def test_a_closed_loop_decoder_runs_through_stages_02_to_04(smoke_chain, tmp_path):
-    """skills.decoder=closed_loop: stage 02 saves a closed-loop skill model; stage 03b rolls its priors out and
-    stage 04 runs the multi-prior learner through it (the skill decoded at each step's observation)."""
-    src, dyn = smoke_chain.upto(3), ["skills.decoder=closed_loop"]
-    shutil.copytree(src / "demos", tmp_path / "demos")
-    shutil.copytree(src / "discriminator", tmp_path / "discriminator")
-    run_stage("02_train_vae_priors.py", "--profile", "smoke", f"artifacts_dir={tmp_path}", *dyn)
-    vae = torch.load(tmp_path / SKILLS, weights_only=False)["vae"]
+def test_the_peg_smoke_chain_runs_a_closed_loop_decoder(smoke_chain):
+    """The peg's default (and so smoke) skill decoder is closed loop (skills.decoder), so every stage-04 run of
+    the smoke chain acts through it step by step; the maze keeps the open-loop one (tests/test_e2e_maze.py)."""
+    assert config.load("smoke").skills.decoder == "closed_loop"
+    vae = torch.load(smoke_chain.upto(2) / SKILLS, weights_only=False)["vae"]
     assert vae["kwargs"]["obs_dim"] == 19 and "obs_scale" in vae["state_dict"]
-    run_stage("03b_check_gates.py", "--profile", "smoke", f"artifacts_dir={tmp_path}",
-              f"results_dir={tmp_path / 'results'}", *dyn)
-    assert (tmp_path / "results" / "family_card.csv").exists()
-    stage04(tmp_path, "--case", CASE, "--method", "mprrl_adaptive", "--seed", "0", overrides=dyn)
-    summary = json.loads((tmp_path / "rl" / CASE / "mprrl_adaptive" / "seed0" / "summary.json").read_text())
-    assert 0 <= summary["final_eval_success_rate"] <= 1
