@@ -12,6 +12,7 @@
 # Every target installs .venv from requirements.txt first when it is missing or older than the file.
 
 PYTHON  ?= python3
+comma   := ,
 VENV    := .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
@@ -65,11 +66,13 @@ ifneq ($(wildcard $(PY)),)
 # one call: the resolved domain, artifacts and results folders, and the domains the profile runs
 RESOLVED := $(shell $(PY) -c 'from infra.config import load, profile_domains; \
               c = load("$(PROFILE)", "$(CFG_ARGS)".split()); \
-              print(c.domain, c.artifacts_dir, c.results_dir, *profile_domains("$(PROFILE)"))' 2>/dev/null)
+              print(c.domain, c.artifacts_dir, c.results_dir, ",".join({**c.cases, **c.card_cases}), \
+                    *profile_domains("$(PROFILE)"))' 2>/dev/null)
 D       := $(word 1,$(RESOLVED))
 ART     := $(word 2,$(RESOLVED))
 RESULTS := $(word 3,$(RESOLVED))
-DOMAINS := $(wordlist 4,99,$(RESOLVED))
+MODEL_CASES := $(subst $(comma), ,$(word 4,$(RESOLVED)))
+DOMAINS := $(wordlist 5,99,$(RESOLVED))
 RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(CFG_ARGS) 2>/dev/null)
 ifneq ($(filter peer,$(MAKECMDGOALS)),)
 PEER_SEEDS := $(shell $(PY) -c 'from infra.config import load; \
@@ -85,6 +88,7 @@ NET_CODE   := infra/config.py infra/artifacts.py learners/nets.py learners/demo_
 
 DEMOS   := $(ART)/demos/summary.csv
 SKILLS  := $(ART)/skills/metrics.csv
+SKILL_CASES := $(foreach c,$(MODEL_CASES),$(ART)/skills/$(c)/fingerprint.txt)
 DISC    := $(ART)/discriminator/metrics.csv
 GATES   := $(RESULTS)/gates.md
 RL_RUNS := $(foreach run,$(RUNS),$(ART)/rl/$(run)/summary.json)
@@ -97,7 +101,7 @@ pipeline: $(STAMP)
 	$(MAKE) --no-print-directory $(PLOTS)
 
 demos: $(STAMP) ; $(MAKE) --no-print-directory $(DEMOS)
-skills: $(STAMP) ; $(MAKE) --no-print-directory $(SKILLS)
+skills: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(SKILLS)
 discriminator: $(STAMP) ; $(MAKE) --no-print-directory $(DISC)
 gates: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(GATES)
 ifeq ($(RUNNER),ray)
@@ -113,7 +117,12 @@ peer: $(STAMP) $(VENV)/.bench-installed ; $(MAKE) --no-print-directory -j$(JOBS)
 $(DEMOS): 01_collect_demos.py $(SIM_CODE)
 	$(PY) 01_collect_demos.py $(STAGE_ARGS)
 
-$(SKILLS): 02_train_vae_priors.py $(DEMOS) $(NET_CODE)
+# Stage 02 one case at a time (its model and its target's oracle), so `make -j2` trains two at once; then the
+# table of every model (the stage finds them all up to date and only writes skills/metrics.csv).
+$(ART)/skills/%/fingerprint.txt: 02_train_vae_priors.py $(DEMOS) $(NET_CODE) learners/skill_fit.py
+	$(PY) 02_train_vae_priors.py $(STAGE_ARGS) --case $*
+
+$(SKILLS): $(SKILL_CASES)
 	$(PY) 02_train_vae_priors.py $(STAGE_ARGS)
 
 $(DISC): 03_train_discriminator.py learners/weights.py $(DEMOS) $(NET_CODE)
