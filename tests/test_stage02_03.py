@@ -46,7 +46,8 @@ def test_artifacts_load_with_the_shared_loaders(smoke):
         obs = torch.as_tensor(demo["obs"][:5])
         mean, log_std = model["priors"]["pooled"](obs)
         assert mean.shape == (5, CFG.skills.latent_dim) and torch.isfinite(log_std).all()
-        actions = model["vae"].decode(mean)
+        states = obs[:, None].expand(-1, CFG.skills.horizon, -1)  # a closed-loop decoder reads a state per step
+        actions = model["vae"].decode(mean, states)
         assert actions.shape == (5, CFG.skills.horizon, 8) and actions.abs().max() <= 1
 
         bc = nets.load_bc_policy(smoke / "skills" / case / "bc_policy.pt")
@@ -67,9 +68,9 @@ def test_artifacts_load_with_the_shared_loaders(smoke):
 def test_skills_metrics_table(smoke):
     table = pd.read_csv(smoke / "skills" / "metrics.csv", keep_default_na=False, na_values={"value": [""]})
     assert list(table.columns) == ["model", "metric", "prior", "data", "value"]
-    models = set(CFG.cases) | {f"oracle_{t}" for t in CFG.cases}
-    assert set(table["model"]) == models
-    for case, prior_shapes in CFG.cases.items():
+    targets = {**CFG.cases, **CFG.card_cases}  # the family card's targets get a model and an oracle too
+    assert set(table["model"]) == set(targets) | {f"oracle_{t}" for t in targets}
+    for case, prior_shapes in targets.items():
         t = table[table["model"] == case]
         for metric in ("rec_mse", "baseline_mse", "rec_ratio", "kl"):
             assert set(t[t["metric"] == metric]["data"]) == set(prior_shapes) | {"all"}, metric
@@ -87,7 +88,8 @@ def test_prior_fit_is_measured_on_training_and_held_out_episodes(smoke):
     """fit_windows.csv: every prior's windows of both splits, the held-out ones exactly split_episodes' held-out
     episodes (disjoint from the training ones); metrics.csv: the fit rows per prior and split, finite."""
     table = pd.read_csv(smoke / "skills" / "metrics.csv", keep_default_na=False, na_values={"value": [""]})
-    for model, shapes in [*CFG.cases.items(), *((f"oracle_{t}", [t]) for t in CFG.cases)]:
+    targets = {**CFG.cases, **CFG.card_cases}
+    for model, shapes in [*targets.items(), *((f"oracle_{t}", [t]) for t in targets)]:
         fit = pd.read_csv(smoke / "skills" / model / "fit_windows.csv")
         priors = [*shapes, "pooled"] if len(shapes) > 1 else shapes
         assert set(fit["prior"]) == set(priors) and set(fit["split"]) == {"train", "held"}
@@ -133,7 +135,7 @@ def test_discriminator_metrics_and_confusion(smoke):
 def test_rerun_skips_up_to_date_models(smoke):
     before = (smoke / "skills" / CASE / "skill_model.pt").stat().st_mtime_ns
     out = run_stage("02_train_vae_priors.py", *stage_args(smoke)).stdout
-    assert out.count("up to date") == 2 * len(CFG.cases)
+    assert out.count("up to date") == 2 * len(CFG.cases) + 2 * len(CFG.card_cases)  # the card's models too
     assert (smoke / "skills" / CASE / "skill_model.pt").stat().st_mtime_ns == before
     out = run_stage("03_train_discriminator.py", *stage_args(smoke)).stdout
     assert out.count("up to date") == 2 * len(CFG.cases)  # demo-trained and dynamics discriminators

@@ -187,3 +187,11 @@ def test_rerun_redoes_a_run_only_when_its_settings_change(smoke_chain, tmp_path)
     out = stage04(art, *args, overrides=["rl.episodes=2", "rl.tau=0.01"]).stdout
     assert "skipped" not in out and summary.stat().st_mtime_ns != mtime  # the run's own settings
     assert json.loads(summary.read_text())["episodes"] == 2
+
+
+def test_the_peg_smoke_chain_runs_a_closed_loop_decoder(smoke_chain):
+    """The peg's default (and so smoke) skill decoder is closed loop (skills.decoder), so every stage-04 run of
+    the smoke chain acts through it step by step; the maze keeps the open-loop one (tests/test_e2e_maze.py)."""
+    assert config.load("smoke").skills.decoder == "closed_loop"
+    vae = torch.load(smoke_chain.upto(2) / SKILLS, weights_only=False)["vae"]
+    assert vae["kwargs"]["obs_dim"] == 19 and "obs_scale" in vae["state_dict"]

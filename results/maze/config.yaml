@@ -4,6 +4,7 @@ torch_threads: 1
 skills:
   horizon: 10
   latent_dim: 10
+  decoder: open_loop
   beta: 0.0005
   vae_hidden:
   - 256
@@ -95,6 +96,7 @@ cases:
   - A
   - B
   - T
+card_cases: {}
 env:
   layouts:
     A:
