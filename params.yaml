@@ -159,6 +159,7 @@ peg:
   skills:                        # stage 02 on the peg where it differs from the shared skills section (peg v3, gate P2)
     decoder: closed_loop         # P2 with C's demos and steps: open loop 0.74/0.72/0.74/0.76, closed 0.84/0.80/0.80/0.86
     prior_steps: 30000           # the priors underfit the first turn at 3000 (hexagon wrong 33-42%); ~6 min per case model
+    vae_steps: 6000              # the closed-loop VAE reads the states too: case hexagon's own priors 0.80/0.68/0.54 at 3000, 0.92/0.88/0.96
   rl:                            # stage 04 on the peg where it differs from the shared rl section (peg v3)
     skill_updates_per_step: 4    # HL compute: the most a grid that fits a session allows (~2 h 10 min on 2 cores, README); v2's 1 gave ~3,500 updates a run, flat SAC 40,000
   gates:                         # stage 03b: measured before any RL run (README "Gates")
@@ -245,7 +246,7 @@ profiles:
   # searched with a private 5 mm error, and the learner used v1's settings. `make all PROFILE=v1`.
   v1:
     domain: peg
-    skills: {decoder: open_loop, prior_steps: 3000}
+    skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000}
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac], alpha_lr: 3.0e-3,
          skill_alpha_lr: 3.0e-3, max_alpha: 10.0, skill_time_limit_done: false, policy_min_log_std: -2.0,
          warmup_episodes: 5, skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5, alpha_target: divergence}
@@ -260,7 +261,7 @@ profiles:
   v2:
     domain: peg
     rl: {alpha_target: divergence, skill_updates_per_step: 1}  # v2's alpha (on the weighted KL, floor included), v2's compute
-    skills: {decoder: open_loop, prior_steps: 3000}  # v2's open-loop skill decoder and prior steps
+    skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000}  # v2's open-loop decoder and its steps
     peg:
       artifacts_dir: artifacts_v2
       results_dir: results/v2
