@@ -16,7 +16,7 @@ skills:
   bc_hidden:
   - 256
   - 256
-  vae_steps: 3000
+  vae_steps: 6000
   prior_steps: 30000
   bc_steps: 3000
   batch_size: 256
