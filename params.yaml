@@ -102,7 +102,7 @@ peg:
     # ---- workspace box around the hole (clamps the equilibrium pose), relative to the hole's rim centre ----
     workspace_xy: 0.04           # m, |x|, |y| of the setpoint from the hole axis
     workspace_z: [-0.05, 0.10]   # m, setpoint height range (5 mm below the hole floor .. 10 cm above the rim)
-    workspace_yaw: 1.75          # rad, |yaw| of the setpoint from the hole's frame (100 deg: the square's +-90 deg alignments plus noise; joint 7 = 0.785 - yaw stays 0.4 rad inside its limit)
+    workspace_yaw: 2.3           # rad, |yaw| of the setpoint from the hole's frame (132 deg: the triangle's +-120 deg fits at a +-90 deg range plus noise; joint 7 ~ -yaw stays 0.6 rad inside its limit)
     # ---- peg and hole geometry (shapes.py) ----
     peg_size: 0.025              # m, circumscribed diameter of every peg (circle: its diameter)
     peg_length: 0.12             # m, peg length
@@ -112,6 +112,7 @@ peg:
     hole_wall: 0.05              # m, wall thickness (the block's top face reaches this far past the hole)
     hole_floor: 0.02             # m, thickness of the floor box
     circle_sides: 32             # polygon sides of the round hole (the round peg is an exact cylinder)
+    peg_mount_yaw: 0.7854        # rad, the peg's turn in the hand about its axis (45 deg: aligned at joint 7 = 0, the centre of its +-166 deg; the standard mount leaves 121 deg on one side, short of the triangle's 120 deg plus noise)
     hole_x: 0.5                  # m, hole rim centre in the robot base frame
     hole_y: 0.0                  # m
     hole_top_z: 0.1              # m, rim height
@@ -254,7 +255,7 @@ profiles:
       artifacts_dir: artifacts_v1
       results_dir: results/v1
       card_cases: {}            # v1 had no family card
-      env: {hole_estimate_error: 0.0, observe_setpoint: false}
+      env: {hole_estimate_error: 0.0, observe_setpoint: false, peg_mount_yaw: 0.0, workspace_yaw: 1.75}
       demos: {expert: spiral, estimate_error: 0.005, probe: spiral, per_task: 100, max_attempts: 300}
   # Experiment v2 (results/v2/): the peg grid of 66 runs made at 63ef83d. Peg v3 (in progress) changes the
   # defaults; this profile keeps v2 reproducible. `make all PROFILE=v2`.
@@ -266,5 +267,5 @@ profiles:
       artifacts_dir: artifacts_v2
       results_dir: results/v2
       card_cases: {}            # v2 had no family card
-      env: {observe_setpoint: false}  # v2's 19-d observation
+      env: {observe_setpoint: false, peg_mount_yaw: 0.0, workspace_yaw: 1.75}  # v2's 19-d observation, mount, reach
       demos: {expert: spiral, probe: spiral, per_task: 100, max_attempts: 300}  # v2's expert (the phase machine), probe, demos

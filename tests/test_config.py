@@ -152,7 +152,7 @@ def test_rewriting_identical_bytes_keeps_the_file_time(tmp_path):
 RENAMED = {"demos.per_shape": "demos.per_task"}
 # Keys added after an experiment was run, with the value that reproduces it (None: read by nothing it runs).
 V2_NEW_KEYS = {"domain": "peg", "card_cases": {}, "skills.decoder": "open_loop", "plots.bootstrap_reps": None,
-               "demos.expert": "spiral",
+               "demos.expert": "spiral", "env.peg_mount_yaw": 0.0,
                "demos.rim_height": None, "demos.search_radius": None, "demos.descend_yaw_tolerance": None,
                "demos.rim_yaw_tolerance": None, "rl.alpha_target": "divergence",
                "skills.fit_min_channel_sum": None, "env.observe_setpoint": False, "demos.probe": "spiral",

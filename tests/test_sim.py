@@ -96,20 +96,38 @@ def test_pybullet_margins_are_what_shapes_assumes():
         p.disconnect(cid)
 
 
-def test_every_needed_yaw_is_reachable_inside_the_joint_limits(envs):
-    """Each initial yaw (IK reset) and each yaw an expert turns to (up to the square's +-90 deg) lies
-    inside workspace_yaw and is reached with joint 7 (~0.785 - yaw) well inside the Panda's limits."""
+@pytest.mark.parametrize("yaw_range", [math.pi / 3, math.pi / 2])
+def test_every_needed_yaw_is_reachable_inside_the_joint_limits(envs, yaw_range):
+    """At both ranges of the family card (+-60, +-90 deg), each initial yaw (IK reset) and each yaw an expert
+    turns to (up to the triangle's +-120 deg) lies inside workspace_yaw and is reached with joint 7
+    (~ -yaw with the 45 deg peg mount) well inside the Panda's limits."""
     c = CFG.env
-    needed = max(abs(nearest_symmetric_yaw(sign * c.init_yaw_range, shape))
+    needed = max(abs(nearest_symmetric_yaw(sign * (yaw_range - 1e-3), shape))
                  for shape in shapes.SHAPES if shape != "circle" for sign in (1, -1))
-    assert needed == pytest.approx(math.pi / 2, abs=1e-6)      # the square at the range's ends
-    assert max(needed, c.init_yaw_range) + 0.1 < c.workspace_yaw  # + room for noise, never clamped
+    assert needed == pytest.approx(math.pi / 2 if yaw_range < math.pi / 2 else 2 * math.pi / 3, abs=1e-6)
+    assert max(needed, yaw_range) + 0.1 < c.workspace_yaw  # + room for noise, never clamped
     s = envs["square"].sim
-    for yaw in (-c.workspace_yaw, -math.pi / 2, -c.init_yaw_range, c.init_yaw_range, math.pi / 2, c.workspace_yaw):
+    for yaw in (-c.workspace_yaw, -needed, -yaw_range, yaw_range, needed, c.workspace_yaw):
         s.reset(s.hole_pos + [c.init_xy_radius, 0.0, c.init_height], yaw)
         q, _ = s.joint_state()
         assert sim.quat_yaw(s.tip_pose()[1]) == pytest.approx(yaw, abs=2e-3)
         assert np.all(q > s.q_low + 0.3) and np.all(q < s.q_high - 0.3), (yaw, q)
+
+
+@pytest.mark.parametrize("profile, joint7", [("default", 0.0), ("v2", math.pi / 4)])
+def test_the_peg_mount_sets_joint_7_of_the_aligned_peg(profile, joint7):
+    """v3 turns the peg 45 deg in the hand so that yaw 0 sits at joint 7's centre (its range is symmetric);
+    v1/v2's standard mount keeps joint 7 at 45 deg there, and its committed asset folders."""
+    c = config.load(profile).env
+    s = sim.PandaSim("square", c)
+    try:
+        s.reset(s.hole_pos + [0.0, 0.0, c.init_height], 0.0)
+        q, _ = s.joint_state()
+        assert q[6] == pytest.approx(joint7, abs=0.02)
+        assert sim.quat_yaw(s.tip_pose()[1]) == pytest.approx(0.0, abs=2e-3)
+        assert shapes.asset_dir("square", c).parent == shapes.ASSETS
+    finally:
+        s.close()
 
 
 # ---- stability ----

@@ -50,6 +50,7 @@ PEG_MASS = 0.1            # kg
 ASSET_VERSION = 1         # bump when the generator's output changes (the folder name includes it)
 GEOMETRY_KEYS = ("peg_size", "peg_length", "peg_protrusion", "clearance", "hole_depth",
                  "hole_wall", "hole_floor", "circle_sides")
+MOUNT_KEY = "peg_mount_yaw"   # hashed only when not 0, so v1/v2's standard mount keeps its folders
 
 
 def sides(shape, circle_sides):
@@ -111,7 +112,7 @@ def _robot_urdf(shape, geo):
     """The Panda with the fingers fixed around the peg and the peg as a fixed link of the hand.
 
     The peg link's frame is at the peg tip with z along the hand's z (pointing down when the
-    gripper points down); its inertial frame is at the peg's centre. A massless link `peg_tip` at
+    gripper points down), turned by peg_mount_yaw about it; its inertial frame is at the peg's centre. A massless link `peg_tip` at
     the tip (inertial frame = link frame) is what the controller reads, so its pose, its Jacobian
     at local position 0 and IK all refer to the same point without frame bookkeeping. Fingers become fixed joints
     (they hold the peg rigidly), so the arm has exactly 7 movable joints.
@@ -144,7 +145,7 @@ def _robot_urdf(shape, geo):
   </link>
   <joint name="peg_joint" type="fixed">
     <parent link="panda_hand"/><child link="peg"/>
-    <origin rpy="0 0 0" xyz="0 0 {tip:.6f}"/>
+    <origin rpy="0 0 {geo.get(MOUNT_KEY, 0.0):.7f}" xyz="0 0 {tip:.6f}"/>
   </joint>
   <link name="peg_tip">
     <inertial><origin rpy="0 0 0" xyz="0 0 0"/><mass value="0"/>{_INERTIA}</inertial>
@@ -190,6 +191,8 @@ def asset_dir(shape, env_cfg, root=None):
     if shape not in SHAPES:
         raise ValueError(f"unknown shape {shape!r}; expected one of {SHAPES}")
     geo = {k: env_cfg[k] for k in GEOMETRY_KEYS}
+    if env_cfg.get(MOUNT_KEY, 0.0):
+        geo[MOUNT_KEY] = env_cfg[MOUNT_KEY]
     key = hashlib.sha1(json.dumps([ASSET_VERSION, shape, geo], sort_keys=True).encode()).hexdigest()[:8]
     if root is None and (ASSETS / f"{shape}_{key}" / "robot.urdf").exists():
         return ASSETS / f"{shape}_{key}"
