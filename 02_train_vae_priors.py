@@ -48,7 +48,7 @@ DOMAIN = domains.get(cfg.domain)
 OBS_SCALE, TASKS = DOMAIN.obs_scale(cfg.env), domains.domain_tasks(cfg)
 FIT_CHANNELS = getattr(DOMAIN, "FIT_CHANNELS", {})  # {name: action index} of the fit's sign agreement
 torch.set_num_threads(cfg.torch_threads)
-MODEL_CASES = {**cfg.cases, **cfg.card_cases}  # the grid's cases and the family card's other targets
+MODEL_CASES = config.model_cases(cfg)  # the grid's cases and the family card's other targets
 if args.case != "all" and args.case not in MODEL_CASES:
     artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases, card_cases: {', '.join(MODEL_CASES)})")
 # ---- which models: name -> the shapes whose demos it reads ----
@@ -191,9 +191,10 @@ for name in selected:
         nets.frozen(p)
     artifacts.save_torch(model_dir / "skill_model.pt", nets.skill_model_blob(vae, priors, shapes))
 
-    # ---- 3. BC policy (cases only): max-likelihood tanh Gaussian on the pooled prior transitions ----
+    # ---- 3. BC policy (the grid's cases only, bc_sac's start): max-likelihood tanh Gaussian on the pooled prior
+    # transitions ----
     bc = None
-    if not is_oracle:
+    if name in cfg.cases:
         # hidden sizes = skills.bc_hidden, which must equal the flat SAC actor's so bc_sac loads it as is
         bc = nets.SquashedGaussianActor(obs_dim, act_dim, sk.bc_hidden, in_scale=OBS_SCALE)
         opt = torch.optim.Adam(bc.parameters(), lr=sk.lr)

@@ -50,7 +50,7 @@ COLUMNS = ["gate", "case", "source", "task", "value", "threshold", "holds"]
 # ---- inputs: every file a gate reads, checked before any work ----
 def card_targets(cfg):
     """{target: its prior tasks} of the family card: the grid's cases, then card_cases (no RL grid)."""
-    return {**cfg.cases, **cfg.card_cases}
+    return config.model_cases(cfg)
 
 
 def skill_models(cfg, target):

@@ -64,9 +64,9 @@ $(VENV)/.bench-installed: bench/requirements-bench.txt $(STAMP)
 CFG_ARGS := $(if $(DOMAIN),domain=$(DOMAIN)) $(ARGS)
 ifneq ($(wildcard $(PY)),)
 # one call: the resolved domain, artifacts and results folders, and the domains the profile runs
-RESOLVED := $(shell $(PY) -c 'from infra.config import load, profile_domains; \
+RESOLVED := $(shell $(PY) -c 'from infra.config import load, model_cases, profile_domains; \
               c = load("$(PROFILE)", "$(CFG_ARGS)".split()); \
-              print(c.domain, c.artifacts_dir, c.results_dir, ",".join({**c.cases, **c.card_cases}), \
+              print(c.domain, c.artifacts_dir, c.results_dir, ",".join(model_cases(c)), \
                     *profile_domains("$(PROFILE)"))' 2>/dev/null)
 D       := $(word 1,$(RESOLVED))
 ART     := $(word 2,$(RESOLVED))

@@ -35,7 +35,8 @@ POLICIES = ("expert", "replay", "mean", "sample")
 def model_of(cfg, shape):
     """(folder, skill model) whose prior of `shape` is that shape's own (as stage 03b's gates pick it)."""
     skills = Path(cfg.artifacts_dir) / "skills"
-    folder = f"oracle_{shape}" if shape in cfg.cases else next(c for c, ps in cfg.cases.items() if shape in ps)
+    cases = config.model_cases(cfg)
+    folder = f"oracle_{shape}" if shape in cases else next(c for c, ps in cases.items() if shape in ps)
     return folder, nets.load_skill_model(skills / folder / "skill_model.pt")
 
 

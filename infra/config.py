@@ -399,6 +399,12 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
     return cfg
 
 
+def model_cases(cfg):
+    """{target: its prior tasks} of every target that gets a skill model and an oracle: the grid's `cases`,
+    then the family card's `card_cases` (no RL grid)."""
+    return {**cfg.cases, **cfg.card_cases}
+
+
 def profile_domains(profile="default", params_path=PARAMS_PATH):
     """The domains a profile runs: the one it names (`domain:`, e.g. v1 is the peg's), else every domain."""
     profiles = (yaml.safe_load(Path(params_path).read_text()) or {}).get("profiles") or {}

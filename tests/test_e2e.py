@@ -27,7 +27,7 @@ def test_results_table_has_one_row_per_case_and_method(smoke_results):
 def test_family_card_has_every_target_and_source(smoke_results):
     cfg = config.load("smoke")
     card = pd.read_csv(smoke_results / "family_card.csv")
-    targets = {**cfg.cases, **cfg.card_cases}
+    targets = config.model_cases(cfg)
     assert set(card["target"]) == set(targets) and card["success"].between(0, 1).all()
     for target, priors in targets.items():
         assert list(card[card.target == target]["source"]) == [*priors, "pooled", "product", "own"]

@@ -28,7 +28,7 @@ def test_the_card_covers_every_target_and_source_on_shared_seeds(smoke_chain, mo
     monkeypatch.setattr(rollout, "success_rate", recording)
     seeds = artifacts.eval_reset_seeds(cfg.seed, 3)
     card = gates_stage.family_card(cfg, domains.get("peg"), seeds)
-    targets = {**cfg.cases, **cfg.card_cases}
+    targets = config.model_cases(cfg)
     assert set(card.target) == set(domains.get("peg").TASKS) == set(targets)
     for target, prior_tasks in targets.items():
         assert list(card[card.target == target].source) == [*prior_tasks, "pooled", "product", "own"]

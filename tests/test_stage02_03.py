@@ -58,6 +58,9 @@ def test_artifacts_load_with_the_shared_loaders(smoke):
 
         disc, shapes = nets.load_discriminator(smoke / "discriminator" / case / "discriminator.pt")
         assert shapes == prior_shapes
+    for target in CFG.card_cases:  # a card-only target has no RL grid, so no bc_sac to start
+        assert (smoke / "skills" / target / "skill_model.pt").exists()
+        assert not (smoke / "skills" / target / "bc_policy.pt").exists()
         act, nobs = torch.as_tensor(demo["actions"][:10]), torch.as_tensor(demo["next_obs"][:10])
         assert disc(torch.as_tensor(demo["obs"][:10]), act, nobs).shape == (10, len(prior_shapes))
         for mode in ("adaptive", "hardmax", "uniform"):
@@ -68,7 +71,7 @@ def test_artifacts_load_with_the_shared_loaders(smoke):
 def test_skills_metrics_table(smoke):
     table = pd.read_csv(smoke / "skills" / "metrics.csv", keep_default_na=False, na_values={"value": [""]})
     assert list(table.columns) == ["model", "metric", "prior", "data", "value"]
-    targets = {**CFG.cases, **CFG.card_cases}  # the family card's targets get a model and an oracle too
+    targets = config.model_cases(CFG)  # the family card's targets get a model and an oracle too
     assert set(table["model"]) == set(targets) | {f"oracle_{t}" for t in targets}
     for case, prior_shapes in targets.items():
         t = table[table["model"] == case]
