@@ -4,10 +4,11 @@ For every shape, on the gates' reset seeds (artifacts.eval_reset_seeds, gates.ep
   expert     the scripted expert as stage 01 runs it (its noise from rng [seed, 1])
   replay     posterior replay: at each skill start, the expert's own next H actions from this state (a
              look-ahead in a saved copy of the simulation, then restored), encoded by the skill VAE and
-             decoded from the posterior mean, run open loop: what the VAE and open-loop decoding cost
+             decoded from the posterior mean (a closed-loop decoder at each state it meets): what the VAE
+             and the decoding cost
   mean       the shape's own prior alone at its mean skill (stage 03b's own-prior gate)
   sample     the same with z sampled from the prior (torch seed = the reset seed)
-The skill model of a shape: its oracle if it is a case's target, else the first case that has it as a prior.
+The skill model of a shape: its oracle if it is a target (config.model_cases), else the first case that has it.
 Per policy: success, and of the failed episodes where they ended (the field expert's mode of the last
 observation: approach, descend, hold, search, insert) and the final yaw error to the nearest fit (mean, rad).
 Reads stage 01-02's artifacts; writes nothing but stdout (and --csv PATH, a table).
@@ -33,7 +34,7 @@ POLICIES = ("expert", "replay", "mean", "sample")
 
 
 def model_of(cfg, shape):
-    """(folder, skill model) whose prior of `shape` is that shape's own (as stage 03b's gates pick it)."""
+    """(folder, skill model) whose prior of `shape` is that shape's own: its oracle, the family card's diagonal."""
     skills = Path(cfg.artifacts_dir) / "skills"
     cases = config.model_cases(cfg)
     folder = f"oracle_{shape}" if shape in cases else next(c for c, ps in cases.items() if shape in ps)
