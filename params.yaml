@@ -120,7 +120,7 @@ peg:
     success_depth: 0.025         # m, insertion depth of success (episode terminates)
     init_height: 0.03            # m, initial peg-tip height above the rim
     init_xy_radius: 0.012        # m, initial xy offset uniform in a disc of this radius (open: expert fine, blind search ~10x T)
-    init_yaw_range: 1.047        # rad, initial yaw offset uniform in [-this, this] (open: +-60 deg so the nearest fitting yaw differs per shape -- square +-90 beyond 45, hexagon +-60 beyond 30, triangle 0, circle any: this is what makes the shapes' tasks differ; just under pi/3 so the triangle's is never 120)
+    init_yaw_range: 1.5707       # rad, initial yaw offset uniform in [-this, this] (+-90 deg, the pre-registered rule of issue 18: case square's best other / own prior 0.74 here, 1.17 at v2's +-60; results/peg/yaw_rule)
     hole_estimate_error: 0.005   # m, v2 information parity: the robot's hole estimate = true rim centre + error uniform in a disc of this radius, drawn at reset; the observed tip offset and the reward are relative to it (the expert's 5 mm of v1; real robots: error > clearance)
     reward_dist_scale: 10.0      # reward per step = -scale * |tip - estimated goal| (m); goal = estimated hole axis at success_depth
     success_bonus: 10.0          # reward added on the success step
@@ -255,7 +255,7 @@ profiles:
       artifacts_dir: artifacts_v1
       results_dir: results/v1
       card_cases: {}            # v1 had no family card
-      env: {hole_estimate_error: 0.0, observe_setpoint: false, peg_mount_yaw: 0.0, workspace_yaw: 1.75}
+      env: {hole_estimate_error: 0.0, observe_setpoint: false, peg_mount_yaw: 0.0, workspace_yaw: 1.75, init_yaw_range: 1.047}
       demos: {expert: spiral, estimate_error: 0.005, probe: spiral, per_task: 100, max_attempts: 300}
   # Experiment v2 (results/v2/): the peg grid of 66 runs made at 63ef83d. Peg v3 (in progress) changes the
   # defaults; this profile keeps v2 reproducible. `make all PROFILE=v2`.
@@ -267,5 +267,5 @@ profiles:
       artifacts_dir: artifacts_v2
       results_dir: results/v2
       card_cases: {}            # v2 had no family card
-      env: {observe_setpoint: false, peg_mount_yaw: 0.0, workspace_yaw: 1.75}  # v2's 19-d observation, mount, reach
+      env: {observe_setpoint: false, peg_mount_yaw: 0.0, workspace_yaw: 1.75, init_yaw_range: 1.047}  # v2's 19-d obs, mount, reach, range
       demos: {expert: spiral, probe: spiral, per_task: 100, max_attempts: 300}  # v2's expert (the phase machine), probe, demos

@@ -87,8 +87,8 @@ plots:
   video_width: 256
   bootstrap_reps: 2000
   waypoint_seed: 1
-artifacts_dir: artifacts/peg
-results_dir: results/peg
+artifacts_dir: artifacts/peg_yaw90
+results_dir: results/peg/yaw_rule/yaw90
 cases:
   hexagon:
   - circle
@@ -128,7 +128,7 @@ env:
   workspace_z:
   - -0.05
   - 0.1
-  workspace_yaw: 1.75
+  workspace_yaw: 2.3
   peg_size: 0.025
   peg_length: 0.12
   peg_protrusion: 0.065
@@ -137,13 +137,14 @@ env:
   hole_wall: 0.05
   hole_floor: 0.02
   circle_sides: 32
+  peg_mount_yaw: 0.7854
   hole_x: 0.5
   hole_y: 0.0
   hole_top_z: 0.1
   success_depth: 0.025
   init_height: 0.03
   init_xy_radius: 0.012
-  init_yaw_range: 1.047
+  init_yaw_range: 1.5707
   hole_estimate_error: 0.005
   reward_dist_scale: 10.0
   success_bonus: 10.0
