@@ -191,8 +191,7 @@ for name in selected:
         nets.frozen(p)
     artifacts.save_torch(model_dir / "skill_model.pt", nets.skill_model_blob(vae, priors, shapes))
 
-    # ---- 3. BC policy (the grid's cases only, bc_sac's start): max-likelihood tanh Gaussian on the pooled prior
-    # transitions ----
+    # ---- 3. BC policy (bc_sac's start, the grid's cases only): tanh Gaussian ML on the pooled prior transitions ----
     bc = None
     if name in cfg.cases:
         # hidden sizes = skills.bc_hidden, which must equal the flat SAC actor's so bc_sac loads it as is

@@ -120,7 +120,7 @@ peg:
     success_depth: 0.025         # m, insertion depth of success (episode terminates)
     init_height: 0.03            # m, initial peg-tip height above the rim
     init_xy_radius: 0.012        # m, initial xy offset uniform in a disc of this radius (open: expert fine, blind search ~10x T)
-    init_yaw_range: 1.5707       # rad, initial yaw offset uniform in [-this, this] (+-90 deg, the pre-registered rule of issue 18: case square's best other / own prior 0.74 here, 1.17 at v2's +-60; results/peg/yaw_rule)
+    init_yaw_range: 1.5707       # rad, initial yaw offset uniform in [-this, this] (+-90 deg, the pre-registered rule of issue 18: case square's best other / own prior 0.74 here, 1.17 at v2's +-60; results/peg, results/peg/yaw60)
     hole_estimate_error: 0.005   # m, v2 information parity: the robot's hole estimate = true rim centre + error uniform in a disc of this radius, drawn at reset; the observed tip offset and the reward are relative to it (the expert's 5 mm of v1; real robots: error > clearance)
     reward_dist_scale: 10.0      # reward per step = -scale * |tip - estimated goal| (m); goal = estimated hole axis at success_depth
     success_bonus: 10.0          # reward added on the success step

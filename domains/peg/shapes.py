@@ -112,10 +112,10 @@ def _robot_urdf(shape, geo):
     """The Panda with the fingers fixed around the peg and the peg as a fixed link of the hand.
 
     The peg link's frame is at the peg tip with z along the hand's z (pointing down when the
-    gripper points down), turned by peg_mount_yaw about it; its inertial frame is at the peg's centre. A massless link `peg_tip` at
-    the tip (inertial frame = link frame) is what the controller reads, so its pose, its Jacobian
-    at local position 0 and IK all refer to the same point without frame bookkeeping. Fingers become fixed joints
-    (they hold the peg rigidly), so the arm has exactly 7 movable joints.
+    gripper points down), turned by peg_mount_yaw about it; its inertial frame is at the peg's centre.
+    A massless link `peg_tip` at the tip (inertial frame = link frame) is what the controller reads, so its
+    pose, its Jacobian at local position 0 and IK all refer to the same point without frame bookkeeping.
+    Fingers become fixed joints (they hold the peg rigidly), so the arm has exactly 7 movable joints.
     """
     text = (PANDA_DIR / "panda.urdf").read_text()
     # The visual meshes are 9 MB; the collision meshes (444 kB, copied beside the assets) serve both.

@@ -150,7 +150,7 @@ class PandaSim:
         self.sensed = self.joints + [self.peg_link]
         self.peg_weight = shapes.PEG_MASS * 9.81
         # Rest posture for the null space: the IK solution above the hole centre.
-        self.q_rest = np.array([0.0, -0.3, 0.0, -2.4, 0.0, 2.1, math.pi / 4 - c.get("peg_mount_yaw", 0.0)])
+        self.q_rest = np.array([0.0, -0.3, 0.0, -2.4, 0.0, 2.1, math.pi / 4 - c["peg_mount_yaw"]])
         self.q_rest = self.solve_ik(self.hole_pos + [0, 0, c["init_height"]], 0.0)
         self.ws_low = self.hole_pos + np.array([-c["workspace_xy"], -c["workspace_xy"], c["workspace_z"][0]])
         self.ws_high = self.hole_pos + np.array([c["workspace_xy"], c["workspace_xy"], c["workspace_z"][1]])
