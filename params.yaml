@@ -126,8 +126,8 @@ peg:
     success_bonus: 10.0          # reward added on the success step
     observe_setpoint: false      # obs += setpoint minus tip (xyz, yaw); true: P2 no better (NOTES_expert.md)
   demos:
-    per_task: 300                # successful demos kept per shape (P2: 100 -> 300 with 30,000 prior steps, NOTES_expert.md)
-    max_attempts: 400            # attempts per shape before stage 01 gives up (fails loudly; the circle keeps ~95%)
+    per_task: 600                # successful demos kept per shape (P2: 100 -> 300 -> 600: oracles robust to their seed, README)
+    max_attempts: 800            # attempts per shape before stage 01 gives up (fails loudly; the circle keeps ~95%)
     action_noise: 0.1            # std of Gaussian noise added to the expert's motion actions (then clipped to [-1, 1])
     stiffness_noise: 0.1         # std of Gaussian noise added to the expert's stiffness actions
     # ---- the scripted expert (expert.py) ----
