@@ -192,3 +192,23 @@ def test_every_method_is_described_once():
         assert spec["learner"] in ("skill", "flat") and spec["what"], name
         if spec["weights"] in ("adaptive", "hardmax"):
             assert spec["discriminator"] in ("demos", "dynamics"), name
+
+
+# The committed results of today's defaults, and the overrides each was made with (beyond where it writes).
+CURRENT_RESULTS = [("peg", "results/peg", []), ("peg", "results/peg/yaw60", ["peg.env.init_yaw_range=1.047"]),
+                   ("maze", "results/maze", [])]
+
+
+@pytest.mark.parametrize("domain, folder, overrides", CURRENT_RESULTS)
+def test_committed_results_of_the_defaults_are_not_stale(domain, folder, overrides):
+    """A folder of committed results was made with what the default profile resolves to today: a changed
+    setting means remaking it. Gates-only folders (no grid's results.md yet) skip rl.* and plots.*, which the
+    gates do not read."""
+    recorded = config._flatten(yaml.safe_load((config.ROOT / folder / "config.yaml").read_text()))
+    resolved = config._flatten(config.load(overrides=[f"domain={domain}", *overrides]).to_dict())
+    skip = ("profile", "artifacts_dir", "results_dir")
+    if not (config.ROOT / folder / "results.md").exists():
+        skip += ("rl.", "plots.")
+    differ = {k: (recorded.get(k), resolved.get(k)) for k in set(recorded) | set(resolved)
+              if not k.startswith(skip) and recorded.get(k) != resolved.get(k)}
+    assert not differ, f"{folder} was made with other settings (recorded, today): {differ}"

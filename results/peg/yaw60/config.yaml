@@ -88,7 +88,7 @@ plots:
   bootstrap_reps: 2000
   waypoint_seed: 1
 artifacts_dir: artifacts/peg_yaw60
-results_dir: results/peg/yaw_rule/yaw60
+results_dir: results/peg/yaw60
 cases:
   hexagon:
   - circle
@@ -150,8 +150,8 @@ env:
   success_bonus: 10.0
   observe_setpoint: false
 demos:
-  per_task: 300
-  max_attempts: 400
+  per_task: 600
+  max_attempts: 800
   action_noise: 0.1
   stiffness_noise: 0.1
   expert: field
