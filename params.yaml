@@ -162,7 +162,7 @@ peg:
     prior_steps: 30000           # the priors underfit the first turn at 3000 (hexagon wrong 33-42%); ~6 min per case model
     vae_steps: 6000              # the closed-loop VAE reads the states too: case hexagon's own priors 0.80/0.68/0.54 at 3000, 0.92/0.88/0.96
   rl:                            # stage 04 on the peg where it differs from the shared rl section (peg v3)
-    skill_updates_per_step: 4    # HL compute: the most a grid that fits a session allows (~2 h 10 min on 2 cores, README); v2's 1 gave ~3,500 updates a run, flat SAC 40,000
+    skill_updates_per_step: 4    # HL compute: the most a session's grid allows (v2: 1, 3,500 updates a run; flat 40,000; README)
   gates:                         # stage 03b: measured before any RL run (README "Gates")
     episodes: 50                 # fixed episodes per prior source: +-0.07 at a rate of 0.5
     expert_min: 0.9              # SPEC: the expert inserts in >= 90% of episodes on every shape
