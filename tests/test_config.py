@@ -162,17 +162,23 @@ V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "pl
                "rl.skill_alpha_lr": 3.0e-3, "plots.video_every": None, "plots.video_width": None, **V2_NEW_KEYS}
 
 
+WHERE = ("profile", "artifacts_dir", "results_dir")  # keys that say where a run writes, not what it computes
+
+
+def recorded_config(folder):
+    """The flattened config.yaml a committed results folder (relative to the repo) was made with."""
+    return config._flatten(yaml.safe_load((config.ROOT / folder / "config.yaml").read_text()))
+
+
 @pytest.mark.parametrize("profile, new_keys", [("v1", V1_NEW_KEYS), ("v2", V2_NEW_KEYS)])
 def test_a_recorded_profile_resolves_to_the_config_its_results_were_made_with(profile, new_keys):
     """The `v1` and `v2` profiles are those experiments exactly: every key recorded in results/<v>/config.yaml
     (but where it writes) resolves to the recorded value, and each newer key to its neutral value."""
-    recorded = config._flatten(yaml.safe_load((config.ROOT / "results" / profile / "config.yaml").read_text()))
-    recorded = {RENAMED.get(k, k): v for k, v in recorded.items()}
+    recorded = {RENAMED.get(k, k): v for k, v in recorded_config(f"results/{profile}").items()}
     resolved = config._flatten(config.load(profile).to_dict())
-    where = {"profile", "artifacts_dir", "results_dir"}
-    assert {k: v for k, v in resolved.items() if k in recorded and k not in where} == \
-           {k: v for k, v in recorded.items() if k not in where}
-    added = set(resolved) - set(recorded) - where
+    assert {k: v for k, v in resolved.items() if k in recorded and k not in WHERE} == \
+           {k: v for k, v in recorded.items() if k not in WHERE}
+    added = set(resolved) - set(recorded) - set(WHERE)
     gates = {k for k in added if k.startswith("gates.")}  # measured before any run: they change no run
     assert added - gates <= set(new_keys), f"new keys without a {profile} value here: {added - gates - set(new_keys)}"
     for key in added - gates:
@@ -204,9 +210,9 @@ def test_committed_results_of_the_defaults_are_not_stale(domain, folder, overrid
     """A folder of committed results was made with what the default profile resolves to today: a changed
     setting means remaking it. Gates-only folders (no grid's results.md yet) skip rl.* and plots.*, which the
     gates do not read."""
-    recorded = config._flatten(yaml.safe_load((config.ROOT / folder / "config.yaml").read_text()))
+    recorded = recorded_config(folder)
     resolved = config._flatten(config.load(overrides=[f"domain={domain}", *overrides]).to_dict())
-    skip = ("profile", "artifacts_dir", "results_dir")
+    skip = WHERE
     if not (config.ROOT / folder / "results.md").exists():
         skip += ("rl.", "plots.")
     differ = {k: (recorded.get(k), resolved.get(k)) for k in set(recorded) | set(resolved)
