@@ -171,7 +171,7 @@ def make_agent(cfg, method, models):
         policy.load_state_dict(init.state_dict())
     policy.requires_grad_(True).train()
     agent = sac.SkillSAC(policy, latent_dim=models["latent_dim"], target_divergence=r.target_divergence,
-                         max_alpha=math.inf if r.max_alpha is None else r.max_alpha,
+                         max_alpha=config.alpha_bound(r, method),
                          regularizer=METHODS[method]["regularizer"], alpha_target=r.alpha_target,
                          alpha_lr=r.skill_alpha_lr, **common)
     return agent, sac.SkillSAC.buffer_fields(OBS_DIM, models["latent_dim"], len(models["priors"]))

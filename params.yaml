@@ -34,7 +34,7 @@ discriminator:               # stage 03: task discriminator D(s, a, s') over a c
 rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and flat SAC (learners/sac.py)
   seeds: 3                   # seeds per (case, method): runs seed0..seed{seeds-1}
   episodes: 400              # training episodes per run (budget, <= 40k env steps at T=100; unchanged from v1)
-  methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp, mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac]  # the v2 grid, 66 runs (common/config.py METHODS says what each is; mprrl_adaptive_dyn_pp is left out to fit the grid in ~90 min)
+  methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp, mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac]  # the maze's grid (infra/config.py METHODS says what each is; mprrl_adaptive_dyn_pp is left out); the peg runs 8
   gamma: 0.99                # discount per decision: per skill (H actions) for skill-space methods, per action for flat SAC (open: SPiRL's high-level setting)
   tau: 0.005                 # Polyak rate of the target critics per update
   critic_lr: 3.0e-4          # Adam learning rate of the twin critic
@@ -48,7 +48,8 @@ rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and fla
   policy_init: prior         # prior | random: pi(z|s) starts as a copy of a skill prior (SPiRL does; mprrl: the case's pooled prior, spirl: pooled, oracle: its own) or fresh weights of the same architecture
   init_alpha: 1.0            # initial alpha of both learners (log alpha = 0, as SPiRL and SB3; 0.1 let the KL run away early)
   target_divergence: 5.0     # delta: alpha is tuned so that the regularised divergence approaches this (nats; SPiRL's value)
-  max_alpha: null            # bound on alpha of the skill-space methods; null = none, as SPiRL (v1: 10, a safeguard against alpha running away where delta is out of reach; README)
+  max_alpha: null            # bound on alpha of every skill-space method; null = none, as SPiRL (v1: 10, a safeguard; README)
+  weighted_kl_max_alpha: 1.0  # bound on alpha of the multi-prior weighted-KL methods only: their tuning has no fixed point (v3 dev: alpha 1 -> 2962); 1 = SPiRL's start
   alpha_target: above_floor    # alpha tunes D - c towards delta: no policy gets the weighted KL below its floor c (maze: 8-12 nats > delta, alpha 1 -> 65 in 90 episodes); v1, v2: divergence
   skill_time_limit_done: true  # skill-space methods store the episode's last transition as done at the time limit, as SPiRL's sampler does (v1: false, bootstrap); flat SAC always bootstraps there (SB3)
   policy_min_log_std: -10.0  # floor of pi(z|s)'s log std, SPiRL's clamp [-10, 2] (v1: -2, the prior's floor, copied with its weights)
@@ -162,7 +163,8 @@ peg:
     prior_steps: 30000           # the priors underfit the first turn at 3000 (hexagon wrong 33-42%); ~6 min per case model
     vae_steps: 6000              # the closed-loop VAE reads the states too: case hexagon's own priors 0.80/0.68/0.54 at 3000, 0.92/0.88/0.96
   rl:                            # stage 04 on the peg where it differs from the shared rl section (peg v3)
-    skill_updates_per_step: 4    # HL compute: the most a session's grid allows (v2: 1, 3,500 updates a run; flat 40,000; README)
+    skill_updates_per_step: 2    # HL compute: the most a session's grid allows (measured at 4: skill runs ~250 s, make all ~3 h 15 min; README)
+    methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, spirl, spirl_oracle, sac, bc_sac]  # SPEC's 7 + adaptive with c out of the critic; 48 runs fit a session
   gates:                         # stage 03b: measured before any RL run (README "Gates")
     episodes: 50                 # fixed episodes per prior source: +-0.07 at a rate of 0.5
     expert_min: 0.9              # SPEC: the expert inserts in >= 90% of episodes on every shape
@@ -249,7 +251,7 @@ profiles:
     domain: peg
     skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000}
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac], alpha_lr: 3.0e-3,
-         skill_alpha_lr: 3.0e-3, max_alpha: 10.0, skill_time_limit_done: false, policy_min_log_std: -2.0,
+         skill_alpha_lr: 3.0e-3, max_alpha: 10.0, weighted_kl_max_alpha: null, skill_time_limit_done: false, policy_min_log_std: -2.0,
          warmup_episodes: 5, skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5, alpha_target: divergence}
     peg:
       artifacts_dir: artifacts_v1
@@ -261,7 +263,9 @@ profiles:
   # defaults; this profile keeps v2 reproducible. `make all PROFILE=v2`.
   v2:
     domain: peg
-    rl: {alpha_target: divergence, skill_updates_per_step: 1}  # v2's alpha (on the weighted KL, floor included), v2's compute
+    rl: {alpha_target: divergence, weighted_kl_max_alpha: null, skill_updates_per_step: 1,  # v2's alpha (on the weighted KL, unbounded), compute
+         methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
+                   mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac]}  # v2's grid of 11 methods
     skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000}  # v2's open-loop decoder and its steps
     peg:
       artifacts_dir: artifacts_v2

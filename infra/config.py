@@ -228,6 +228,15 @@ METHODS = {
                    what="flat SAC whose actor starts from BC on the pooled prior-shape demos"),
 }
 RL_METHODS = tuple(METHODS)
+
+
+def alpha_bound(rl, method):
+    """The bound on a skill-space method's alpha: rl.max_alpha for every one, and rl.weighted_kl_max_alpha as
+    well for the multi-prior weighted-KL methods, whose alpha tuning has no fixed point (README "Peg v3")."""
+    bounds = [rl.max_alpha]
+    if METHODS[method]["regularizer"] == "weighted_kl" and METHODS[method]["priors"] == "per_task":
+        bounds.append(rl.weighted_kl_max_alpha)
+    return min([math.inf] + [b for b in bounds if b is not None])
 RL_SCHEMA = {
     "seeds": Int(1, 100),
     "episodes": Int(1, 10**6),
@@ -246,6 +255,7 @@ RL_SCHEMA = {
     "init_alpha": Float(1e-8, 1e4),
     "target_divergence": Float(0.0, 1e4),
     "max_alpha": OrNone(Float(1e-8, 1e8)),
+    "weighted_kl_max_alpha": OrNone(Float(1e-8, 1e8)),
     "alpha_target": Choice("divergence", "above_floor"),
     "skill_time_limit_done": Bool(),
     "policy_min_log_std": Float(-20.0, 1.0),
