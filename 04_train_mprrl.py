@@ -105,10 +105,12 @@ def run_fingerprint(cfg, case, method, k):
     """Hash of what a run's numbers depend on: settings, the models it reads, the code.
 
     rl.seeds and rl.methods only choose runs, so they are left out; plots, skills etc. reach a run
-    only through the model files, whose bytes are hashed."""
+    only through the model files, whose bytes are hashed. What the method is (config.METHODS) and its
+    alpha bound are settings too: infra/config.py, where both are defined, is not hashed."""
     rl = {key: v for key, v in cfg.rl.items() if key not in ("seeds", "methods")}
     settings = {"seed": cfg.seed, "case": case, "priors": cfg.cases[case], "method": method, "k": k,
-                "env": cfg.env.to_dict(), "rl": rl}
+                "env": cfg.env.to_dict(), "rl": rl, "method_spec": METHODS[method],
+                "max_alpha": config.alpha_bound(cfg.rl, method)}
     code = [__file__, sac.__file__, fastmlp.__file__, nets.__file__, weights.__file__]
     code += domains.get(cfg.domain).CODE["env"]
     return artifacts.fingerprint(settings, code + [artifacts.require(p) for p in method_inputs(cfg, case, method)])

@@ -49,7 +49,7 @@ rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and fla
   init_alpha: 1.0            # initial alpha of both learners (log alpha = 0, as SPiRL and SB3; 0.1 let the KL run away early)
   target_divergence: 5.0     # delta: alpha is tuned so that the regularised divergence approaches this (nats; SPiRL's value)
   max_alpha: null            # bound on alpha of every skill-space method; null = none, as SPiRL (v1: 10, a safeguard; README)
-  weighted_kl_max_alpha: 1.0  # bound on alpha of the multi-prior weighted-KL methods only: their tuning has no fixed point (v3 dev: alpha 1 -> 2962); 1 = SPiRL's start
+  multi_prior_max_alpha: 1.0  # bound on alpha of the methods with one prior per task (pi does not see the weights): no fixed point, v3 dev 1 -> 2962; 1 = SPiRL's start
   alpha_target: above_floor    # alpha tunes D - c towards delta: no policy gets the weighted KL below its floor c (maze: 8-12 nats > delta, alpha 1 -> 65 in 90 episodes); v1, v2: divergence
   skill_time_limit_done: true  # skill-space methods store the episode's last transition as done at the time limit, as SPiRL's sampler does (v1: false, bootstrap); flat SAC always bootstraps there (SB3)
   policy_min_log_std: -10.0  # floor of pi(z|s)'s log std, SPiRL's clamp [-10, 2] (v1: -2, the prior's floor, copied with its weights)
@@ -251,7 +251,7 @@ profiles:
     domain: peg
     skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000}
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac], alpha_lr: 3.0e-3,
-         skill_alpha_lr: 3.0e-3, max_alpha: 10.0, weighted_kl_max_alpha: null, skill_time_limit_done: false, policy_min_log_std: -2.0,
+         skill_alpha_lr: 3.0e-3, max_alpha: 10.0, multi_prior_max_alpha: null, skill_time_limit_done: false, policy_min_log_std: -2.0,
          warmup_episodes: 5, skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5, alpha_target: divergence}
     peg:
       artifacts_dir: artifacts_v1
@@ -263,7 +263,7 @@ profiles:
   # defaults; this profile keeps v2 reproducible. `make all PROFILE=v2`.
   v2:
     domain: peg
-    rl: {alpha_target: divergence, weighted_kl_max_alpha: null, skill_updates_per_step: 1,  # v2's alpha (on the weighted KL, unbounded), compute
+    rl: {alpha_target: divergence, multi_prior_max_alpha: null, skill_updates_per_step: 1,  # v2's alpha (on the weighted KL, unbounded), compute
          methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                    mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac]}  # v2's grid of 11 methods
     skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000}  # v2's open-loop decoder and its steps

@@ -231,11 +231,12 @@ RL_METHODS = tuple(METHODS)
 
 
 def alpha_bound(rl, method):
-    """The bound on a skill-space method's alpha: rl.max_alpha for every one, and rl.weighted_kl_max_alpha as
-    well for the multi-prior weighted-KL methods, whose alpha tuning has no fixed point (README "Peg v3")."""
+    """The bound on a skill-space method's alpha: rl.max_alpha for every one, and rl.multi_prior_max_alpha as
+    well for the methods with one prior per task: pi(z|s) does not see the weights, so where the priors that the
+    weights pick disagree, no policy holds the divergence at delta and alpha grows for ever (README "Peg v3")."""
     bounds = [rl.max_alpha]
-    if METHODS[method]["regularizer"] == "weighted_kl" and METHODS[method]["priors"] == "per_task":
-        bounds.append(rl.weighted_kl_max_alpha)
+    if METHODS[method]["priors"] == "per_task":
+        bounds.append(rl.multi_prior_max_alpha)
     return min([math.inf] + [b for b in bounds if b is not None])
 RL_SCHEMA = {
     "seeds": Int(1, 100),
@@ -255,7 +256,7 @@ RL_SCHEMA = {
     "init_alpha": Float(1e-8, 1e4),
     "target_divergence": Float(0.0, 1e4),
     "max_alpha": OrNone(Float(1e-8, 1e8)),
-    "weighted_kl_max_alpha": OrNone(Float(1e-8, 1e8)),
+    "multi_prior_max_alpha": OrNone(Float(1e-8, 1e8)),
     "alpha_target": Choice("divergence", "above_floor"),
     "skill_time_limit_done": Bool(),
     "policy_min_log_std": Float(-20.0, 1.0),

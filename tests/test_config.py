@@ -155,7 +155,7 @@ RENAMED = {"demos.per_shape": "demos.per_task"}
 V2_NEW_KEYS = {"domain": "peg", "card_cases": {}, "skills.decoder": "open_loop", "plots.bootstrap_reps": None,
                "demos.expert": "spiral", "env.peg_mount_yaw": 0.0,
                "demos.rim_height": None, "demos.search_radius": None, "demos.descend_yaw_tolerance": None,
-               "demos.rim_yaw_tolerance": None, "rl.alpha_target": "divergence", "rl.weighted_kl_max_alpha": None,
+               "demos.rim_yaw_tolerance": None, "rl.alpha_target": "divergence", "rl.multi_prior_max_alpha": None,
                "skills.fit_min_channel_sum": None, "env.observe_setpoint": False, "demos.probe": "spiral",
                **{f"demos.probe_{k}": None for k in ("force", "sweep_amplitude", "sweep_rate", "yaw_stiffness")}}
 V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "plots.prior_rollout_episodes": None,
@@ -221,15 +221,15 @@ def test_committed_results_of_the_defaults_are_not_stale(domain, folder, overrid
     assert not differ, f"{folder} was made with other settings (recorded, today): {differ}"
 
 
-def test_the_alpha_bound_binds_only_where_the_tuning_has_no_fixed_point():
-    """weighted_kl_max_alpha bounds the multi-prior weighted-KL methods; SPiRL, the oracle and the _pp methods keep
+def test_the_alpha_bound_binds_the_multi_prior_methods_only():
+    """multi_prior_max_alpha bounds every method with one prior per task; SPiRL and the oracle (one prior) keep
     SPiRL's unbounded alpha (or max_alpha, which bounds every skill-space method, as v1's 10)."""
     rl = config.load().rl
-    assert rl.max_alpha is None and rl.weighted_kl_max_alpha == 1.0
+    assert rl.max_alpha is None and rl.multi_prior_max_alpha == 1.0
     bounded = {m for m in config.RL_METHODS if config.METHODS[m]["learner"] == "skill"
                and config.alpha_bound(rl, m) < math.inf}
-    assert bounded == {"mprrl_adaptive", "mprrl_hardmax", "mprrl_uniform", "mprrl_adaptive_dyn"}
-    assert config.alpha_bound(rl, "mprrl_uniform") == 1.0
+    assert bounded == {m for m in config.RL_METHODS if m.startswith("mprrl_")}
+    assert config.alpha_bound(rl, "mprrl_hardmax_pp") == 1.0 and config.alpha_bound(rl, "spirl") == math.inf
     v1 = config.load("v1").rl
     assert {config.alpha_bound(v1, m) for m in v1.methods if config.METHODS[m]["learner"] == "skill"} == {10.0}
     assert config.alpha_bound(config.load(overrides=["rl.max_alpha=0.5"]).rl, "mprrl_adaptive") == 0.5
