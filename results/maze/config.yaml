@@ -65,6 +65,7 @@ rl:
   init_alpha: 1.0
   target_divergence: 1.0
   max_alpha: null
+  multi_prior_max_alpha: 1.0
   alpha_target: above_floor
   skill_time_limit_done: true
   policy_min_log_std: -10.0
