@@ -238,6 +238,8 @@ def alpha_bound(rl, method):
     if METHODS[method]["priors"] == "per_task":
         bounds.append(rl.multi_prior_max_alpha)
     return min([math.inf] + [b for b in bounds if b is not None])
+
+
 RL_SCHEMA = {
     "seeds": Int(1, 100),
     "episodes": Int(1, 10**6),
