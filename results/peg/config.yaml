@@ -41,9 +41,6 @@ rl:
   - mprrl_hardmax
   - mprrl_uniform
   - mprrl_adaptive_pp
-  - mprrl_hardmax_pp
-  - mprrl_uniform_pp
-  - mprrl_adaptive_dyn
   - spirl
   - spirl_oracle
   - sac
@@ -66,12 +63,13 @@ rl:
   init_alpha: 1.0
   target_divergence: 5.0
   max_alpha: null
+  multi_prior_max_alpha: 1.0
   alpha_target: above_floor
   skill_time_limit_done: true
   policy_min_log_std: -10.0
   target_entropy: -8.0
   warmup_episodes: 50
-  skill_updates_per_step: 4
+  skill_updates_per_step: 2
   flat_updates_per_step: 1
   eval_period: 20
   eval_episodes: 20
