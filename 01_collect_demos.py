@@ -19,6 +19,7 @@ same format; success is recorded, not required). Writes, under artifacts_dir/dem
 import json
 import time
 
+import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import matplotlib
 import numpy as np
 import pandas as pd

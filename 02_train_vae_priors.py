@@ -23,6 +23,7 @@ the same decoded from the posterior mean. Outputs in artifacts_dir/skills/:
   python 02_train_vae_priors.py [--profile smoke] [--case hexagon] [--force] [key=value ...]
 """
 
+import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt

@@ -24,6 +24,7 @@ Outputs in artifacts_dir/discriminator/, for <model> = <case> and <case>_dynamic
   python 03_train_discriminator.py [--profile smoke] [--case hexagon] [--force] [key=value ...]
 """
 
+import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt

@@ -34,6 +34,7 @@ target), with config.yaml beside them.
 import json
 from pathlib import Path
 
+import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt

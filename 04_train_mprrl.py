@@ -35,6 +35,7 @@ import sys
 import time
 from pathlib import Path
 
+import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import numpy as np
 import pandas as pd
 import torch

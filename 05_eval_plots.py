@@ -37,6 +37,7 @@ import sys
 from pathlib import Path
 from typing import NamedTuple
 
+import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import matplotlib
 matplotlib.use("Agg")  # headless
 import matplotlib.pyplot as plt

@@ -23,10 +23,11 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-import numpy as np
-import torch
-
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
 from learners import fastmlp, sac  # noqa: E402
 from learners.nets import GaussianMLP, SquashedGaussianActor  # noqa: E402
 from torch.utils._python_dispatch import TorchDispatchMode  # noqa: E402

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
 import numpy as np  # noqa: E402
 import pybullet  # noqa: E402
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 

@@ -27,6 +27,7 @@ package and its section, not editing stages 02-04. Its module domain.py provides
 and a schema module domains/<name>/schema.py with SCHEMA ({dotted key: validator} of its own keys)
 that imports nothing heavy: the config reads it before any stage runs.
 """
+import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import importlib
 
 DOMAINS = ("peg", "maze")

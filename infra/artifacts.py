@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from infra import numerics
 from infra.config import dump
 
 # Which stage makes which artifact folder (for the "missing input" message).
@@ -186,8 +187,10 @@ def eval_reset_seeds(master_seed, n):
 
 # ---- skip what is up to date: a fingerprint of settings, inputs and code, written last ----------
 def fingerprint(settings, files=()):
-    """Hash of `settings` (JSON-able) and the bytes of `files` (input artifacts, source code)."""
+    """Hash of `settings` (JSON-able), the numerics mode (pinned or native: other numbers) and the bytes of
+    `files` (input artifacts, source code)."""
     h = hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode())
+    h.update(f"numerics={numerics.mode()}".encode())
     for path in files:
         h.update(Path(path).read_bytes())
     return h.hexdigest()

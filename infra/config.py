@@ -16,6 +16,8 @@ from pathlib import Path
 
 import yaml
 
+from infra import numerics
+
 from domains import DOMAINS, domain_schema, domain_tasks
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -449,6 +451,11 @@ def make_parser(doc):
 
 def from_cli(parser, argv=None):
     """Parse the command line and resolve the config; on a bad value print it and exit 2."""
+    try:
+        numerics.check()  # every stage: numpy and torch loaded under the pinned CPU numerics
+    except RuntimeError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
     args = parser.parse_args(argv)
     try:
         cfg = load(args.profile, args.overrides, args.params)

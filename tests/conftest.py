@@ -4,11 +4,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+import infra  # noqa: E402, F401  (first: pins the CPU numerics before numpy and torch load)
 import pytest
 import torch
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 STAGES = {1: "01_collect_demos.py", 2: "02_train_vae_priors.py", 3: "03_train_discriminator.py",
           3.5: "03b_check_gates.py", 4: "04_train_mprrl.py", 5: "05_eval_plots.py"}

@@ -14,6 +14,7 @@ these rows in the gate table.
 """
 import sys
 import time
+import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import numpy as np
 
 from domains.maze import expert as ex
