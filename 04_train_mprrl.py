@@ -22,6 +22,13 @@ digest checkpoint.pt.sha256 is checked on load, and a corrupt or truncated one i
 restarts from scratch), and summary.json last. A run with summary.json is skipped unless --force (then
 it restarts from scratch).
 
+The run store (infra/run_store.py): a finished run's progress.csv, eval.csv and summary.json are copied, with
+their digests and the run's provenance.json (fingerprints, commit, CPU, torch/MKL, wall time, date), into
+results_dir/runs/<case>/<method>/seed<k>/, which is committed with the results. A run the store holds with
+today's fingerprint counts as done without --force: its tables are copied into artifacts_dir (no checkpoint.pt)
+and it is skipped, so a grid can be finished over several sittings or machines. The fingerprint hashes the
+run's input models, so they must exist (make rl makes them first).
+
   python 04_train_mprrl.py                                   # every case, method, seed
   python 04_train_mprrl.py --case hexagon --method mprrl_adaptive --seed 0
   python 04_train_mprrl.py --list-runs                       # case/method/seedK per line (Makefile)
@@ -41,7 +48,7 @@ import torch
 from tqdm import tqdm
 
 import domains
-from infra import artifacts, config
+from infra import artifacts, config, run_store
 from learners import fastmlp, nets, sac, weights
 
 METHODS = config.METHODS
@@ -101,8 +108,8 @@ def method_inputs(cfg, case, method):
     return [skills / case / "skill_model.pt"] + disc
 
 
-def run_fingerprint(cfg, case, method, k):
-    """Hash of what a run's numbers depend on: settings, the models it reads, the code.
+def run_settings(cfg, case, method, k):
+    """What a run's numbers depend on besides its input models: (settings, code files).
 
     rl.seeds and rl.methods only choose runs, so they are left out; plots, skills etc. reach a run
     only through the model files, whose bytes are hashed. What the method is (config.METHODS) and its
@@ -112,8 +119,25 @@ def run_fingerprint(cfg, case, method, k):
                 "env": cfg.env.to_dict(), "rl": rl, "method_spec": METHODS[method],
                 "max_alpha": config.alpha_bound(cfg.rl, method)}
     code = [__file__, sac.__file__, fastmlp.__file__, nets.__file__, weights.__file__]
-    code += domains.get(cfg.domain).CODE["env"]
+    return settings, code + domains.get(cfg.domain).CODE["env"]
+
+
+def settings_fingerprint(cfg, case, method, k):
+    """The settings-and-code half of a run's fingerprint: computable without artifacts (the run store keeps it,
+    so a checkout without the models can still tell a stale stored run)."""
+    return artifacts.fingerprint(*run_settings(cfg, case, method, k))
+
+
+def run_fingerprint(cfg, case, method, k):
+    """Hash of what a run's numbers depend on: settings, the models it reads, the code."""
+    settings, code = run_settings(cfg, case, method, k)
     return artifacts.fingerprint(settings, code + [artifacts.require(p) for p in method_inputs(cfg, case, method)])
+
+
+def input_digests(cfg, case, method):
+    """{path under artifacts_dir: SHA-256} of the models a run reads (for its provenance)."""
+    return {str(p.relative_to(cfg.artifacts_dir)): run_store.sha256(p.read_bytes())
+            for p in method_inputs(cfg, case, method)}
 
 
 def load_method(cfg, case, method):
@@ -310,10 +334,15 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     run_dir = Path(cfg.artifacts_dir) / "rl" / case / method / f"seed{k}"  # made by its first write, after the inputs
     summary_path, ckpt_path = run_dir / "summary.json", run_dir / "checkpoint.pt"
     stamp = run_fingerprint(cfg, case, method, k)
+    if not force and (summary := from_store(cfg, (case, method, k), stamp, run_dir)) is not None:
+        return summary
     if summary_path.exists():
         if not force and artifacts.is_up_to_date(run_dir, stamp):
+            summary = json.loads(summary_path.read_text())
+            if stored_run(cfg, (case, method, k), stamp) is None:  # finished before it could be stored
+                store_run(cfg, run_dir, (case, method, k), stamp, summary["wall_time_s"], backfilled=True)
             print(f"[{case}/{method}/seed{k}] complete and up to date; skipped (--force to rerun)")
-            return json.loads(summary_path.read_text())
+            return summary
         # forced, or made with other settings, models or code: start afresh (summary first, so no stale target)
         summary_path.unlink()
         ckpt_path.unlink(missing_ok=True)
@@ -396,9 +425,59 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     bar.close()
     env.close()
 
-    # -- summary, written last (the Makefile's target for the run) --
-    return artifacts.finish_run(run_dir, stamp, (case, method, k), pd.DataFrame(state["progress"]), state["evals"],
-                                time.perf_counter() - t0, updates=state["updates"])
+    # -- summary, written last (the Makefile's target for the run); then the copy in the run store --
+    summary = artifacts.finish_run(run_dir, stamp, (case, method, k), pd.DataFrame(state["progress"]),
+                                   state["evals"], time.perf_counter() - t0, updates=state["updates"])
+    store_run(cfg, run_dir, (case, method, k), stamp, summary["wall_time_s"])
+    return summary
+
+
+# ---- the run store (infra/run_store.py): finished runs' tables and provenance, committed with the results ----
+def run_name(run):
+    case, method, k = run
+    return f"{case}/{method}/seed{k}"
+
+
+def store_run(cfg, run_dir, run, stamp, wall_time_s, backfilled=False):
+    run_store.store_run(cfg, run_dir, run, stamp, settings_fingerprint(cfg, *run), input_digests(cfg, *run[:2]),
+                        wall_time_s, backfilled=backfilled)
+
+
+def stored_run(cfg, run, stamp):
+    """(folder, provenance) of the run in the store if it was made with this fingerprint, else None (a corrupt
+    stored copy: a warning, and the run is made and stored again)."""
+    try:
+        found = run_store.stored(cfg, *run)
+    except run_store.CorruptStoredRun as e:
+        print(f"warning: [{run_name(run)}] {e}; the run is redone", flush=True)
+        return None
+    return found if found is not None and found[1]["fingerprint"] == stamp else None
+
+
+def from_store(cfg, run, stamp, run_dir):
+    """A run the store holds with today's fingerprint that run_dir does not hold complete: its tables are
+    copied into run_dir (summary.json last: the Makefile's target) and its summary returned; else None. A
+    checkpoint.pt there is another or an unfinished run's: it goes, once the stored files have been read."""
+    if (run_dir / "summary.json").exists() and artifacts.is_up_to_date(run_dir, stamp):
+        return None  # complete here as well: train_run's own skip
+    found = stored_run(cfg, run, stamp)
+    if found is None:
+        return None
+    data = run_store.read_files(*found)
+    (run_dir / "summary.json").unlink(missing_ok=True)
+    for path in (run_dir / "checkpoint.pt", artifacts.digest_path(run_dir / "checkpoint.pt")):
+        path.unlink(missing_ok=True)
+    run_store.restore(data, run_dir, stamp)
+    print(f"[{run_name(run)}] in the run store with today's fingerprint ({found[0]}); its tables "
+          f"copied to {run_dir}, skipped (--force to rerun)")
+    return json.loads(data["summary.json"])
+
+
+def is_done(cfg, case, method, k):
+    """train_run would skip the run: complete in artifacts_dir or in the run store with today's fingerprint."""
+    stamp, run_dir = run_fingerprint(cfg, case, method, k), Path(cfg.artifacts_dir) / "rl" / case / method / f"seed{k}"
+    return ((run_dir / "summary.json").exists() and artifacts.is_up_to_date(run_dir, stamp)) or \
+        stored_run(cfg, (case, method, k), stamp) is not None
 
 
 def main():

@@ -5,6 +5,10 @@
 #   make bench     simulation and SAC-update speed, and the SB3 peer script on tiny settings
 #   make peer      SB3's SAC (defaults) on the registered peg env, rl.seeds seeds of PEER_CASE (both cores)
 #   make demos | skills | discriminator | gates | rl | plots    one stage (and what it needs)
+#   make rl        reruns only the runs whose fingerprint differs from the run store's (results/<domain>/runs,
+#                  committed): a stored run with today's fingerprint is copied into artifacts/ and skipped, so a
+#                  grid can be finished over several sittings or machines (the models are made first: the
+#                  fingerprint hashes them)
 #   make rl RUNNER=ray [RAY_ADDRESS=host:port]   the RL runs as Ray tasks, on this machine or a cluster
 #                  (installs requirements-cluster.txt; see README "Running on a cluster")
 # Choose a domain with DOMAIN=maze (default: `all` and `smoke` run every domain the profile runs, a single
@@ -134,7 +138,8 @@ $(GATES): 03b_check_gates.py $(SKILLS) $(DISC) $(SIM_CODE) $(NET_CODE)
 
 # One RL run per target: $* is <case>/<method>/seed<k>, so `make -j2` runs two at a time.
 # The stage itself skips a run whose fingerprint (settings, models, code) is unchanged, so touching
-# params.yaml for another stage does not retrain; an incomplete run resumes from its checkpoint.
+# params.yaml for another stage does not retrain; an incomplete run resumes from its checkpoint. A run the
+# run store holds with that fingerprint is skipped too: the stage writes its target from the store's copy.
 $(ART)/rl/%/summary.json: 04_train_mprrl.py learners/sac.py learners/weights.py $(SKILLS) $(DISC) $(GATES) \
                           $(SIM_CODE) $(NET_CODE)
 	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --case $(word 1,$(subst /, ,$*)) \

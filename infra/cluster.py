@@ -45,12 +45,9 @@ def log_path(cfg, run):
 
 
 def is_complete(stage, cfg, run):
-    """train_run's own skip test: summary.json present and the run's fingerprint unchanged."""
-    case, method, k = run
-    run_dir = Path(cfg.artifacts_dir) / "rl" / case / method / f"seed{k}"
+    """train_run's own skip test: complete with today's fingerprint in artifacts_dir or in the run store."""
     try:
-        return (run_dir / "summary.json").exists() and \
-            artifacts.is_up_to_date(run_dir, stage.run_fingerprint(cfg, case, method, k))
+        return stage.is_done(cfg, *run)
     except SystemExit:  # a missing input: the run's task reports it
         return False
 

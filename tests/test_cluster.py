@@ -40,8 +40,8 @@ def artifacts_with(src, dst, files=INPUTS):
 
 
 def stage04(art, *extra, overrides=(), check=True):
-    return run_stage("04_train_mprrl.py", "--profile", "smoke", f"artifacts_dir={art}", *overrides, *extra,
-                     check=check)
+    return run_stage("04_train_mprrl.py", "--profile", "smoke", f"artifacts_dir={art}",
+                     f"results_dir={art / 'results'}", *overrides, *extra, check=check)
 
 
 def run_files(run):
@@ -100,7 +100,8 @@ def test_second_submission_runs_nothing_and_a_failed_run_is_listed(ray_grid, ray
     assert f"FAILED {CASE}/bc_sac/seed0: " in proc.stdout
     rerun = re.search(r"rerun: (.*)", proc.stdout).group(1)
     assert rerun.endswith(f"04_train_mprrl.py --profile smoke artifacts_dir={ray_grid} "
-                          f"'rl.methods=[mprrl_adaptive, sac, bc_sac]' --case {CASE} --method bc_sac --seed 0")
+                          f"results_dir={ray_grid / 'results'} 'rl.methods=[mprrl_adaptive, sac, bc_sac]' "
+                          f"--case {CASE} --method bc_sac --seed 0")
     assert {k: v for k, v in file_times(ray_grid / "rl").items() if "bc_sac" not in str(k)} == before
     missing.unlink()
 
@@ -114,8 +115,8 @@ def test_killed_worker_is_retried_and_its_run_resumes_to_the_same_numbers(smoke_
     art = artifacts_with(smoke_chain.upto(3), tmp_path / "ray")
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONHASHSEED="0")
     driver = subprocess.Popen([sys.executable, str(ROOT / "04_train_mprrl.py"), "--profile", "smoke",
-                               f"artifacts_dir={art}", *overrides, *args, "--launcher", "ray",
-                               "--address", ray_address], cwd=ROOT, env=env, text=True,
+                               f"artifacts_dir={art}", f"results_dir={art / 'results'}", *overrides, *args,
+                               "--launcher", "ray", "--address", ray_address], cwd=ROOT, env=env, text=True,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     progress, log = art / f"rl/{CASE}/sac/seed0/progress.csv", art / f"logs/rl/{CASE}.sac.seed0.log"
     deadline = time.monotonic() + 300
@@ -132,6 +133,10 @@ def test_killed_worker_is_retried_and_its_run_resumes_to_the_same_numbers(smoke_
     assert 2 <= resumed < 8
     run = f"rl/{CASE}/sac/seed0"
     assert run_files(art / run) == run_files(direct / run)
+    stored = art / f"results/runs/{CASE}/sac/seed0"  # the retried run is in the run store, as the direct one
+    assert run_files(stored) == run_files(direct / f"results/runs/{CASE}/sac/seed0") == run_files(art / run)
+    fingerprint = (art / run / "fingerprint.txt").read_text()
+    assert json.loads((stored / "provenance.json").read_text())["fingerprint"] == fingerprint
 
 
 # ---- checkpoint integrity (both launchers: it lives in train_run) ----

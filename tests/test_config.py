@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from domains import DOMAINS
-from infra import artifacts, config
+from infra import artifacts, cluster, config, run_store
 from conftest import ROOT, STAGES, run_stage
 
 
@@ -219,6 +219,17 @@ def test_committed_results_of_the_defaults_are_not_stale(domain, folder, overrid
     differ = {k: (recorded.get(k), resolved.get(k)) for k in set(recorded) | set(resolved)
               if not k.startswith(skip) and recorded.get(k) != resolved.get(k)}
     assert not differ, f"{folder} was made with other settings (recorded, today): {differ}"
+
+
+@pytest.mark.parametrize("domain, folder, overrides", CURRENT_RESULTS)
+def test_committed_run_store_of_the_defaults_is_not_stale(domain, folder, overrides):
+    """Every run in a committed run store (<folder>/runs, infra/run_store.py) was made by today's code and
+    params.yaml: its stored settings-and-code fingerprint equals today's. The models' half of the fingerprint
+    needs artifacts CI does not have; stage 04 checks the whole one before it counts a stored run as done."""
+    stage = cluster.load_stage()
+    cfg = config.load(overrides=[f"domain={domain}", *overrides, f"results_dir={ROOT / folder}"])
+    stale = run_store.stale_runs(cfg, stage.settings_fingerprint)
+    assert not stale, f"{len(stale)} stored run(s) of {folder}/runs are stale (rerun them): {stale[:5]}"
 
 
 def test_the_alpha_bound_binds_the_multi_prior_methods_only():

@@ -50,8 +50,9 @@ def isolated_artifacts(src, dst, files):
 
 
 def stage04(art, *extra, overrides=()):
-    # overrides go in one contiguous block (argparse's positional list)
-    return run_stage("04_train_mprrl.py", "--profile", "smoke", f"artifacts_dir={art}", *overrides, *extra)
+    # overrides go in one contiguous block (argparse's positional list); the run store under art too
+    return run_stage("04_train_mprrl.py", "--profile", "smoke", f"artifacts_dir={art}",
+                     f"results_dir={art / 'results'}", *overrides, *extra)
 
 
 @pytest.fixture(scope="module")
@@ -149,6 +150,7 @@ def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, metho
     full = {f: (run / f).read_bytes() for f in ["progress.csv", "eval.csv"]}
     full_summary = json.loads((run / "summary.json").read_text())
     shutil.rmtree(art / "rl")
+    shutil.rmtree(art / "results")  # the run store too: it would count the run as done
 
     out = stage04(art, *args, "--stop-after-episodes", "2", overrides=overrides).stdout
     assert "stopped after 2 episodes" in out
