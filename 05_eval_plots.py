@@ -33,6 +33,7 @@ The peer curve: when bench/peer_sb3.py's runs exist (artifacts_dir/peer/<case>/s
 by `make peer`), SB3's SAC is drawn and tabled as method `sb3_sac` beside the kit's `sac`.
 """
 import io
+import re
 import sys
 from pathlib import Path
 from typing import NamedTuple
@@ -47,7 +48,7 @@ import torch
 from PIL import Image, ImageDraw, ImageFont
 
 import domains
-from infra import artifacts, config
+from infra import artifacts, config, run_store
 from learners import demo_data, nets, rollout, stats
 
 # Told apart in print: MPR-RL variants share blues and solid lines (product prior: dash-dot; dynamics
@@ -79,11 +80,13 @@ SCORES = {
 
 
 class Run(NamedTuple):
-    """One complete run: its seed, folder, stage 04's progress.csv (sorted by episode) and eval.csv."""
+    """One complete run: its seed, folder (where its checkpoint.pt is, if it has one), stage 04's progress.csv
+    (sorted by episode) and eval.csv, and its provenance.json where it is in the run store (else None)."""
     seed: int
     dir: Path
     progress: pd.DataFrame
     evals: pd.DataFrame
+    provenance: dict | None = None
 
 
 def main():
@@ -92,6 +95,9 @@ def main():
     runs, warnings = load_runs(cfg)  # every checkpoint's digest checked here: a bad one writes nothing
     curves = write_curves(cfg, runs, results_dir)
     tables = write_tables(cfg, domain, runs, curves, results_dir)
+    tables["provenance"] = provenance_rows(runs)
+    tables["no_checkpoint"] = sum(not (r.dir / "checkpoint.pt").exists() for (_, m), rs in runs.items() if m != PEER
+                                  for r in rs)
     videos_drawn = write_videos(cfg, domain, runs, results_dir)
     domain_lines = domain.results(cfg, runs, results_dir)  # the domain's own figures and tables
     write_markdown(cfg, tables, videos_drawn, domain_lines, warnings, results_dir)
@@ -131,14 +137,20 @@ def write_tables(cfg, domain, runs, curves, results_dir):
 
 
 def write_videos(cfg, domain, runs, results_dir):
-    """rollout_<case>.gif and rollouts.csv; returns the cases drawn."""
-    rows, drawn = [], []
+    """rollout_<case>.gif and rollouts.csv; returns {case: "drawn", or "kept" where the GIF of an earlier stage 05
+    stays because this one cannot draw it (no checkpoint.pt here: the runs came from the run store)}."""
+    rows, drawn = [], {}
     for case in cfg.cases:
         note = rollout_video(cfg, domain, case, runs, results_dir, rows)
-        if note:
-            print(f"WARNING: rollout_{case}.gif skipped: {note}", file=sys.stderr)
+        if not note:
+            drawn[case] = "drawn"
+        elif (results_dir / f"rollout_{case}.gif").exists():
+            print(f"WARNING: rollout_{case}.gif not remade: {note}; the one in {results_dir} is kept",
+                  file=sys.stderr)
+            drawn[case] = "kept"
+            rows += kept_rows(results_dir / "rollouts.csv", case)
         else:
-            drawn.append(case)
+            print(f"WARNING: rollout_{case}.gif skipped: {note}", file=sys.stderr)
     if rows:
         artifacts.save_csv(results_dir / "rollouts.csv", pd.DataFrame(rows))
     return drawn
@@ -159,25 +171,27 @@ def write_markdown(cfg, tables, videos_drawn, domain_lines, warnings, results_di
 # ----------------------------------------------------------------------------------------------
 def load_runs(cfg):
     """runs[(case, method)] = [Run, ...] of the complete runs (and the peer's, where `make peer` ran), and
-    warnings naming the configured runs that are missing or incomplete (exits if there is no run at all)."""
+    warnings naming the configured runs that are missing or incomplete (exits if there is no run at all).
+    A run is read from the run store (results_dir/runs, infra/run_store.py) where it is stored, else from
+    artifacts_dir/rl; its checkpoint.pt (videos, domain figures) is used only where artifacts_dir holds the
+    same run as the store."""
     rl_dir, n_seeds = Path(cfg.artifacts_dir) / "rl", cfg.rl.seeds
     runs, warnings = {}, []
     for case in cfg.cases:
         for method in cfg.rl.methods:
             runs[case, method] = []
             for seed in range(n_seeds):
-                run_dir = rl_dir / case / method / f"seed{seed}"
-                if not (run_dir / "summary.json").exists():
-                    state = "incomplete (no summary.json)" if run_dir.exists() else "missing"
-                    warnings.append(f"{case}/{method}/seed{seed}: {state}")
+                run = find_run(cfg, case, method, seed, rl_dir / case / method / f"seed{seed}")
+                if isinstance(run, str):
+                    warnings.append(f"{case}/{method}/seed{seed}: {run}")
                     continue
-                if (run_dir / "checkpoint.pt").exists():  # read later (videos, domain figures)
-                    rollout.load_checkpoint(run_dir / "checkpoint.pt", verify_only=True)
-                runs[case, method].append(read_run(seed, run_dir))
+                if (run.dir / "checkpoint.pt").exists():  # read later (videos, domain figures)
+                    rollout.load_checkpoint(run.dir / "checkpoint.pt", verify_only=True)
+                runs[case, method].append(run)
     if not any(runs.values()):
-        artifacts.fail(f"no complete RL run under {rl_dir} (no summary.json for any configured "
-                       f"case/method/seed); they are made by {artifacts.MADE_BY['rl']}; run that first "
-                       f"(with the same --profile and artifacts_dir).")
+        artifacts.fail(f"no complete RL run under {rl_dir} nor in the run store {run_store.root(cfg)} (no "
+                       f"summary.json for any configured case/method/seed); they are made by "
+                       f"{artifacts.MADE_BY['rl']}; run that first (with the same --profile and artifacts_dir).")
     if warnings:
         print(f"\nWARNING: {len(warnings)} of {len(cfg.cases) * len(cfg.rl.methods) * n_seeds} configured "
               f"runs are not complete and are left out of the curves and table:", file=sys.stderr)
@@ -187,18 +201,44 @@ def load_runs(cfg):
     return runs, warnings
 
 
-def read_run(seed, run_dir):
-    return Run(seed, run_dir, pd.read_csv(run_dir / "progress.csv").sort_values("episode"),
-               pd.read_csv(run_dir / "eval.csv"))
+def find_run(cfg, case, method, seed, art_dir):
+    """The run's Run, from the store if it holds it (its files checked against their digests: a bad one stops
+    the stage), else from art_dir; or why there is none ("missing", "incomplete ...")."""
+    try:
+        found = run_store.stored(cfg, case, method, seed)
+    except run_store.CorruptStoredRun as e:
+        artifacts.fail(f"{e}; it is made by {artifacts.MADE_BY['rl']}: remake it with `python 04_train_mprrl.py "
+                       f"--profile {cfg.profile} --case {case} --method {method} --seed {seed}` (which stores "
+                       f"artifacts_dir's copy again, or reruns the run), or `git checkout -- "
+                       f"{run_store.run_dir(cfg, case, method, seed)}`")
+    in_artifacts = (art_dir / "summary.json").exists()
+    if found is None:
+        if not in_artifacts:
+            return "incomplete (no summary.json)" if art_dir.exists() else "missing"
+        return read_run(seed, art_dir)
+    folder, record = found
+    same = in_artifacts and (art_dir / "summary.json").read_bytes() == (folder / "summary.json").read_bytes()
+    if in_artifacts and not same:
+        print(f"WARNING: {art_dir} is another run than the store's {folder}: the store's tables are used, "
+              f"not its checkpoint.pt", file=sys.stderr)
+    return read_run(seed, folder, art_dir if same else folder, record)
+
+
+def read_run(seed, tables_dir, run_dir=None, provenance=None):
+    """A Run of the tables in tables_dir; run_dir is where its checkpoint.pt would be (default: tables_dir)."""
+    return Run(seed, Path(run_dir or tables_dir), pd.read_csv(tables_dir / "progress.csv").sort_values("episode"),
+               pd.read_csv(tables_dir / "eval.csv"), provenance)
 
 
 def peer_runs(cfg):
     """{(case, "sb3_sac"): [Run]} of the complete peer runs (bench/peer_sb3.py, `make peer`):
-    artifacts_dir/peer/<case>/sb3_sac/seed<k>/ with summary.json, stage 04's tables."""
+    artifacts_dir/peer/<case>/sb3_sac/seed<k>/ with summary.json, stage 04's tables (or their copies in the
+    run store)."""
     found = {}
     for case in cfg.cases:
-        run_dirs = [(k, Path(cfg.artifacts_dir) / "peer" / case / PEER / f"seed{k}") for k in range(cfg.rl.seeds)]
-        seed_runs = [read_run(k, d) for k, d in run_dirs if (d / "summary.json").exists()]
+        seed_runs = [find_run(cfg, case, PEER, k, Path(cfg.artifacts_dir) / "peer" / case / PEER / f"seed{k}")
+                     for k in range(cfg.rl.seeds)]
+        seed_runs = [r for r in seed_runs if not isinstance(r, str)]
         if seed_runs:
             found[case, PEER] = seed_runs
     return found
@@ -406,13 +446,33 @@ def table_per_case(cfg, make_rows, csv_path, what):
     tables = {case: make_rows(case) for case in cfg.cases}
     for case, found in tables.items():
         if isinstance(found, str):
-            print(f"WARNING: {what.format(case=case)} skipped: {found}", file=sys.stderr)
+            kept = kept_rows(csv_path, case)  # an earlier stage 05's rows, made when the inputs were there
+            print(f"WARNING: {what.format(case=case)} not remade: {found}"
+                  + (f"; its rows in {csv_path} are kept" if kept else ""), file=sys.stderr)
+            tables[case] = regroup(kept) if kept else found
     tables = {case: found for case, found in tables.items() if not isinstance(found, str)}
     flat = [dict(case=c, **({} if g is None else {"group": g}), **row) for c, found in tables.items()
             for g, rows in (found.items() if isinstance(found, dict) else [(None, found)]) for row in rows]
     if flat:
         artifacts.save_csv(csv_path, pd.DataFrame(flat))
     return tables
+
+
+def kept_rows(csv_path, case):
+    """The rows of `case` in the table an earlier stage 05 wrote at csv_path (for an output whose inputs, models
+    or checkpoints, are absent now: stage 05 on the run store alone), or [] if there are none."""
+    if not Path(csv_path).exists():
+        return []
+    table = pd.read_csv(csv_path)
+    return table[table.case == case].to_dict("records") if "case" in table else []
+
+
+def regroup(rows):
+    """table_per_case's {group: rows} (or rows) of a case's rows as saved in its CSV (case, group, ...)."""
+    strip = lambda r: {k: v for k, v in r.items() if k not in ("case", "group")}
+    if "group" not in rows[0]:
+        return [strip(r) for r in rows]
+    return {g: [strip(r) for r in rows if r["group"] == g] for g in dict.fromkeys(r["group"] for r in rows)}
 
 
 def prior_rollouts(cfg, domain, case):
@@ -624,9 +684,51 @@ def results_markdown(cfg, tables, videos_drawn, domain_lines, warnings):
         lines += [f"![{case} learning curves]({case}_curves.png)", ""]
         if case in videos_drawn:
             lines += [f"![{case} rollouts](rollout_{case}.gif)", ""]
+            if videos_drawn[case] == "kept":
+                lines += [f"(rollout_{case}.gif and its rows of rollouts.csv are kept from an earlier stage 05: "
+                          f"this one had no checkpoint.pt of the runs.)", ""]
     if warnings:
         lines += [f"Runs not complete ({len(warnings)}): " + ", ".join(warnings), ""]
+    if tables["no_checkpoint"]:
+        lines += [f"{tables['no_checkpoint']} run(s) have no checkpoint.pt in artifacts_dir (read from the run store "
+                  f"alone): what is drawn from checkpoints or models and could not be remade (rollout GIFs, the "
+                  f"domain's figures, the tables of the priors and discriminators) is left as an earlier stage 05 "
+                  f"made it, or left out.", ""]
+    lines += provenance_section(tables["provenance"])
     return "\n".join(lines)
+
+
+def provenance_rows(runs):
+    """One row per group of runs made with the same commit, CPU and numerics (the runs' provenance.json in the
+    run store); runs read from artifacts_dir alone form a group without provenance."""
+    groups = {}
+    for (case, method), seed_runs in runs.items():
+        for r in seed_runs:
+            p = r.provenance or {}
+            mkl = re.search(r"Version ([\w.]+)", p.get("mkl") or "")
+            commit = "not in the run store" if not p else \
+                f"`{(p['commit'] or 'unknown')[:10]}`" + (" (uncommitted changes)" if p["dirty"] else "")
+            key = (commit,
+                   p.get("cpu", {}).get("model", "-"), ", ".join(p.get("cpu", {}).get("flags") or []) or "-",
+                   p.get("cpu_capability", "-"), p.get("torch", "-"), mkl.group(1) if mkl else "-",
+                   " ".join(f"{k}={v}" for k, v in sorted(p.get("env", {}).items())) or "-")
+            group = groups.setdefault(key, {"cases": {}, "dates": []})
+            group["cases"][case] = group["cases"].get(case, 0) + 1
+            group["dates"] += [p["date"][:10]] if p else []
+    return [dict(zip(("commit", "cpu", "flags", "aten", "torch", "mkl", "env"), key),
+                 runs=sum(g["cases"].values()), cases=", ".join(f"{c} {n}" for c, n in g["cases"].items()),
+                 dates=" to ".join(dict.fromkeys([min(g["dates"]), max(g["dates"])])) if g["dates"] else "-")
+            for key, g in groups.items()]
+
+
+def provenance_section(rows):
+    """results.md's table of where the runs were made (commit, CPU, torch / MKL, numerics settings)."""
+    return ["## Where the runs were made", "",
+            "From the run store (runs/<case>/<method>/seed<k>/provenance.json beside this file): the runs of "
+            "one commit, CPU and numerics form a group.", ""] + markdown_rows(rows, [
+        ("runs", "runs"), ("per case", "cases"), ("commit", "commit"), ("CPU", "cpu"), ("CPU flags", "flags"),
+        ("ATen code path", "aten"), ("torch", "torch"), ("MKL", "mkl"), ("numerics env", "env"),
+        ("dates", "dates")])
 
 
 def markdown_preamble(cfg):
