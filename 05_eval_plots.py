@@ -1,10 +1,15 @@
 """Stage 05: learning curves, results tables with their uncertainty, and the domain's own figures, from
 stage 04's runs.
 
-Reads every run artifacts_dir/rl/<case>/<method>/seed<k>/ of the configured cases, methods and seeds.
-A run counts only when complete (its summary.json exists); missing or unfinished runs are listed as
-warnings, in the table (n_seeds, "missing") and in the figure legends ("2/3 seeds", "no runs"). Every
-complete run's checkpoint.pt is checked against its digest before anything is written.
+Reads every run of the configured cases, methods and seeds from the run store results_dir/runs/<case>/<method>/
+seed<k>/ (infra/run_store.py: stage 04's copy of each finished run's tables, committed with the results), else
+from artifacts_dir/rl/<case>/<method>/seed<k>/. A run counts only when complete (its summary.json exists);
+missing or unfinished runs are listed as warnings, in the table (n_seeds, "missing") and in the figure legends
+("2/3 seeds", "no runs"). Every stored file is checked against its digest, and every complete run's checkpoint.pt
+against its own, before anything is written. From the store alone (no artifacts_dir) the curves, results,
+improvement and diagnostics are remade byte for byte; what needs the models or the runs' checkpoints (rollout
+GIFs, prior rollouts, the discriminators' table, the domain's figures) is kept as an earlier stage 05 made it
+(its CSV rows reused in results.md where the stage can) and remade by `make rl plots` with the artifacts.
 
 Headline: the deterministic policy (mean skill / mean action) on rl.eval_episodes fixed reset seeds
 every rl.eval_period training episodes (stage 04's eval.csv), mean and POPULATION std (ddof=0) over
@@ -447,8 +452,8 @@ def table_per_case(cfg, make_rows, csv_path, what):
     for case, found in tables.items():
         if isinstance(found, str):
             kept = kept_rows(csv_path, case)  # an earlier stage 05's rows, made when the inputs were there
-            print(f"WARNING: {what.format(case=case)} not remade: {found}"
-                  + (f"; its rows in {csv_path} are kept" if kept else ""), file=sys.stderr)
+            print(f"WARNING: {what.format(case=case)} " + (f"not remade: {found}; its rows in {csv_path} are kept"
+                                                           if kept else f"skipped: {found}"), file=sys.stderr)
             tables[case] = regroup(kept) if kept else found
     tables = {case: found for case, found in tables.items() if not isinstance(found, str)}
     flat = [dict(case=c, **({} if g is None else {"group": g}), **row) for c, found in tables.items()
