@@ -9,7 +9,8 @@ missing or unfinished runs are listed as warnings, in the table (n_seeds, "missi
 against its own, before anything is written. From the store alone (no artifacts_dir) the curves, results,
 improvement and diagnostics are remade byte for byte; what needs the models or the runs' checkpoints (rollout
 GIFs, prior rollouts, the discriminators' table, the domain's figures) is kept as an earlier stage 05 made it
-(its CSV rows reused in results.md where the stage can) and remade by `make rl plots` with the artifacts.
+(its CSV rows reused in results.md where the stage can); it is remade by stage 05 once artifacts_dir holds the
+models again (make skills discriminator) and the checkpoints of the runs it draws (04 --force on those runs).
 
 Headline: the deterministic policy (mean skill / mean action) on rl.eval_episodes fixed reset seeds
 every rl.eval_period training episodes (stage 04's eval.csv), mean and POPULATION std (ddof=0) over
