@@ -70,6 +70,9 @@ STYLE = {
 PEER = "sb3_sac"  # bench/peer_sb3.py: Stable-Baselines3's SAC with its defaults, the kit's `sac` beside it
 FALLBACK_STYLE = dict(color="black", linestyle="-.", marker="*")
 REFERENCE = "mprrl_adaptive"  # the method whose probability of improvement over every other is tabled
+RULE = ("a method is **better** than another only where the CI of P(improvement) excludes 0.5 and the two "
+        "methods' IQM CIs neither overlap nor touch; where only the P(improvement) CI excludes 0.5 it is a "
+        "**hint**; otherwise their ordering is undecided.")  # stats.verdict decides it
 FEW_SEEDS = 5  # below this many seeds results.md warns that the bootstrap's CIs are too narrow
 # The per-seed scores whose uncertainty is reported: name -> (what it is, score of one run's eval.csv)
 SCORES = {
@@ -117,7 +120,8 @@ def write_curves(cfg, runs, results_dir):
 def write_tables(cfg, domain, runs, curves, results_dir):
     """results.csv, improvement.csv, diagnostics.csv, prior_rollouts.csv, discriminator_on_target.csv and
     config.yaml; returns the tables by name (the per-case evidence ones as {case: rows})."""
-    tables = {"results": results_table(cfg, runs, curves), "improvement": improvement_table(cfg, runs),
+    results = results_table(cfg, runs, curves)
+    tables = {"results": results, "improvement": improvement_table(cfg, runs, results),
               "diagnostics": diagnostics_table(cfg, runs)}
     for name, table in tables.items():
         artifacts.save_csv(results_dir / f"{name}.csv", table)
@@ -356,11 +360,13 @@ def results_table(cfg, runs, curves):
     return pd.DataFrame(rows)
 
 
-def improvement_table(cfg, runs):
+def improvement_table(cfg, runs, results):
     """Per case and score: P(REFERENCE > other) with its 95% bootstrap CI for every other method with
-    runs, and what it decides (`decided`: REFERENCE, the other method, or "undecided" where the CI
-    holds 0.5). No rows for a case where REFERENCE has no runs."""
+    runs, and what it decides by stats.verdict (with both methods' IQM CIs from the results table):
+    `decided` = the winner ("better"), "hint: <winner>", or "undecided". No rows for a case where
+    REFERENCE has no runs."""
     columns = ["case", "score", "reference", "other", "p", "p_lo", "p_hi", "decided"]
+    iqm_ci = results.set_index(["case", "method"])
     tables = []
     for case in cfg.cases:
         methods = methods_of(cfg, case, runs)
@@ -369,12 +375,21 @@ def improvement_table(cfg, runs):
         for score in SCORES:
             table = stats.improvement_table({m: seed_scores(runs[case, m], score) for m in methods}, REFERENCE,
                                             cfg.plots.bootstrap_reps, cfg.seed)
-            verdict = {"a": REFERENCE, "undecided": "undecided"}
-            table["decided"] = [verdict.get(stats.decides(lo, hi, 0.5, 0.5), other)
+            ci = lambda m: tuple(iqm_ci.loc[(case, m), [f"{score}_iqm_lo", f"{score}_iqm_hi"]])
+            table["decided"] = [decided_cell(stats.verdict(lo, hi, ci(REFERENCE), ci(other)), other)
                                 for other, lo, hi in zip(table.other, table.p_lo, table.p_hi)]
             if len(table):
                 tables.append(table.assign(case=case, score=score))
     return pd.concat(tables, ignore_index=True)[columns] if tables else pd.DataFrame(columns=columns)
+
+
+def decided_cell(verdict, other):
+    """improvement.csv's `decided`: the winner's name, "hint: <name>" or "undecided"."""
+    strength, winner = verdict
+    if strength == "undecided":
+        return "undecided"
+    name = REFERENCE if winner == "a" else other
+    return name if strength == "better" else f"hint: {name}"
 
 
 def diagnostics_table(cfg, runs):
@@ -642,8 +657,7 @@ def markdown_preamble(cfg):
             f"({plots.bootstrap_reps} resamples, seed {cfg.seed}); P(`{REFERENCE}` > other) = the probability "
             f"that a random seed of {REFERENCE} scores higher than one of the other method (ties 1/2), 95% CI. "
             f"One seed has no CI.", "",
-            "**Rule: where two methods' CIs overlap, their ordering is undecided (and so where a P(improvement) "
-            "CI holds 0.5).**", ""] + ([
+            f"**Rule** (learners/stats.py, `verdict`): {RULE}", ""] + ([
             f"With {cfg.rl.seeds} seeds the bootstrap's CIs are too narrow (a resample of {cfg.rl.seeds} seeds "
             f"takes few distinct values; every seed below every seed of the other gives P = 0 [0.00, 0.00]): "
             f"read a verdict as a hint.", ""] if 1 < cfg.rl.seeds < FEW_SEEDS else [])
@@ -676,14 +690,15 @@ def improvement_section(improvement, case):
         return [f"P(improvement): `{REFERENCE}` has no runs on {case} (or there is no other method).", ""]
     headers = ["vs method"] + [f"P(>), {SCORES[s][0]} [95% CI] | decided" for s in SCORES]
     lines = [f"Probability of improvement of `{REFERENCE}` over each method (> 0.5: {REFERENCE} tends to win; "
-             f"decided only where the CI excludes 0.5).", "",
+             f"better / hint / undecided by the rule above).", "",
              "| " + " | ".join(headers) + " |",
              "|---|" + "---|---|" * len(SCORES)]
     for other in dict.fromkeys(rows.other):
         cells = []
         for score in SCORES:
             r = rows[(rows.other == other) & (rows.score == score)].iloc[0]
-            cells += [fmt_ci(r.p, r.p_lo, r.p_hi), r.decided if r.decided == "undecided" else f"{r.decided} better"]
+            cells += [fmt_ci(r.p, r.p_lo, r.p_hi), r.decided if ":" in r.decided or r.decided == "undecided"
+                      else f"{r.decided} better"]
         lines.append(f"| vs {other} | " + " | ".join(cells) + " |")
     return lines + [""]
 

@@ -166,7 +166,31 @@ def improvement_table(scores_by_method, reference, reps, seed):
     return pd.DataFrame(rows, columns=["reference", "other", "p", "p_lo", "p_hi"])
 
 
+# Two CIs count as touching when their facing ends are this close: a bootstrap's bounds are float sums, so
+# the same value can come out 1e-16 apart (0.45 and 0.45000000000000007).
+TOUCH_TOL = 1e-9
+
+
 def decides(a_lo, a_hi, b_lo, b_hi):
     """Which interval lies wholly above the other, "a" or "b"; "undecided" if they overlap or touch
-    (or a bound is NaN). For a probability of improvement pass (p_lo, p_hi, 0.5, 0.5)."""
-    return "a" if a_lo > b_hi else "b" if b_lo > a_hi else "undecided"
+    (ends within TOUCH_TOL, or a bound is NaN). For a probability of improvement pass (p_lo, p_hi, 0.5, 0.5)."""
+    return "a" if a_lo - b_hi > TOUCH_TOL else "b" if b_lo - a_hi > TOUCH_TOL else "undecided"
+
+
+# The rule every ordering of two methods a, b in this kit follows (stage 05's improvement table and
+# results.md, and the README's readings):
+#   "better": the CI of P(a > b) excludes 0.5 AND the two methods' IQM CIs neither overlap nor touch,
+#             on the same side (the winner is the side P points to);
+#   "hint":   the CI of P(a > b) excludes 0.5, but the IQM CIs overlap or touch (or one is undefined);
+#   "undecided": otherwise (the P CI holds or touches 0.5, is undefined, or the IQM CIs are separated
+#             the other way round).
+def verdict(p_lo, p_hi, a_iqm_ci, b_iqm_ci):
+    """(strength, winner) of a against b by the rule above: ("better" | "hint", "a" | "b") or
+    ("undecided", None). p_lo, p_hi: the CI of P(a > b); a_iqm_ci, b_iqm_ci: (lo, hi) of each IQM."""
+    by_p = decides(p_lo, p_hi, 0.5, 0.5)
+    if by_p == "undecided":
+        return "undecided", None
+    by_iqm = decides(*a_iqm_ci, *b_iqm_ci)
+    if by_iqm == "undecided":
+        return "hint", by_p
+    return ("better", by_p) if by_iqm == by_p else ("undecided", None)

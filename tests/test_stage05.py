@@ -149,7 +149,8 @@ def test_improvement_table(stage05):
     assert (improvement.p <= improvement.p_hi).all()
     sac = improvement.set_index(["case", "score", "other"]).loc["hexagon", "eval_auc", "sac"]
     assert sac.p >= 0.5  # sac never succeeds here: the reference cannot do worse
-    assert set(improvement.decided) <= {"undecided", "mprrl_adaptive", *METHODS}
+    names = {"mprrl_adaptive", *METHODS}
+    assert set(improvement.decided) <= {"undecided", *names, *(f"hint: {m}" for m in names)}
 
 
 def fake_runs(per_seed_evals):
@@ -177,17 +178,44 @@ def test_iqm_and_improvement_on_eight_fake_seeds():
     runs = {(case, m): r for m, r in by_method.items()}
     curves = {"training": stage05_module.training_curves(cfg, runs),
               "evaluation": stage05_module.evaluation_curves(runs)}
-    row = stage05_module.results_table(cfg, runs, curves).set_index("method").loc["mprrl_adaptive"]
+    results = stage05_module.results_table(cfg, runs, curves)
+    row = results.set_index("method").loc["mprrl_adaptive"]
     assert row.eval_success_iqm == pytest.approx(trim_mean(finals, 0.25)) == pytest.approx(np.mean(finals[2:6]))
     assert row.eval_success_iqm != pytest.approx(np.mean(finals))  # trimming mattered
     assert row.eval_auc_iqm == pytest.approx(trim_mean([f / 2 for f in finals], 0.25))
     for score in ("eval_success", "eval_auc"):
         assert row[f"{score}_iqm_lo"] < row[f"{score}_iqm"] < row[f"{score}_iqm_hi"]
-    improvement = stage05_module.improvement_table(cfg, runs).set_index(["score", "other"])
+    improvement = stage05_module.improvement_table(cfg, runs, results).set_index(["score", "other"])
     for score in ("eval_success", "eval_auc"):
         itself = improvement.loc[score, "mprrl_hardmax"]
         assert itself.p == 0.5 and itself.p_lo <= 0.5 <= itself.p_hi and itself.decided == "undecided"
         assert improvement.loc[score, "sac"].p == pytest.approx(1 - 0.5 / len(finals))  # one tie at 0 of 8
+
+
+def test_touching_iqm_cis_make_a_hint_not_better():
+    """The peg's square case (v3): per-seed final eval successes that give results/peg's numbers (adaptive
+    0.55 [0.45, 0.65], uniform 0.42 [0.40, 0.45], spirl 0.77 [0.65, 0.85], oracle 0.98 [0.95, 1.00]).
+    P(adaptive > uniform) = 0.94 with a CI above 0.5, but the IQM CIs touch: a hint, not "better"."""
+    case, finals = "square", {"mprrl_adaptive": [0.45, 0.55, 0.65], "mprrl_uniform": [0.40, 0.40, 0.45],
+                              "spirl": [0.65, 0.80, 0.85], "spirl_oracle": [0.95, 1.0, 1.0]}
+    by_method = fake_runs({m: [[0.45, f] for f in seeds] for m, seeds in finals.items()})
+    cfg = config.load(overrides={"rl.methods": list(by_method), "cases": {case: CASES[case]},
+                                 "plots.bootstrap_reps": 2000})
+    runs = {(case, m): r for m, r in by_method.items()}
+    curves = {"training": stage05_module.training_curves(cfg, runs),
+              "evaluation": stage05_module.evaluation_curves(runs)}
+    results = stage05_module.results_table(cfg, runs, curves)
+    ci = results.set_index("method")[["eval_success_iqm_lo", "eval_success_iqm_hi"]]
+    assert ci.loc["mprrl_adaptive"].tolist() == pytest.approx([0.45, 0.65])
+    assert ci.loc["mprrl_uniform"].tolist() == pytest.approx([0.40, 0.45])
+    improvement = stage05_module.improvement_table(cfg, runs, results)
+    final = improvement[improvement.score == "eval_success"].set_index("other")
+    assert final.loc["mprrl_uniform", "p"] == pytest.approx(17 / 18) and final.loc["mprrl_uniform", "p_lo"] > 0.5
+    assert final.decided.to_dict() == {"mprrl_uniform": "hint: mprrl_adaptive", "spirl": "hint: spirl",
+                                       "spirl_oracle": "spirl_oracle"}
+    section = "\n".join(stage05_module.improvement_section(improvement, case))
+    assert "| vs mprrl_uniform | 0.94 [0.78, 1.00] | hint: mprrl_adaptive |" in section
+    assert "spirl_oracle better" in section and "mprrl_adaptive better" not in section
 
 
 def test_missing_runs_are_reported(stage05):

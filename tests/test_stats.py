@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.stats import trim_mean
 
-from learners.stats import decides, improvement_table, iqm_table, iqm_with_ci, probability_of_improvement
+from learners.stats import (decides, improvement_table, iqm_table, iqm_with_ci, probability_of_improvement,
+                            verdict)
 
 REPS = 300
 POINT = 20  # repetitions where a test checks only the point estimate (the bootstrap still runs)
@@ -170,3 +171,53 @@ def test_decides():
     assert decides(0.5, 0.9, 0.1, 0.5) == "undecided"   # touching counts as overlap
     assert decides(float("nan"), float("nan"), 0.1, 0.2) == "undecided"
     assert decides(0.55, 0.8, 0.5, 0.5) == "a"          # a probability of improvement excluding 0.5
+    assert decides(0.45000000000000007, 0.9, 0.1, 0.45) == "undecided"  # touching up to the bootstrap's float noise
+
+
+NAN = float("nan")
+
+
+def test_verdict_rule():
+    """better = P's CI excludes 0.5 and the IQM CIs are apart (same side); hint = only P's CI; else undecided."""
+    assert verdict(0.6, 0.9, (0.6, 0.8), (0.2, 0.4)) == ("better", "a")
+    assert verdict(0.0, 0.2, (0.2, 0.4), (0.6, 0.8)) == ("better", "b")
+    assert verdict(0.6, 0.9, (0.3, 0.6), (0.2, 0.4)) == ("hint", "a")        # IQM CIs overlap
+    assert verdict(0.6, 0.9, (0.4, 0.6), (0.2, 0.4)) == ("hint", "a")        # IQM CIs touch
+    assert verdict(0.6, 0.9, (NAN, NAN), (0.2, 0.4)) == ("hint", "a")        # one seed: no IQM CI
+    assert verdict(0.5, 0.9, (0.6, 0.8), (0.2, 0.4)) == ("undecided", None)  # P's CI touches 0.5
+    assert verdict(0.3, 0.7, (0.6, 0.8), (0.2, 0.4)) == ("undecided", None)  # P's CI holds 0.5
+    assert verdict(NAN, NAN, (0.6, 0.8), (0.2, 0.4)) == ("undecided", None)
+    assert verdict(0.6, 0.9, (0.2, 0.4), (0.6, 0.8)) == ("undecided", None)  # P and the IQMs disagree
+
+
+# The square case of the peg's v3 grid (3 seeds), copied from results/peg/results.csv (IQM CIs, as stored) and
+# results/peg/improvement.csv (CI of P(mprrl_adaptive > other)): score -> other -> (P CI, the other's IQM CI)
+# and the verdict; mprrl_adaptive's own IQM CIs are ADAPTIVE_IQM_CI.
+ADAPTIVE_IQM_CI = {"eval_success": (0.45, 0.65), "eval_auc": (0.44250000000000006, 0.5525)}
+SQUARE_PAIRS = {
+    "eval_success": {
+        "mprrl_hardmax": ((0.0, 0.7777777777777778), (0.5, 0.6999999999999998), ("undecided", None)),
+        "mprrl_uniform": ((0.7777777777777778, 1.0), (0.4000000000000001, 0.45), ("hint", "a")),  # touch at 0.45
+        "mprrl_adaptive_pp": ((0.0, 0.5555555555555556), (0.6, 0.6999999999999998), ("undecided", None)),
+        "spirl": ((0.0, 0.2222222222222222), (0.65, 0.85), ("hint", "b")),                       # touch at 0.65
+        "spirl_oracle": ((0.0, 0.0), (0.9499999999999998, 1.0), ("better", "b")),
+        "sac": ((1.0, 1.0), (0.15, 0.3), ("better", "a")),
+        "bc_sac": ((1.0, 1.0), (0.0, 0.15), ("better", "a")),
+    },
+    "eval_auc": {
+        "mprrl_hardmax": ((0.0, 0.6666666666666666), (0.5, 0.595), ("undecided", None)),
+        "mprrl_uniform": ((0.7777777777777778, 1.0), (0.40499999999999997, 0.44250000000000006), ("hint", "a")),
+        "mprrl_adaptive_pp": ((0.0, 0.4444444444444444), (0.55, 0.615), ("hint", "b")),
+        "spirl": ((0.0, 0.4444444444444444), (0.5275, 0.6125), ("hint", "b")),
+        "spirl_oracle": ((0.0, 0.0), (0.9525, 0.9574999999999999), ("better", "b")),
+        "sac": ((1.0, 1.0), (0.03, 0.09250000000000001), ("better", "a")),
+        "bc_sac": ((1.0, 1.0), (0.04, 0.0825), ("better", "a")),
+    },
+}
+
+
+@pytest.mark.parametrize("score,other", [(s, o) for s, pairs in SQUARE_PAIRS.items() for o in pairs])
+def test_verdict_on_the_peg_square_pairs(score, other):
+    """Where the IQM CIs touch (adaptive over uniform, P = 0.94 [0.78, 1.00]; spirl over adaptive), a hint."""
+    (p_lo, p_hi), other_ci, expected = SQUARE_PAIRS[score][other]
+    assert verdict(p_lo, p_hi, ADAPTIVE_IQM_CI[score], other_ci) == expected
