@@ -50,25 +50,31 @@ import domains
 from infra import artifacts, config
 from learners import demo_data, nets, rollout, stats
 
-# Told apart in print: MPR-RL variants share blues and solid lines (product prior: dash-dot; dynamics
-# discriminator: reds), SPiRL variants dashes, flat SAC dots.
+# One colour a method, told apart at a glance (Okabe-Ito and Paul Tol's colour-blind-safe sets); the marker
+# says the weighting (adaptive o, hard-max s, uniform ^), the line the family: MPR-RL solid (product-prior
+# form `_pp`: dash-dot, hollow marker), SPiRL dashed, flat SAC dotted. A method not listed here gets its style
+# from style_of's rule.
 STYLE = {
-    "mprrl_adaptive": dict(color="#08306b", linestyle="-", marker="o"),
-    "mprrl_hardmax": dict(color="#2171b5", linestyle="-", marker="s"),
-    "mprrl_uniform": dict(color="#6baed6", linestyle="-", marker="^"),
-    "mprrl_adaptive_pp": dict(color="#08306b", linestyle="-.", marker="o"),
-    "mprrl_hardmax_pp": dict(color="#2171b5", linestyle="-.", marker="s"),
-    "mprrl_uniform_pp": dict(color="#6baed6", linestyle="-.", marker="^"),
-    "mprrl_adaptive_dyn": dict(color="#a50f15", linestyle="-", marker="o"),
-    "mprrl_adaptive_dyn_pp": dict(color="#a50f15", linestyle="-.", marker="o"),
-    "spirl": dict(color="#d94801", linestyle="--", marker="D"),
-    "spirl_oracle": dict(color="#238b45", linestyle="--", marker="v"),
-    "sac": dict(color="#525252", linestyle=":", marker="x"),
-    "bc_sac": dict(color="#807dba", linestyle=":", marker="P"),
-    "sb3_sac": dict(color="#e7298a", linestyle=":", marker="*"),
+    "mprrl_adaptive": dict(color="#0072b2", linestyle="-", marker="o"),
+    "mprrl_hardmax": dict(color="#d55e00", linestyle="-", marker="s"),
+    "mprrl_uniform": dict(color="#cc79a7", linestyle="-", marker="^"),
+    "mprrl_adaptive_pp": dict(color="#44aa99", linestyle="-.", marker="o", markerfacecolor="white"),
+    "mprrl_hardmax_pp": dict(color="#999933", linestyle="-.", marker="s", markerfacecolor="white"),
+    "mprrl_uniform_pp": dict(color="#882255", linestyle="-.", marker="^", markerfacecolor="white"),
+    "mprrl_adaptive_dyn": dict(color="#332288", linestyle="-", marker="p"),
+    "mprrl_adaptive_dyn_pp": dict(color="#88ccee", linestyle="-.", marker="p", markerfacecolor="white"),
+    "spirl": dict(color="#e69f00", linestyle="--", marker="D"),
+    "spirl_oracle": dict(color="#009e73", linestyle="--", marker="v"),
+    "sac": dict(color="#555555", linestyle=":", marker="x"),
+    "bc_sac": dict(color="#8c564b", linestyle=":", marker="P"),
+    "sb3_sac": dict(color="#aa4499", linestyle=":", marker="*"),
 }
+# Colours for methods STYLE does not list, handed out in the order they are drawn (none is in STYLE, none black).
+EXTRA_COLOURS = ("#e31a1c", "#1f78b4", "#33a02c", "#6a3d9a", "#b15928", "#17becf", "#fb9a99", "#a6cee3",
+                 "#b2df8a", "#cab2d6", "#fdbf6f", "#bcbd22")
+WEIGHTING_MARKERS = {"adaptive": "o", "hardmax": "s", "uniform": "^"}
+ZOOM_TOP = 0.1  # a method whose mean eval success never exceeds this is "near 0" (plot_curves' zoomed panel)
 PEER = "sb3_sac"  # bench/peer_sb3.py: Stable-Baselines3's SAC with its defaults, the kit's `sac` beside it
-FALLBACK_STYLE = dict(color="black", linestyle="-.", marker="*")
 REFERENCE = "mprrl_adaptive"  # the method whose probability of improvement over every other is tabled
 RULE = ("a method is **better** than another only where the CI of P(improvement) excludes 0.5 and the two "
         "methods' IQM CIs neither overlap nor touch; where only the P(improvement) CI excludes 0.5 it is a "
@@ -259,29 +265,87 @@ def over_seeds(per_seed, case, method, keys):
     return out
 
 
+def style_of(methods):
+    """{method: line style} for a figure's methods: STYLE's; a method it does not list gets the next
+    EXTRA_COLOURS colour, its weighting's marker (by name; else a hexagon) and its family's line (MPR-RL
+    solid, `_pp` dash-dot with a hollow marker, anything else dashed)."""
+    styles, unknown = {}, [m for m in methods if m not in STYLE]
+    for k, method in enumerate(unknown):
+        product = "_pp" in method
+        styles[method] = dict(color=EXTRA_COLOURS[k % len(EXTRA_COLOURS)],
+                              marker=next((mk for w, mk in WEIGHTING_MARKERS.items() if w in method), "h"),
+                              linestyle="-." if product else "-" if method.startswith("mprrl") else "--",
+                              **({"markerfacecolor": "white"} if product else {}))
+    return {m: STYLE.get(m) or styles[m] for m in methods}
+
+
+def curve_label(method, n_done, n_seeds, last):
+    """A legend entry: the method (its seeds if not all ran) and its last evaluation's mean ± std."""
+    name = f"{method} (SB3 defaults)" if method == PEER else method
+    if n_done == 0:
+        return f"{name} (no runs)"
+    seeds = "" if n_done == n_seeds else f" ({n_done}/{n_seeds} seeds)"
+    spread = f" ± {last.eval_success_std:.2f}" if n_seeds > 1 else ""
+    return f"{name}{seeds}: {last.eval_success_mean:.2f}{spread}"
+
+
+def draw_curve(ax, c, key, style, label, markers_at):
+    """One method's mean curve of `key` with its ± std band; markers every len/8 points from markers_at."""
+    x, mean, std = c.episode.to_numpy(), c[f"{key}_mean"].to_numpy(), c[f"{key}_std"].to_numpy()
+    every = max(1, len(x) // 8)
+    ax.plot(x, mean, markevery=(int(markers_at * every), every), markersize=5, linewidth=1.6, label=label,
+            **style)
+    ax.fill_between(x, mean - std, mean + std, color=style["color"], alpha=0.12, linewidth=0)
+
+
+def near_zero_methods(methods, per_method):
+    """The methods whose mean eval success stays at or below ZOOM_TOP, if they are most (>= half, >= 2) of
+    the methods: the curves that pile up at 0 and get a zoomed panel; else []."""
+    low = [m for m in methods if len(per_method[m]) and per_method[m].eval_success_mean.max() <= ZOOM_TOP]
+    return low if len(low) >= max(2, len(methods) / 2) else []
+
+
+def draw_zoom(ax, low, per_method, styles, methods):
+    """The near-0 methods' eval success on a zoomed axis; those at exactly 0 at every evaluation are named."""
+    zeros = [m for m in low if (per_method[m].eval_success_mean == 0).all()]
+    top = 0.0
+    for method in low:
+        if method not in zeros:
+            c = per_method[method]
+            draw_curve(ax, c, "eval_success", styles[method], None, methods.index(method) / len(methods))
+            top = max(top, float((c.eval_success_mean + c.eval_success_std).max()))
+    ax.set_ylim(-0.002, 1.1 * min(max(top, 0.02), 2 * ZOOM_TOP))
+    if zeros:
+        names = "\n".join(", ".join(zeros[i:i + 3]) for i in range(0, len(zeros), 3))
+        ax.text(0.02, 0.97, f"at 0 at every evaluation ({len(zeros)}):\n{names}", transform=ax.transAxes,
+                va="top", fontsize=7, bbox=dict(facecolor="white", edgecolor="0.7", alpha=0.9))
+    ax.set(xlabel="training episodes done", ylabel="success rate",
+           title=f"zoom: the {len(low)} methods at most {ZOOM_TOP:g} throughout")
+
+
 def plot_curves(cfg, case, runs, curves, results_dir):
-    """<case>_curves.png: the deterministic evaluation's success (the headline), then training
-    success and return (moving averages), every method, mean +- std over seeds."""
+    """<case>_curves.png: the deterministic evaluation's success (the headline; each method's last value in
+    the legend), then training success and return (moving averages), every method, mean +- std over seeds.
+    When most methods stay near 0, a zoomed panel beside the headline draws those apart."""
     plots, n_seeds, methods = cfg.plots, cfg.rl.seeds, methods_of(cfg, case, runs)
-    fig, (ax_eval, ax_succ, ax_ret) = plt.subplots(1, 3, figsize=(17, 4.5))
-    panels = ((ax_eval, curves["evaluation"], "eval_success"), (ax_succ, curves["training"], "success"),
-              (ax_ret, curves["training"], "return"))
+    styles, evaluation, training = style_of(methods), curves["evaluation"], curves["training"]
+    per_method = {m: evaluation[(evaluation.case == case) & (evaluation.method == m)] for m in methods}
+    low = near_zero_methods(methods, per_method)
+    fig, axes = plt.subplots(1, 4 if low else 3, figsize=(22 if low else 17, 4.5))
+    ax_eval, ax_succ, ax_ret = axes[0], axes[-2], axes[-1]
     for i, method in enumerate(methods):
-        style = STYLE.get(method, FALLBACK_STYLE)
-        n_done = len(runs[case, method])
-        name = f"{method} (SB3 defaults)" if method == PEER else method
-        label = name if n_done == n_seeds else (
-            f"{name} (no runs)" if n_done == 0 else f"{name} ({n_done}/{n_seeds} seeds)")
+        n_done, style = len(runs[case, method]), styles[method]
+        last = per_method[method].iloc[-1] if n_done else None
+        label = curve_label(method, n_done, n_seeds, last)
         if n_done == 0:  # keep it in the legend so a missing method is never silently dropped
             ax_eval.plot([], [], label=label, **style)
             continue
-        for ax, table, key in panels:
-            c = table[(table.case == case) & (table.method == method)]
-            x, mean, std = c.episode.to_numpy(), c[f"{key}_mean"].to_numpy(), c[f"{key}_std"].to_numpy()
-            every = max(1, len(x) // 8)
-            ax.plot(x, mean, markevery=(i * every // len(methods), every), markersize=5, linewidth=1.6,
-                    label=label if ax is ax_eval else None, **style)
-            ax.fill_between(x, mean - std, mean + std, color=style["color"], alpha=0.12, linewidth=0)
+        c = training[(training.case == case) & (training.method == method)]
+        draw_curve(ax_eval, per_method[method], "eval_success", style, label, i / len(methods))
+        draw_curve(ax_succ, c, "success", style, None, i / len(methods))
+        draw_curve(ax_ret, c, "return", style, None, i / len(methods))
+    if low:
+        draw_zoom(axes[1], low, per_method, styles, methods)
     ax_eval.set(xlabel="training episodes done", ylabel="success rate", ylim=(-0.03, 1.03),
                 title=f"{case}: deterministic policy, {cfg.rl.eval_episodes} fixed episodes")
     ax_succ.set(xlabel="training episode", ylabel="success rate", ylim=(-0.03, 1.03),
@@ -289,13 +353,15 @@ def plot_curves(cfg, case, runs, curves, results_dir):
     ax_ret.set(xlabel="training episode", ylabel="episode return",
                title=f"training return (moving avg {plots.smooth_episodes})")
     for ax in (ax_eval, ax_succ):
-        ax.axhline(plots.success_threshold, color="0.6", linewidth=0.8, linestyle="-.")
-    for ax in (ax_eval, ax_succ, ax_ret):
+        ax.axhline(plots.success_threshold, color="0.45", linewidth=1.0, linestyle=(0, (6, 3)),
+                   label=f"success threshold {plots.success_threshold:g}" if ax is ax_eval else None)
+    for ax in axes:
         ax.grid(alpha=0.3)
         ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     spread = "mean ± std over seeds (ddof=0)" if n_seeds > 1 else "1 seed: no spread"
     ax_ret.legend(*ax_eval.get_legend_handles_labels(), loc="center left", bbox_to_anchor=(1.02, 0.5),
-                  fontsize=8, title=spread, title_fontsize=8)
+                  fontsize=8, title=f"method: last eval success\n{spread}", title_fontsize=8)
+    fig.tight_layout()
     artifacts.save_figure(results_dir / f"{case}_curves.png", fig, dpi=plots.dpi)
     plt.close(fig)
 

@@ -4,6 +4,7 @@ scipy's trim_mean; the peg's own figures (domains/peg/figures.py) on a tiny skil
 import importlib
 import json
 
+import matplotlib.colors
 import matplotlib.image
 import numpy as np
 import pandas as pd
@@ -218,6 +219,55 @@ def test_touching_iqm_cis_make_a_hint_not_better():
     assert "spirl_oracle better" in section and "mprrl_adaptive better" not in section
 
 
+def test_every_method_gets_its_own_style():
+    """Each method of the kit, the peer and any unknown mprrl_* row: a colour of its own (never black), and a
+    product-prior (`_pp`) row a dash-dot line with a hollow marker of its weighting's shape."""
+    unknown = ["mprrl_adaptive_new", "mprrl_hardmax_new_pp", "mprrl_other"]
+    methods = list(config.METHODS) + [stage05_module.PEER] + unknown
+    styles = stage05_module.style_of(methods)
+    colours = [matplotlib.colors.to_hex(styles[m]["color"]) for m in methods]
+    assert len(set(colours)) == len(methods) and "#000000" not in colours
+    for method in methods:
+        if method.endswith("_pp"):
+            assert styles[method]["linestyle"] == "-." and styles[method]["markerfacecolor"] == "white"
+    assert styles["mprrl_hardmax_new_pp"]["marker"] == styles["mprrl_hardmax"]["marker"] == "s"
+    assert styles["mprrl_adaptive_new"]["linestyle"] == "-" and styles["mprrl_other"]["marker"] == "h"
+
+
+def captured_figures(monkeypatch, module):
+    """The figures a module saves through artifacts.save_figure, kept (not written) for the test to read."""
+    figures = []
+    monkeypatch.setattr(module.artifacts, "save_figure", lambda path, fig, dpi=120: figures.append((path, fig)))
+    return figures
+
+
+def test_curves_legend_and_zoom_when_most_methods_sit_at_0(monkeypatch, tmp_path):
+    """The legend carries each method's last eval success and the threshold line; with most methods near 0,
+    a zoomed panel draws the non-zero ones and names those at 0 at every evaluation."""
+    case = "hexagon"
+    by_method = fake_runs({"mprrl_adaptive": [[0.0, 0.0]] * 3, "mprrl_hardmax": [[0.0, 0.05], [0.0, 0.0], [0.0, 0.1]],
+                           "sac": [[0.0, 0.0]] * 3, "spirl_oracle": [[1.0, 1.0]] * 3})
+    cfg = config.load(overrides={"rl.methods": list(by_method), "cases": {case: CASES[case]}})
+    runs = {(case, m): r for m, r in by_method.items()}
+    curves = {"training": stage05_module.training_curves(cfg, runs),
+              "evaluation": stage05_module.evaluation_curves(runs)}
+    figures = captured_figures(monkeypatch, stage05_module)
+    stage05_module.plot_curves(cfg, case, runs, curves, tmp_path)
+    (path, fig), = figures
+    assert path.name == f"{case}_curves.png" and len(fig.axes) == 4  # eval, zoom, training success, return
+    legend = [t.get_text() for t in fig.axes[-1].get_legend().get_texts()]
+    assert legend == ["mprrl_adaptive: 0.00 ± 0.00", "mprrl_hardmax: 0.05 ± 0.04", "sac: 0.00 ± 0.00",
+                      "spirl_oracle: 1.00 ± 0.00", f"success threshold {cfg.plots.success_threshold:g}"]
+    zoom = fig.axes[1]
+    assert [line.get_color() for line in zoom.get_lines()] == [stage05_module.STYLE["mprrl_hardmax"]["color"]]
+    assert "mprrl_adaptive, sac" in " ".join(t.get_text() for t in zoom.texts)
+    by_method.pop("sac")  # one method near 0 of two: no zoomed panel
+    runs = {(case, m): r for m, r in by_method.items() if m != "mprrl_adaptive"}
+    cfg = config.load(overrides={"rl.methods": list(by_method)[1:], "cases": {case: CASES[case]}})
+    stage05_module.plot_curves(cfg, case, runs, curves, tmp_path)
+    assert len(figures[-1][1].axes) == 3
+
+
 def test_missing_runs_are_reported(stage05):
     _, results, proc = stage05
     row = pd.read_csv(results / "results.csv").set_index(["case", "method"])
@@ -363,6 +413,34 @@ def test_peg_figures(tmp_path):
     np.testing.assert_allclose(by_yaw.loc["0-5", [f"w_{p}" for p in prior_shapes]], [0.4, 0.2, 0.4], rtol=1e-6)
     np.testing.assert_allclose(by_yaw.loc["5-10", [f"w_{p}" for p in prior_shapes]], [0.2, 0.6, 0.2], rtol=1e-6)
     assert by_yaw.loc["10-20", [f"w_{p}" for p in prior_shapes]].isna().all()
+
+
+def waypoint_points(case, yaw_turns, xyz_offsets_mm):
+    """Waypoint rows as waypoints.csv holds them: per source a straight descent (offset by its xyz_offsets_mm)
+    and a yaw that turns by its yaw_turns (deg) over 10 waypoints."""
+    k = np.arange(11)
+    return pd.DataFrame([dict(case=case, source=name, waypoint=i, x_mm=-10 + 4 * i + dx, y_mm=6 - 3.7 * i,
+                              z_mm=30 - 4 * i, yaw_deg=-64 + turn * i / 10)
+                         for (name, turn), dx in zip(yaw_turns.items(), xyz_offsets_mm) for i in k])
+
+
+def test_waypoints_show_yaw_first_and_one_path_where_the_sources_agree(monkeypatch, tmp_path):
+    """The sources' xyz agree (as the peg's decoded skills do, within 0.4 mm): the top view and the height draw
+    one path; the yaw comes first, each source's turn in the legend. Where they differ, one path a source."""
+    from domains.peg import figures
+    case, turns = "square", {"circle": -3.6, "hexagon": 13.1, "multi-prior (uniform w)": 6.2}
+    cfg = config.load(overrides={"cases": {case: CASES[case]}})
+    drawn = captured_figures(monkeypatch, figures)
+    figures.draw_waypoints(cfg, case, waypoint_points(case, turns, [0.0, 0.2, 0.1]), tmp_path)
+    figures.draw_waypoints(cfg, case, waypoint_points(case, turns, [0.0, 5.0, 0.1]), tmp_path)
+    (_, agree), (_, differ) = drawn
+    ax_yaw, ax_xy, ax_z = agree.axes
+    assert ax_yaw.get_ylabel().startswith("yaw")
+    assert [t.get_text() for t in ax_yaw.get_legend().get_texts()] == [
+        "circle: turns -3.6 deg", "hexagon: turns +13.1 deg", "multi-prior (uniform w): turns +6.2 deg"]
+    paths = lambda ax: [line for line in ax.get_lines() if len(line.get_xdata()) == 11]
+    assert len(paths(ax_xy)) == len(paths(ax_z)) == 1 and "within 0.20 mm" in agree._suptitle.get_text()
+    assert len(paths(differ.axes[1])) == len(paths(differ.axes[2])) == len(turns)
 
 
 def test_diagnostics_recomputed_from_progress_csvs(stage05):

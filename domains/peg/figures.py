@@ -32,6 +32,8 @@ MISALIGNMENT_BINS_DEG = [0, 5, 10, 20, 180]  # |yaw offset to the nearest aligne
 # Observation layout (env.py): obs[14:17] the peg tip's offset to the hole's rim centre (m), obs[17] the
 # peg's yaw offset to the hole (rad).
 TIP_OFFSET, YAW_OFFSET = slice(14, 17), 17
+PRIOR_COLOURS = ("#e6550d", "#31a354", "#756bb1")  # the waypoint figure's priors, in the case's order
+AGREE_MM = 1.0  # sources whose xyz waypoints all lie within this (mm) are drawn as one path
 
 
 def results(cfg, runs, results_dir):
@@ -121,48 +123,81 @@ def waypoint_figure(cfg, case, model, runs, results_dir):
     Waypoints of the commanded peg tip in the hole's frame: each action moves the equilibrium pose by
     a[:3] * max_step_xyz (metres) and its yaw by a[3] * max_step_yaw (radians)."""
     obs = initial_state(cfg, case)
-    actions = decoded_skills(cfg, case, model, runs, obs)
     start, yaw0 = obs[TIP_OFFSET].astype(float), float(obs[YAW_OFFSET])
-    fig, (ax_xy, ax_z, ax_yaw) = plt.subplots(1, 3, figsize=(17, 5), gridspec_kw=dict(width_ratios=[1.1, 1, 1]))
-    styles = dict(zip(model["prior_shapes"], ({"color": c} for c in ("#e6550d", "#31a354", "#756bb1"))))
-    styles["pooled (SPiRL)"] = dict(color="#636363", linestyle="--")
-    styles["multi-prior (uniform w)"] = dict(color="#08306b", linewidth=2.6)
-    styles[f"{ADAPTIVE_POLICY} policy"] = dict(color="#3182bd", linestyle=":", linewidth=2.2, marker="s")
-    rows, paths_xy = [], []
-    for name, a in actions.items():
+    rows = []
+    for name, a in decoded_skills(cfg, case, model, runs, obs).items():
         path = np.vstack([start, start + np.cumsum(a[:, :3] * cfg.env.max_step_xyz, axis=0)]) * 1000  # mm
         yaw = np.degrees(np.concatenate([[yaw0], yaw0 + np.cumsum(a[:, 3] * cfg.env.max_step_yaw)]))
         rows += [dict(case=case, source=name, waypoint=k, x_mm=x, y_mm=y, z_mm=zz, yaw_deg=yy)
                  for k, ((x, y, zz), yy) in enumerate(zip(path, yaw))]
-        style = dict(linewidth=1.5, marker="o", markersize=3.5) | styles.get(name, {})
-        ax_xy.plot(path[:, 0], path[:, 1], label=name, **style)
-        paths_xy.append(path[:, :2])
-        ax_z.plot(np.arange(len(path)), path[:, 2], **style)
-        ax_yaw.plot(np.arange(len(path)), yaw, **style)
-    draw_hole_top_view(cfg, case, ax_xy, start, paths_xy, horizon=len(a))
-    ax_z.axhline(0, color="red", linewidth=1)
-    ax_z.set(xlabel="waypoint", ylabel="z offset to hole rim (mm)", title="height above the rim")
-    draw_aligned_yaws(cfg, case, ax_yaw)
-    for ax in (ax_xy, ax_z, ax_yaw):
-        ax.grid(alpha=0.3)
-    ax_xy.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    fig.suptitle(f"{case} target, one initial state (reset seed {cfg.plots.waypoint_seed}, tip "
-                 f"{1000 * np.linalg.norm(start[:2]):.1f} mm off the axis, yaw offset {yaw0:+.2f} rad)\n"
-                 f"the decoder applied to each prior's mean z; multi-prior = the product prior "
-                 f"argmin_q sum_i w_i KL(q||p_i) with uniform weights (episode start)", fontsize=9)
-    fig.tight_layout()
-    artifacts.save_figure(results_dir / f"waypoints_{case}.png", fig, dpi=cfg.plots.dpi)
-    plt.close(fig)
+    draw_waypoints(cfg, case, pd.DataFrame(rows), results_dir)
     return rows
 
 
+def source_styles(sources):
+    """Line styles of the waypoint figure's sources: the priors (in order), pooled, multi-prior, the policy."""
+    styles, prior_colours = {}, iter(PRIOR_COLOURS)
+    for name in sources:
+        styles[name] = (dict(color="#636363", linestyle="--") if name.startswith("pooled") else
+                        dict(color="#08306b", linewidth=2.6) if name.startswith("multi-prior") else
+                        dict(color="#3182bd", linestyle=":", linewidth=2.2, marker="s") if name.endswith(" policy")
+                        else dict(color=next(prior_colours, "#bdbdbd")))
+    return {name: dict(linewidth=1.5, marker="o", markersize=3.5) | style for name, style in styles.items()}
+
+
+def draw_waypoints(cfg, case, points, results_dir):
+    """waypoints_<case>.png from the case's waypoint rows: the commanded yaw first and widest, where the
+    sources differ; then the tip's path seen from above and its height, one line for all sources where
+    they agree (every source's xyz within a fraction of a millimetre: the decoder moves the tip the same way
+    whatever the prior, and only turns it differently)."""
+    sources = list(dict.fromkeys(points.source))
+    by_source = {name: points[points.source == name].sort_values("waypoint") for name in sources}
+    xyz = np.stack([by_source[name][["x_mm", "y_mm", "z_mm"]].to_numpy() for name in sources])  # [source, k, 3]
+    spread_mm = float(np.linalg.norm(xyz.max(0) - xyz.min(0), axis=-1).max())
+    yaw_spread = float(np.ptp([by_source[name].yaw_deg.iloc[-1] for name in sources]))
+    agree = spread_mm < AGREE_MM
+    styles = source_styles(sources)
+    fig, (ax_yaw, ax_xy, ax_z) = plt.subplots(1, 3, figsize=(17, 5), gridspec_kw=dict(width_ratios=[1.5, 1, 0.8]))
+    for name in sources:
+        yaw = by_source[name].yaw_deg.to_numpy()
+        ax_yaw.plot(by_source[name].waypoint, yaw, label=f"{name}: turns {yaw[-1] - yaw[0]:+.1f} deg", **styles[name])
+    draw_aligned_yaws(cfg, case, ax_yaw)
+    ax_yaw.set_title(f"commanded yaw: the sources end {yaw_spread:.0f} deg apart "
+                     f"(red: {case} aligned)", fontsize=10)
+    paths = {"all sources (mean)": xyz.mean(0)} if agree else {name: xyz[i] for i, name in enumerate(sources)}
+    shared = dict(color="black", linewidth=1.8, marker="o", markersize=3.5)
+    for name, path in paths.items():
+        style = shared if agree else styles[name]
+        ax_xy.plot(path[:, 0], path[:, 1], **style, label=name if agree else None)
+        ax_z.plot(np.arange(len(path)), path[:, 2], **style)
+    start = xyz[0, 0]
+    draw_hole_top_view(cfg, case, ax_xy, start, [p[:, :2] for p in paths.values()], horizon=xyz.shape[1] - 1)
+    ax_z.axhline(0, color="red", linewidth=1)
+    ax_z.set(xlabel="waypoint", ylabel="z offset to hole rim (mm)", title="height above the rim")
+    for ax in (ax_yaw, ax_xy, ax_z):
+        ax.grid(alpha=0.3)
+    ax_yaw.legend(fontsize=8, loc="best", title="decoded from", title_fontsize=8)
+    ax_xy.legend(fontsize=8, loc="lower left")
+    where = (f"every source's xyz waypoints lie within {spread_mm:.2f} mm of each other (drawn as one line): "
+             f"the priors differ only in how they turn the peg" if agree else
+             f"the sources' xyz waypoints differ by up to {spread_mm:.1f} mm")
+    yaw0 = np.radians(by_source[sources[0]].yaw_deg.iloc[0])
+    fig.suptitle(f"{case} target, one initial state (reset seed {cfg.plots.waypoint_seed}, tip "
+                 f"{np.linalg.norm(start[:2]):.1f} mm off the axis, yaw offset {yaw0:+.2f} rad): the decoder "
+                 f"applied to each prior's mean z\n{where}; multi-prior = the product prior argmin_q "
+                 f"sum_i w_i KL(q||p_i) with uniform weights (episode start)", fontsize=9)
+    fig.tight_layout()
+    artifacts.save_figure(Path(results_dir) / f"waypoints_{case}.png", fig, dpi=cfg.plots.dpi)
+    plt.close(fig)
+
+
 def draw_hole_top_view(cfg, case, ax, start, paths_xy, horizon):
-    """The hole's opening, its centre and the tip's start; framed so the opening's edge is visible."""
+    """The hole's opening, its centre and the tip's start (mm); framed so the opening's edge is visible."""
     outline = 1000 * shapes_lib.polygon(shapes_lib.sides(case, cfg.env.circle_sides),
                                         shapes_lib.hole_inradius(case, cfg.env))
     ax.fill(outline[:, 0], outline[:, 1], facecolor="#fee0d2", edgecolor="red", linewidth=1, label="hole opening")
     ax.plot(0, 0, marker="o", color="red", markersize=8, linestyle="none", label="hole centre")
-    ax.plot(*(start[:2] * 1000), marker="*", color="black", markersize=13, linestyle="none",
+    ax.plot(*start[:2], marker="*", color="black", markersize=13, linestyle="none",
             label="peg tip start", zorder=5)
     xy = np.vstack([outline] + paths_xy)
     centre, half = (xy.max(0) + xy.min(0)) / 2, max(1.0, 0.6 * (xy.max(0) - xy.min(0)).max())
