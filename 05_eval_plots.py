@@ -13,12 +13,14 @@ seeds, and beside them the interquartile mean (IQM) with its 95% stratified-boot
 improves on each other method. Beside the evaluation, the exploring policy's training episodes: per
 seed a trailing moving average over plots.smooth_episodes episodes, then mean and std over seeds.
 Writes into results_dir:
-  <case>_curves.png       eval success, training success, training return; every method, mean +- std
+  <case>_curves.png       eval success, training success, training return; every method, mean +- std, its
+                          last eval success in the legend; a zoomed panel when most methods stay near 0
   eval_curves.csv, curves.csv  the plotted numbers
   results.csv / .md       per case and method: eval success at the end and eval AUC (mean +- std, IQM
                           [95% CI]), eval episodes to plots.success_threshold; training success and
                           episodes beside them
-  improvement.csv         per case: P(mprrl_adaptive > other) of final eval success and eval AUC, 95% CI
+  improvement.csv         per case: P(mprrl_adaptive > other) of final eval success and eval AUC, 95% CI,
+                          and the verdict (better / hint / undecided: learners/stats.py, verdict)
   diagnostics.csv         per case and method: final alpha, divergence, floor c, weighted KL, Q, weights
   prior_rollouts.csv      each prior alone on the target (high-level policy fixed at its mean)
   discriminator_on_target.csv  both discriminators on the target's expert demos (evaluation only), all
