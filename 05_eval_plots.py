@@ -307,33 +307,43 @@ def near_zero_methods(methods, per_method):
     return low if len(low) >= max(2, len(methods) / 2) else []
 
 
-def draw_zoom(ax, low, per_method, styles, methods):
-    """The near-0 methods' eval success on a zoomed axis; those at exactly 0 at every evaluation are named."""
-    zeros = [m for m in low if (per_method[m].eval_success_mean == 0).all()]
+def at_zero(low, per_method):
+    """The near-0 methods whose mean eval success is exactly 0 at every evaluation."""
+    return [m for m in low if (per_method[m].eval_success_mean == 0).all()]
+
+
+def name_zeros(ax, zeros, top):
+    """A box on ax, its top at `top` (axes fraction), naming the methods at 0 at every evaluation (their lines
+    lie on top of each other)."""
+    names = "\n".join(", ".join(zeros[i:i + 3]) for i in range(0, len(zeros), 3))
+    ax.text(0.02, top, f"at 0 at every evaluation ({len(zeros)}):\n{names}", transform=ax.transAxes,
+            va="top", fontsize=7, bbox=dict(facecolor="white", edgecolor="0.7", alpha=0.9), zorder=6)
+
+
+def draw_zoom(ax, zoomed, per_method, styles, methods):
+    """The near-0 methods that leave 0 somewhere: their eval success on a zoomed axis."""
     top = 0.0
-    for method in low:
-        if method not in zeros:
-            c = per_method[method]
-            draw_curve(ax, c, "eval_success", styles[method], None, methods.index(method) / len(methods))
-            top = max(top, float((c.eval_success_mean + c.eval_success_std).max()))
+    for method in zoomed:
+        c = per_method[method]
+        draw_curve(ax, c, "eval_success", styles[method], None, methods.index(method) / len(methods))
+        top = max(top, float((c.eval_success_mean + c.eval_success_std).max()))
     ax.set_ylim(-0.002, 1.1 * min(max(top, 0.02), 2 * ZOOM_TOP))
-    if zeros:
-        names = "\n".join(", ".join(zeros[i:i + 3]) for i in range(0, len(zeros), 3))
-        ax.text(0.02, 0.97, f"at 0 at every evaluation ({len(zeros)}):\n{names}", transform=ax.transAxes,
-                va="top", fontsize=7, bbox=dict(facecolor="white", edgecolor="0.7", alpha=0.9))
     ax.set(xlabel="training episodes done", ylabel="success rate",
-           title=f"zoom: the {len(low)} methods at most {ZOOM_TOP:g} throughout")
+           title=f"zoom: the methods that stay at or below {ZOOM_TOP:g} but leave 0")
 
 
 def plot_curves(cfg, case, runs, curves, results_dir):
     """<case>_curves.png: the deterministic evaluation's success (the headline; each method's last value in
     the legend), then training success and return (moving averages), every method, mean +- std over seeds.
-    When most methods stay near 0, a zoomed panel beside the headline draws those apart."""
+    When most methods stay near 0, a box names those at exactly 0 and a zoomed panel beside the headline
+    draws the others apart."""
     plots, n_seeds, methods = cfg.plots, cfg.rl.seeds, methods_of(cfg, case, runs)
     styles, evaluation, training = style_of(methods), curves["evaluation"], curves["training"]
     per_method = {m: evaluation[(evaluation.case == case) & (evaluation.method == m)] for m in methods}
     low = near_zero_methods(methods, per_method)
-    fig, axes = plt.subplots(1, 4 if low else 3, figsize=(22 if low else 17, 4.5))
+    zeros = at_zero(low, per_method)
+    zoomed = [m for m in low if m not in zeros]
+    fig, axes = plt.subplots(1, 4 if zoomed else 3, figsize=(22 if zoomed else 17, 4.5))
     ax_eval, ax_succ, ax_ret = axes[0], axes[-2], axes[-1]
     for i, method in enumerate(methods):
         n_done, style = len(runs[case, method]), styles[method]
@@ -346,8 +356,11 @@ def plot_curves(cfg, case, runs, curves, results_dir):
         draw_curve(ax_eval, per_method[method], "eval_success", style, label, i / len(methods))
         draw_curve(ax_succ, c, "success", style, None, i / len(methods))
         draw_curve(ax_ret, c, "return", style, None, i / len(methods))
-    if low:
-        draw_zoom(axes[1], low, per_method, styles, methods)
+    if zoomed:
+        axes[1].sharex(ax_eval)
+        draw_zoom(axes[1], zoomed, per_method, styles, methods)
+    if len(zeros) > 1:
+        name_zeros(axes[1], zeros, 0.97) if zoomed else name_zeros(ax_eval, zeros, 0.6)  # below the 0.8 line
     ax_eval.set(xlabel="training episodes done", ylabel="success rate", ylim=(-0.03, 1.03),
                 title=f"{case}: deterministic policy, {cfg.rl.eval_episodes} fixed episodes")
     ax_succ.set(xlabel="training episode", ylabel="success rate", ylim=(-0.03, 1.03),

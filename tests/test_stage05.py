@@ -261,11 +261,13 @@ def test_curves_legend_and_zoom_when_most_methods_sit_at_0(monkeypatch, tmp_path
     zoom = fig.axes[1]
     assert [line.get_color() for line in zoom.get_lines()] == [stage05_module.STYLE["mprrl_hardmax"]["color"]]
     assert "mprrl_adaptive, sac" in " ".join(t.get_text() for t in zoom.texts)
-    by_method.pop("sac")  # one method near 0 of two: no zoomed panel
-    runs = {(case, m): r for m, r in by_method.items() if m != "mprrl_adaptive"}
-    cfg = config.load(overrides={"rl.methods": list(by_method)[1:], "cases": {case: CASES[case]}})
-    stage05_module.plot_curves(cfg, case, runs, curves, tmp_path)
-    assert len(figures[-1][1].axes) == 3
+    for kept, panels, box in ((["mprrl_hardmax", "spirl_oracle"], 3, None),  # one of two near 0: not most
+                              (["mprrl_adaptive", "sac", "spirl_oracle"], 3, 0)):  # nothing to zoom: box on eval
+        cfg = config.load(overrides={"rl.methods": kept, "cases": {case: CASES[case]}})
+        stage05_module.plot_curves(cfg, case, {(case, m): runs[case, m] for m in kept}, curves, tmp_path)
+        fig = figures[-1][1]
+        boxed = [i for i, ax in enumerate(fig.axes) if ax.texts]
+        assert len(fig.axes) == panels and boxed == ([] if box is None else [box])
 
 
 def test_missing_runs_are_reported(stage05):
