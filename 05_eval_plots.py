@@ -71,7 +71,7 @@ STYLE = {
     "bc_sac": dict(color="#8c564b", linestyle=":", marker="P"),
     "sb3_sac": dict(color="#aa4499", linestyle=":", marker="*"),
 }
-# Colours for methods STYLE does not list, handed out in the order they are drawn (none is in STYLE, none black).
+# Colours for methods STYLE does not list, handed out in the order drawn (none is STYLE's, none is black).
 EXTRA_COLOURS = ("#e31a1c", "#1f78b4", "#33a02c", "#6a3d9a", "#b15928", "#17becf", "#fb9a99", "#a6cee3",
                  "#b2df8a", "#cab2d6", "#fdbf6f", "#bcbd22")
 WEIGHTING_MARKERS = {"adaptive": "o", "hardmax": "s", "uniform": "^"}
@@ -302,7 +302,7 @@ def draw_curve(ax, c, key, style, label, markers_at):
 
 def near_zero_methods(methods, per_method):
     """The methods whose mean eval success stays at or below ZOOM_TOP, if they are most (>= half, >= 2) of
-    the methods: the curves that pile up at 0 and get a zoomed panel; else []."""
+    the methods: the curves that pile up at 0; else []."""
     low = [m for m in methods if len(per_method[m]) and per_method[m].eval_success_mean.max() <= ZOOM_TOP]
     return low if len(low) >= max(2, len(methods) / 2) else []
 
@@ -359,8 +359,10 @@ def plot_curves(cfg, case, runs, curves, results_dir):
     if zoomed:
         axes[1].sharex(ax_eval)
         draw_zoom(axes[1], zoomed, per_method, styles, methods)
-    if len(zeros) > 1:
-        name_zeros(axes[1], zeros, 0.97) if zoomed else name_zeros(ax_eval, zeros, 0.6)  # below the 0.8 line
+    if len(zeros) > 1 and zoomed:
+        name_zeros(axes[1], zeros, top=0.97)
+    elif len(zeros) > 1:
+        name_zeros(ax_eval, zeros, top=0.6)  # below the threshold line, above the zeros
     ax_eval.set(xlabel="training episodes done", ylabel="success rate", ylim=(-0.03, 1.03),
                 title=f"{case}: deterministic policy, {cfg.rl.eval_episodes} fixed episodes")
     ax_succ.set(xlabel="training episode", ylabel="success rate", ylim=(-0.03, 1.03),

@@ -211,7 +211,8 @@ def test_touching_iqm_cis_make_a_hint_not_better():
     assert ci.loc["mprrl_uniform"].tolist() == pytest.approx([0.40, 0.45])
     improvement = stage05_module.improvement_table(cfg, runs, results)
     final = improvement[improvement.score == "eval_success"].set_index("other")
-    assert final.loc["mprrl_uniform", "p"] == pytest.approx(17 / 18) and final.loc["mprrl_uniform", "p_lo"] > 0.5
+    uniform = final.loc["mprrl_uniform"]
+    assert uniform.p == pytest.approx(17 / 18) and uniform.p_lo > 0.5
     assert final.decided.to_dict() == {"mprrl_uniform": "hint: mprrl_adaptive", "spirl": "hint: spirl",
                                        "spirl_oracle": "spirl_oracle"}
     section = "\n".join(stage05_module.improvement_section(improvement, case))
@@ -245,8 +246,8 @@ def test_curves_legend_and_zoom_when_most_methods_sit_at_0(monkeypatch, tmp_path
     """The legend carries each method's last eval success and the threshold line; with most methods near 0,
     a zoomed panel draws the non-zero ones and names those at 0 at every evaluation."""
     case = "hexagon"
-    by_method = fake_runs({"mprrl_adaptive": [[0.0, 0.0]] * 3, "mprrl_hardmax": [[0.0, 0.05], [0.0, 0.0], [0.0, 0.1]],
-                           "sac": [[0.0, 0.0]] * 3, "spirl_oracle": [[1.0, 1.0]] * 3})
+    by_method = fake_runs({"mprrl_adaptive": [[0.0, 0.0]] * 3, "sac": [[0.0, 0.0]] * 3,
+                           "mprrl_hardmax": [[0.0, 0.05], [0.0, 0.0], [0.0, 0.1]], "spirl_oracle": [[1.0, 1.0]] * 3})
     cfg = config.load(overrides={"rl.methods": list(by_method), "cases": {case: CASES[case]}})
     runs = {(case, m): r for m, r in by_method.items()}
     curves = {"training": stage05_module.training_curves(cfg, runs),
@@ -256,7 +257,7 @@ def test_curves_legend_and_zoom_when_most_methods_sit_at_0(monkeypatch, tmp_path
     (path, fig), = figures
     assert path.name == f"{case}_curves.png" and len(fig.axes) == 4  # eval, zoom, training success, return
     legend = [t.get_text() for t in fig.axes[-1].get_legend().get_texts()]
-    assert legend == ["mprrl_adaptive: 0.00 ± 0.00", "mprrl_hardmax: 0.05 ± 0.04", "sac: 0.00 ± 0.00",
+    assert legend == ["mprrl_adaptive: 0.00 ± 0.00", "sac: 0.00 ± 0.00", "mprrl_hardmax: 0.05 ± 0.04",
                       "spirl_oracle: 1.00 ± 0.00", f"success threshold {cfg.plots.success_threshold:g}"]
     zoom = fig.axes[1]
     assert [line.get_color() for line in zoom.get_lines()] == [stage05_module.STYLE["mprrl_hardmax"]["color"]]

@@ -137,30 +137,32 @@ def waypoint_figure(cfg, case, model, runs, results_dir):
 def source_styles(sources):
     """Line styles of the waypoint figure's sources: the priors (in order), pooled, multi-prior, the policy."""
     styles, prior_colours = {}, iter(PRIOR_COLOURS)
+    policy = dict(color="#3182bd", linestyle=":", linewidth=2.2, marker="s")
     for name in sources:
         styles[name] = (dict(color="#636363", linestyle="--") if name.startswith("pooled") else
                         dict(color="#08306b", linewidth=2.6) if name.startswith("multi-prior") else
-                        dict(color="#3182bd", linestyle=":", linewidth=2.2, marker="s") if name.endswith(" policy")
-                        else dict(color=next(prior_colours, "#bdbdbd")))
+                        policy if name.endswith(" policy") else dict(color=next(prior_colours, "#bdbdbd")))
     return {name: dict(linewidth=1.5, marker="o", markersize=3.5) | style for name, style in styles.items()}
 
 
 def draw_waypoints(cfg, case, points, results_dir):
     """waypoints_<case>.png from the case's waypoint rows: the commanded yaw first and widest, where the
     sources differ; then the tip's path seen from above and its height, one line for all sources where
-    they agree (every source's xyz within a fraction of a millimetre: the decoder moves the tip the same way
-    whatever the prior, and only turns it differently)."""
+    they agree (every source's xyz within AGREE_MM: the decoder moves the tip the same way whatever the
+    prior, and turns it differently)."""
     sources = list(dict.fromkeys(points.source))
     by_source = {name: points[points.source == name].sort_values("waypoint") for name in sources}
-    xyz = np.stack([by_source[name][["x_mm", "y_mm", "z_mm"]].to_numpy() for name in sources])  # [source, k, 3]
+    xyz = np.stack([by_source[n][["x_mm", "y_mm", "z_mm"]].to_numpy() for n in sources])  # [source, k, 3]
     spread_mm = float(np.linalg.norm(xyz.max(0) - xyz.min(0), axis=-1).max())
     yaw_spread = float(np.ptp([by_source[name].yaw_deg.iloc[-1] for name in sources]))
     agree = spread_mm < AGREE_MM
     styles = source_styles(sources)
-    fig, (ax_yaw, ax_xy, ax_z) = plt.subplots(1, 3, figsize=(17, 5), gridspec_kw=dict(width_ratios=[1.5, 1, 0.8]))
+    fig, (ax_yaw, ax_xy, ax_z) = plt.subplots(1, 3, figsize=(17, 5),
+                                              gridspec_kw=dict(width_ratios=[1.5, 1, 0.8]))
     for name in sources:
         yaw = by_source[name].yaw_deg.to_numpy()
-        ax_yaw.plot(by_source[name].waypoint, yaw, label=f"{name}: turns {yaw[-1] - yaw[0]:+.1f} deg", **styles[name])
+        ax_yaw.plot(by_source[name].waypoint, yaw, label=f"{name}: turns {yaw[-1] - yaw[0]:+.1f} deg",
+                    **styles[name])
     draw_aligned_yaws(cfg, case, ax_yaw)
     ax_yaw.set_title(f"commanded yaw: the sources end {yaw_spread:.0f} deg apart "
                      f"(red: {case} aligned)", fontsize=10)
@@ -179,7 +181,7 @@ def draw_waypoints(cfg, case, points, results_dir):
     ax_yaw.legend(fontsize=8, loc="best", title="decoded from", title_fontsize=8)
     ax_xy.legend(fontsize=8, loc="lower left")
     where = (f"every source's xyz waypoints lie within {spread_mm:.2f} mm of each other (drawn as one line): "
-             f"the priors differ only in how they turn the peg" if agree else
+             f"where the priors differ is how they turn the peg" if agree else
              f"the sources' xyz waypoints differ by up to {spread_mm:.1f} mm")
     yaw0 = np.radians(by_source[sources[0]].yaw_deg.iloc[0])
     fig.suptitle(f"{case} target, one initial state (reset seed {cfg.plots.waypoint_seed}, tip "
