@@ -743,7 +743,7 @@ def markdown_preamble(cfg):
             f"**Rule** (learners/stats.py, `verdict`): {RULE}", ""] + ([
             f"With {cfg.rl.seeds} seeds the bootstrap's CIs are too narrow (a resample of {cfg.rl.seeds} seeds "
             f"takes few distinct values; every seed below every seed of the other gives P = 0 [0.00, 0.00]): "
-            f"read a verdict as a hint.", ""] if 1 < cfg.rl.seeds < FEW_SEEDS else [])
+            f"even a \"better\" is provisional.", ""] if 1 < cfg.rl.seeds < FEW_SEEDS else [])
 
 
 def results_section(cfg, table, case):
