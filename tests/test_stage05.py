@@ -4,6 +4,7 @@ scipy's trim_mean; the peg's own figures (domains/peg/figures.py) on a tiny skil
 import importlib
 import json
 
+import matplotlib.colors
 import matplotlib.image
 import numpy as np
 import pandas as pd
@@ -149,7 +150,8 @@ def test_improvement_table(stage05):
     assert (improvement.p <= improvement.p_hi).all()
     sac = improvement.set_index(["case", "score", "other"]).loc["hexagon", "eval_auc", "sac"]
     assert sac.p >= 0.5  # sac never succeeds here: the reference cannot do worse
-    assert set(improvement.decided) <= {"undecided", "mprrl_adaptive", *METHODS}
+    names = {"mprrl_adaptive", *METHODS}
+    assert set(improvement.decided) <= {"undecided", *names, *(f"hint: {m}" for m in names)}
 
 
 def fake_runs(per_seed_evals):
@@ -177,17 +179,96 @@ def test_iqm_and_improvement_on_eight_fake_seeds():
     runs = {(case, m): r for m, r in by_method.items()}
     curves = {"training": stage05_module.training_curves(cfg, runs),
               "evaluation": stage05_module.evaluation_curves(runs)}
-    row = stage05_module.results_table(cfg, runs, curves).set_index("method").loc["mprrl_adaptive"]
+    results = stage05_module.results_table(cfg, runs, curves)
+    row = results.set_index("method").loc["mprrl_adaptive"]
     assert row.eval_success_iqm == pytest.approx(trim_mean(finals, 0.25)) == pytest.approx(np.mean(finals[2:6]))
     assert row.eval_success_iqm != pytest.approx(np.mean(finals))  # trimming mattered
     assert row.eval_auc_iqm == pytest.approx(trim_mean([f / 2 for f in finals], 0.25))
     for score in ("eval_success", "eval_auc"):
         assert row[f"{score}_iqm_lo"] < row[f"{score}_iqm"] < row[f"{score}_iqm_hi"]
-    improvement = stage05_module.improvement_table(cfg, runs).set_index(["score", "other"])
+    improvement = stage05_module.improvement_table(cfg, runs, results).set_index(["score", "other"])
     for score in ("eval_success", "eval_auc"):
         itself = improvement.loc[score, "mprrl_hardmax"]
         assert itself.p == 0.5 and itself.p_lo <= 0.5 <= itself.p_hi and itself.decided == "undecided"
         assert improvement.loc[score, "sac"].p == pytest.approx(1 - 0.5 / len(finals))  # one tie at 0 of 8
+
+
+def test_touching_iqm_cis_make_a_hint_not_better():
+    """The peg's square case (v3): per-seed final eval successes that give results/peg's numbers (adaptive
+    0.55 [0.45, 0.65], uniform 0.42 [0.40, 0.45], spirl 0.77 [0.65, 0.85], oracle 0.98 [0.95, 1.00]).
+    P(adaptive > uniform) = 0.94 with a CI above 0.5, but the IQM CIs touch: a hint, not "better"."""
+    case, finals = "square", {"mprrl_adaptive": [0.45, 0.55, 0.65], "mprrl_uniform": [0.40, 0.40, 0.45],
+                              "spirl": [0.65, 0.80, 0.85], "spirl_oracle": [0.95, 1.0, 1.0]}
+    by_method = fake_runs({m: [[0.45, f] for f in seeds] for m, seeds in finals.items()})
+    cfg = config.load(overrides={"rl.methods": list(by_method), "cases": {case: CASES[case]},
+                                 "plots.bootstrap_reps": 2000})
+    runs = {(case, m): r for m, r in by_method.items()}
+    curves = {"training": stage05_module.training_curves(cfg, runs),
+              "evaluation": stage05_module.evaluation_curves(runs)}
+    results = stage05_module.results_table(cfg, runs, curves)
+    ci = results.set_index("method")[["eval_success_iqm_lo", "eval_success_iqm_hi"]]
+    assert ci.loc["mprrl_adaptive"].tolist() == pytest.approx([0.45, 0.65])
+    assert ci.loc["mprrl_uniform"].tolist() == pytest.approx([0.40, 0.45])
+    improvement = stage05_module.improvement_table(cfg, runs, results)
+    final = improvement[improvement.score == "eval_success"].set_index("other")
+    uniform = final.loc["mprrl_uniform"]
+    assert uniform.p == pytest.approx(17 / 18) and uniform.p_lo > 0.5
+    assert final.decided.to_dict() == {"mprrl_uniform": "hint: mprrl_adaptive", "spirl": "hint: spirl",
+                                       "spirl_oracle": "spirl_oracle"}
+    section = "\n".join(stage05_module.improvement_section(improvement, case))
+    assert "| vs mprrl_uniform | 0.94 [0.78, 1.00] | hint: mprrl_adaptive |" in section
+    assert "spirl_oracle better" in section and "mprrl_adaptive better" not in section
+
+
+def test_every_method_gets_its_own_style():
+    """Each method of the kit, the peer and any unknown mprrl_* row: a colour of its own (never black), and a
+    product-prior (`_pp`) row a dash-dot line with a hollow marker of its weighting's shape."""
+    unknown = ["mprrl_adaptive_new", "mprrl_hardmax_new_pp", "mprrl_other"]
+    methods = list(config.METHODS) + [stage05_module.PEER] + unknown
+    styles = stage05_module.style_of(methods)
+    colours = [matplotlib.colors.to_hex(styles[m]["color"]) for m in methods]
+    assert len(set(colours)) == len(methods) and "#000000" not in colours
+    for method in methods:
+        if method.endswith("_pp"):
+            assert styles[method]["linestyle"] == "-." and styles[method]["markerfacecolor"] == "white"
+    assert styles["mprrl_hardmax_new_pp"]["marker"] == styles["mprrl_hardmax"]["marker"] == "s"
+    assert styles["mprrl_adaptive_new"]["linestyle"] == "-" and styles["mprrl_other"]["marker"] == "h"
+
+
+def captured_figures(monkeypatch, module):
+    """The figures a module saves through artifacts.save_figure, kept (not written) for the test to read."""
+    figures = []
+    monkeypatch.setattr(module.artifacts, "save_figure", lambda path, fig, dpi=120: figures.append((path, fig)))
+    return figures
+
+
+def test_curves_legend_and_zoom_when_most_methods_sit_at_0(monkeypatch, tmp_path):
+    """The legend carries each method's last eval success and the threshold line; with most methods near 0,
+    a zoomed panel draws the non-zero ones and names those at 0 at every evaluation."""
+    case = "hexagon"
+    by_method = fake_runs({"mprrl_adaptive": [[0.0, 0.0]] * 3, "sac": [[0.0, 0.0]] * 3,
+                           "mprrl_hardmax": [[0.0, 0.05], [0.0, 0.0], [0.0, 0.1]], "spirl_oracle": [[1.0, 1.0]] * 3})
+    cfg = config.load(overrides={"rl.methods": list(by_method), "cases": {case: CASES[case]}})
+    runs = {(case, m): r for m, r in by_method.items()}
+    curves = {"training": stage05_module.training_curves(cfg, runs),
+              "evaluation": stage05_module.evaluation_curves(runs)}
+    figures = captured_figures(monkeypatch, stage05_module)
+    stage05_module.plot_curves(cfg, case, runs, curves, tmp_path)
+    (path, fig), = figures
+    assert path.name == f"{case}_curves.png" and len(fig.axes) == 4  # eval, zoom, training success, return
+    legend = [t.get_text() for t in fig.axes[-1].get_legend().get_texts()]
+    assert legend == ["mprrl_adaptive: 0.00 ± 0.00", "sac: 0.00 ± 0.00", "mprrl_hardmax: 0.05 ± 0.04",
+                      "spirl_oracle: 1.00 ± 0.00", f"success threshold {cfg.plots.success_threshold:g}"]
+    zoom = fig.axes[1]
+    assert [line.get_color() for line in zoom.get_lines()] == [stage05_module.STYLE["mprrl_hardmax"]["color"]]
+    assert "mprrl_adaptive, sac" in " ".join(t.get_text() for t in zoom.texts)
+    for kept, panels, box in ((["mprrl_hardmax", "spirl_oracle"], 3, None),  # one of two near 0: not most
+                              (["mprrl_adaptive", "sac", "spirl_oracle"], 3, 0)):  # nothing to zoom: box on eval
+        cfg = config.load(overrides={"rl.methods": kept, "cases": {case: CASES[case]}})
+        stage05_module.plot_curves(cfg, case, {(case, m): runs[case, m] for m in kept}, curves, tmp_path)
+        fig = figures[-1][1]
+        boxed = [i for i, ax in enumerate(fig.axes) if ax.texts]
+        assert len(fig.axes) == panels and boxed == ([] if box is None else [box])
 
 
 def test_missing_runs_are_reported(stage05):
@@ -335,6 +416,34 @@ def test_peg_figures(tmp_path):
     np.testing.assert_allclose(by_yaw.loc["0-5", [f"w_{p}" for p in prior_shapes]], [0.4, 0.2, 0.4], rtol=1e-6)
     np.testing.assert_allclose(by_yaw.loc["5-10", [f"w_{p}" for p in prior_shapes]], [0.2, 0.6, 0.2], rtol=1e-6)
     assert by_yaw.loc["10-20", [f"w_{p}" for p in prior_shapes]].isna().all()
+
+
+def waypoint_points(case, yaw_turns, xyz_offsets_mm):
+    """Waypoint rows as waypoints.csv holds them: per source a straight descent (offset by its xyz_offsets_mm)
+    and a yaw that turns by its yaw_turns (deg) over 10 waypoints."""
+    k = np.arange(11)
+    return pd.DataFrame([dict(case=case, source=name, waypoint=i, x_mm=-10 + 4 * i + dx, y_mm=6 - 3.7 * i,
+                              z_mm=30 - 4 * i, yaw_deg=-64 + turn * i / 10)
+                         for (name, turn), dx in zip(yaw_turns.items(), xyz_offsets_mm) for i in k])
+
+
+def test_waypoints_show_yaw_first_and_one_path_where_the_sources_agree(monkeypatch, tmp_path):
+    """The sources' xyz agree (as the peg's decoded skills do, within 0.4 mm): the top view and the height draw
+    one path; the yaw comes first, each source's turn in the legend. Where they differ, one path a source."""
+    from domains.peg import figures
+    case, turns = "square", {"circle": -3.6, "hexagon": 13.1, "multi-prior (uniform w)": 6.2}
+    cfg = config.load(overrides={"cases": {case: CASES[case]}})
+    drawn = captured_figures(monkeypatch, figures)
+    figures.draw_waypoints(cfg, case, waypoint_points(case, turns, [0.0, 0.2, 0.1]), tmp_path)
+    figures.draw_waypoints(cfg, case, waypoint_points(case, turns, [0.0, 5.0, 0.1]), tmp_path)
+    (_, agree), (_, differ) = drawn
+    ax_yaw, ax_xy, ax_z = agree.axes
+    assert ax_yaw.get_ylabel().startswith("yaw")
+    assert [t.get_text() for t in ax_yaw.get_legend().get_texts()] == [
+        "circle: turns -3.6 deg", "hexagon: turns +13.1 deg", "multi-prior (uniform w): turns +6.2 deg"]
+    paths = lambda ax: [line for line in ax.get_lines() if len(line.get_xdata()) == 11]
+    assert len(paths(ax_xy)) == len(paths(ax_z)) == 1 and "within 0.20 mm" in agree._suptitle.get_text()
+    assert len(paths(differ.axes[1])) == len(paths(differ.axes[2])) == len(turns)
 
 
 def test_diagnostics_recomputed_from_progress_csvs(stage05):
