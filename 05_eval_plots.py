@@ -816,11 +816,11 @@ def provenance_rows(runs):
             key = (commit,
                    p.get("cpu", {}).get("model", "-"), ", ".join(p.get("cpu", {}).get("flags") or []) or "-",
                    p.get("cpu_capability", "-"), p.get("torch", "-"), mkl.group(1) if mkl else "-",
-                   " ".join(f"{k}={v}" for k, v in sorted(p.get("env", {}).items())) or "-")
+                   p.get("numerics", "-"))
             group = groups.setdefault(key, {"cases": {}, "dates": []})
             group["cases"][case] = group["cases"].get(case, 0) + 1
             group["dates"] += [p["date"][:10]] if p else []
-    return [dict(zip(("commit", "cpu", "flags", "aten", "torch", "mkl", "env"), key),
+    return [dict(zip(("commit", "cpu", "flags", "aten", "torch", "mkl", "numerics"), key),
                  runs=sum(g["cases"].values()), cases=", ".join(f"{c} {n}" for c, n in g["cases"].items()),
                  dates=" to ".join(dict.fromkeys([min(g["dates"]), max(g["dates"])])) if g["dates"] else "-")
             for key, g in groups.items()]
@@ -832,7 +832,7 @@ def provenance_section(rows):
             "From the run store (runs/<case>/<method>/seed<k>/provenance.json beside this file): the runs of "
             "one commit, CPU and numerics form a group.", ""] + markdown_rows(rows, [
         ("runs", "runs"), ("per case", "cases"), ("commit", "commit"), ("CPU", "cpu"), ("CPU flags", "flags"),
-        ("ATen code path", "aten"), ("torch", "torch"), ("MKL", "mkl"), ("numerics env", "env"),
+        ("ATen code path", "aten"), ("torch", "torch"), ("MKL", "mkl"), ("numerics", "numerics"),
         ("dates", "dates")])
 
 

@@ -58,14 +58,5 @@ def check():
                            f"(infra/numerics.py): import infra first, or export {' '.join(PINS)} beforehand")
 
 
-def describe():
-    """The numerics a run used (its provenance): the mode, the pins in effect and the torch/MKL versions."""
-    import torch
-    mkl = next((line.strip("- ").strip() for line in torch.__config__.show().splitlines() if "Math Kernel" in line),
-               "no MKL")
-    return {"mode": mode(), "pins": {k: os.environ.get(k) for k in PINS}, "torch": torch.__version__,
-            "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(), "mkl": mkl}
-
-
 LOADED_TOO_EARLY = []
 pin()

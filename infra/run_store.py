@@ -18,12 +18,12 @@ import platform
 import subprocess
 from pathlib import Path
 
-from infra import artifacts, config
+from infra import artifacts, config, numerics
 
 FILES = ("progress.csv", "eval.csv", "summary.json")  # what a stored run holds besides provenance.json
 PROVENANCE = "provenance.json"
 CPU_FLAGS = ("avx", "avx2", "fma", "avx512f", "avx512bw", "avx512vl", "avx512_vnni", "avx512_bf16", "amx_tile")
-NUMERICS_ENV = ("MKL_CBWR", "ATEN_CPU_CAPABILITY", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+NUMERICS_ENV = ("MPRRL_NUMERICS", *numerics.PINS, "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 class CorruptStoredRun(Exception):
@@ -84,7 +84,7 @@ def provenance(cfg, run, fingerprint, settings_fingerprint, inputs, wall_time_s,
     return {"case": case, "method": method, "seed": k, "profile": cfg.profile,
             "fingerprint": fingerprint, "settings_code_fingerprint": settings_fingerprint, "inputs": inputs,
             "commit": commit, "dirty": dirty, "cpu": cpu_info(), **torch_build(),
-            "env": {v: os.environ[v] for v in NUMERICS_ENV if v in os.environ},
+            "numerics": numerics.mode(), "env": {v: os.environ[v] for v in NUMERICS_ENV if v in os.environ},
             "python": platform.python_version(), "wall_time_s": wall_time_s,
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "backfilled": backfilled, "files": files}

@@ -60,7 +60,8 @@ def test_a_stored_run_records_its_provenance_and_digests(tmp_path, monkeypatch):
     assert record["torch"] == torch.__version__ and record["mkl_available"] == torch.backends.mkl.is_available()
     assert record["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
     assert record["mkl"] is None or "Math Kernel Library" in record["mkl"]
-    assert record["env"]["MKL_CBWR"] == "AVX2" and "ATEN_CPU_CAPABILITY" not in record["env"]
+    assert record["env"]["MKL_CBWR"] == "AVX2" and record["numerics"] == numerics.mode()
+    assert record["env"].get("ATEN_CPU_CAPABILITY") == numerics.PINS["ATEN_CPU_CAPABILITY"] or numerics.mode() != "pinned"
     assert record["wall_time_s"] == 12.5 and record["backfilled"] is False
     assert datetime.datetime.fromisoformat(record["date"]).tzinfo is not None
     # an altered stored file no longer passes; a folder without provenance.json holds no stored run
