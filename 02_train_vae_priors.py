@@ -280,7 +280,7 @@ for name in selected:
 
     artifacts.save_csv(model_dir / "metrics.csv", pd.DataFrame(rows))
     artifacts.save_csv(model_dir / "fit_windows.csv", fit)
-    artifacts.save_config(cfg, model_dir)
+    artifacts.save_config(cfg, model_dir, announce=False)
     artifacts.mark_complete(model_dir, stamp)  # last: marks the model complete
 
 # ---- the metrics table of every model (skills/metrics.csv, the stage's make target, last) ----

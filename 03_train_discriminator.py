@@ -195,7 +195,7 @@ for name in selected:
     artifacts.save_figure(case_dir / "confusion.png", fig)
     plt.close(fig)
     artifacts.save_csv(case_dir / "metrics.csv", pd.DataFrame(rows))
-    artifacts.save_config(cfg, case_dir)
+    artifacts.save_config(cfg, case_dir, announce=False)
     artifacts.mark_complete(case_dir, stamp)  # last: marks the case complete
 
 # ---- the metrics table of every model (discriminator/metrics.csv, the stage's make target, last) ----

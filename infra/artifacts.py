@@ -162,9 +162,13 @@ def save_figure(path, fig, dpi=120):
     return write_bytes(path, buf.getvalue())
 
 
-def save_config(cfg, folder):
-    """Write the resolved config beside a stage's artifacts as config.yaml."""
-    return write_text(Path(folder) / "config.yaml", dump(cfg))
+def save_config(cfg, folder, announce=True):
+    """Write the resolved config beside a stage's artifacts as config.yaml; `announce`: print the one line
+    that names it (a stage's copies beside each of its models stay silent; `-v` prints the config itself)."""
+    path = write_text(Path(folder) / "config.yaml", dump(cfg))
+    if announce:
+        print(f"config: {path}", flush=True)
+    return path
 
 
 def derive_seed(*parts):

@@ -441,6 +441,8 @@ def make_parser(doc):
     parser.add_argument("--profile", default="default",
                         help="a profile of params.yaml merged over the defaults (e.g. smoke)")
     parser.add_argument("--params", default=str(PARAMS_PATH), help="the parameter file")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="print the whole resolved config (else one line names the config.yaml it is saved to)")
     # Overrides may stand anywhere among the options, in several groups: plain parse_args takes one
     # contiguous group only ("unrecognized arguments"), so every caller gets the intermixed parse.
     parser.parse_args = parser.parse_intermixed_args
@@ -448,13 +450,15 @@ def make_parser(doc):
 
 
 def from_cli(parser, argv=None):
-    """Parse the command line and resolve the config; on a bad value print it and exit 2."""
+    """Parse the command line and resolve the config; on a bad value print it and exit 2. With -v print
+    the whole config; a stage names the config.yaml it saves it to either way (artifacts.save_config)."""
     args = parser.parse_args(argv)
     try:
         cfg = load(args.profile, args.overrides, args.params)
     except ConfigError as e:
         print(f"config error: {e}", file=sys.stderr)
         sys.exit(2)
-    print(f"# resolved config (profile: {args.profile})")
-    print(dump(cfg), end="", flush=True)
+    if args.verbose:
+        print(f"# resolved config (profile: {args.profile})")
+        print(dump(cfg), end="", flush=True)
     return args, cfg

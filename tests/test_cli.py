@@ -4,7 +4,7 @@ import importlib.util
 
 import pytest
 
-from infra import config
+from infra import artifacts, config
 from conftest import ROOT, STAGES, run_stage
 
 
@@ -34,7 +34,7 @@ def test_overrides_anywhere_parse_the_same():
     assert all(p == parsed[0] for p in parsed) and parsed[0]["overrides"] == overrides
 
 
-# Stages with inputs: on an empty artifacts dir each prints its resolved config, then fails naming the
+# Stages with inputs: on an empty artifacts dir each prints its resolved config (-v), then fails naming the
 # missing input. 04 with rl.methods=[sac, spirl]: sac needs nothing, so only a check of every run's
 # inputs before the first run keeps it from writing sac's run.
 WITH_INPUTS = {2: (["--case", "hexagon"], "01_collect_demos.py"), 3: (["--case", "hexagon"], "01_collect_demos.py"),
@@ -48,7 +48,7 @@ def test_stage_with_missing_input_writes_nothing_and_parses_overrides_anywhere(s
     art = tmp_path / "art"
     overrides = [f"artifacts_dir={art}", "seed=5", "rl.methods=[sac, spirl]", f"results_dir={art / 'results'}"]
     expected = config.dump(config.load("smoke", overrides))  # what the stage must print
-    argv = orderings(["--profile", "smoke"] + extra, overrides)[-1]  # overrides in groups around the options
+    argv = orderings(["--profile", "smoke", "-v"] + extra, overrides)[-1]  # overrides in groups around the options
     proc = run_stage(STAGES[stage], *argv, check=False)
     assert proc.returncode == 1, proc.stderr[-2000:]
     assert maker in proc.stderr, proc.stderr[-2000:]
@@ -67,3 +67,15 @@ def test_every_override_group_is_read(script, tmp_path):
                      check=False)
     assert proc.returncode == 2 and "demos.per_task: must be in" in proc.stderr, proc.stderr[-2000:]
     assert "unrecognized arguments" not in proc.stderr and not art.exists()
+
+
+def test_a_stage_names_its_config_file_in_one_line_and_prints_it_whole_with_verbose(tmp_path, capsys):
+    parser = config.make_parser("a stage")
+    _, cfg = config.from_cli(parser, ["--profile", "smoke", f"artifacts_dir={tmp_path}"])
+    assert capsys.readouterr().out == ""
+    path = artifacts.save_config(cfg, tmp_path / "demos")
+    assert capsys.readouterr().out == f"config: {path}\n" and path.read_text() == config.dump(cfg)
+    config.from_cli(parser, ["--profile", "smoke", f"artifacts_dir={tmp_path}", "--verbose"])
+    assert config.dump(cfg) in capsys.readouterr().out
+    artifacts.save_config(cfg, tmp_path / "skills" / "hexagon", announce=False)  # a copy beside one model
+    assert capsys.readouterr().out == ""
