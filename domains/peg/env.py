@@ -34,11 +34,10 @@ import math
 
 import gymnasium as gym
 import numpy as np
-import pybullet as p
 
 from infra import config
 from domains.peg import shapes
-from domains.peg.sim import PandaSim, quat_yaw
+from domains.peg.sim import PandaSim, p, quat_yaw  # p: pybullet, imported quietly
 
 # Fixed physical scales of the observation (networks divide by these to see O(1) inputs):
 # joint angles ~1 rad, joint speeds ~0.5 rad/s, tip offset ~2 cm (the initial offsets),

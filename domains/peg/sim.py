@@ -28,9 +28,11 @@ around the hole.
 import math
 
 import numpy as np
-import pybullet as p
 
 from domains.peg import shapes
+from infra.quiet import import_quietly
+
+p = import_quietly("pybullet", "pybullet build time:")  # its C code prints the line on import
 
 N_JOINTS = 7
 TORQUE_LIMIT = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])        # Nm (Franka datasheet)
