@@ -23,7 +23,8 @@ Starts (`starts`): "task": a cell of the left room's column env.start_column; "d
 info: "success" (bool), "distance_to_goal" (m), "cell" (row, col) of the ball's centre.
 Registration: importing this module registers ENV_ID ("mprrl/PointMaze-v0", the maze as keyword `task`)
     and one id per maze ("mprrl/PointMazeT-v0", ...) with params.yaml's maze env section; register_envs
-    (env_cfg) replaces them with another section's.
+    (env_cfg) replaces them with another section's. Other keywords of gymnasium.make override keys of
+    that section (goal_cell=[1, 9], start_noise=0.1, ...), as the peg's ids take theirs.
 render(): an RGB uint8 image of the grid, the goal's success disc and the ball, drawn with numpy
     (no OpenGL; ~0.4 ms at 32 px per cell).
 """
@@ -34,10 +35,14 @@ import types
 import gymnasium as gym
 import mujoco
 import numpy as np
-from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
 
 from domains.maze import layouts
 from infra import config
+from infra.quiet import import_quietly
+
+# Gymnasium-Robotics prints a notice about its Adroit-hand envs (not used here) on every import
+import_quietly("gymnasium_robotics", "AdroitHandRelocateDense-v1, AdroitHandHammerDense-v1")
+from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv  # noqa: E402
 
 SUCCESS_RADIUS = 0.45        # m, PointMaze's hard-coded success distance (maze_v4.MazeEnv.compute_terminated)
 VELOCITY_CLIP = 5.0          # m/s, PointMaze's PointEnv._clip_velocity
@@ -205,8 +210,12 @@ def paint_disc(img, centre, radius, colour):
 
 
 # ---- gymnasium registration ----
-def make_env(task, env_cfg, starts="task", render_mode=None):
-    """The registered ids' entry point."""
+def make_env(task, env_cfg, starts="task", render_mode=None, **overrides):
+    """The registered ids' entry point. Other keywords override keys of the env section, validated as
+    params.yaml's are: gymnasium.make("mprrl/PointMazeT-v0", goal_cell=[1, 9]) (with episode_steps, pass
+    max_episode_steps equal to it, as for the peg's ids)."""
+    if overrides:
+        env_cfg = config.load(overrides={"domain": "maze", "env": {**vars(as_cfg(env_cfg)), **overrides}}).env
     return MazeEnv(task, env_cfg, starts=starts, render_mode=render_mode)
 
 
