@@ -306,6 +306,11 @@ def mean_std(values):
     return (float(values.mean()), float(values.std(ddof=0))) if len(values) else (np.nan, np.nan)
 
 
+def nanmean_or_nan(values):
+    """np.nanmean, NaN without its warning where every value is NaN (a tail of episodes without updates)."""
+    return np.nanmean(values) if not np.isnan(values).all() else np.nan
+
+
 def first_crossing(episodes, values, threshold):
     """The first episode count at which values >= threshold, NaN if never."""
     crossed = np.flatnonzero(np.asarray(values) >= threshold)
@@ -387,7 +392,7 @@ def diagnostics_table(cfg, runs):
             continue
         row = dict(case=case, method=method, n_seeds=len(seed_runs))
         for key in ("alpha", "divergence", "floor", "kl", "critic_loss", "q"):
-            tail = [np.nanmean(r.progress[key].to_numpy(float)[-cfg.plots.final_episodes:])
+            tail = [nanmean_or_nan(r.progress[key].to_numpy(float)[-cfg.plots.final_episodes:])
                     if key in r.progress else np.nan for r in seed_runs]
             row.update(zip((f"final_{key}_mean", f"final_{key}_std"), mean_std(tail)))
         for prior in cfg.cases[case]:  # mean weight on each prior over all training episodes and seeds
