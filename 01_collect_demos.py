@@ -125,8 +125,12 @@ def save_episodes(name, task, kept, seeds, attempts, failed, seconds):
         lengths=lengths, success=np.array([r["success"] for r in kept], dtype=bool),
         seeds=np.array(seeds, dtype=np.int64))
     artifacts.write_text(out / f"{name}.json", json.dumps(stats, indent=1))
-    print(f"[{name}] {len(kept)} episodes kept, {failed} failed of {attempts} "
-          f"({stats['success_rate']:.1%} success), mean length {lengths.mean():.1f}, {stats['seconds']} s")
+    if name == task:
+        what = (f"{len(kept)} demos kept of {attempts} expert episodes ({failed} failed, "
+                f"{stats['success_rate']:.1%} success)")
+    else:  # the probe's episodes are all kept: data for the dynamics discriminator, not attempts at the task
+        what = f"{len(kept)} probe episodes, all kept ({attempts - failed} reached the goal; not required)"
+    print(f"[{name}] {what}, mean length {lengths.mean():.1f}, {stats['seconds']} s")
 
 
 # ---- collect, task by task: the expert's demos, then the shared probe's episodes ----
