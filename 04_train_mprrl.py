@@ -401,6 +401,18 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
                                 time.perf_counter() - t0, updates=state["updates"])
 
 
+def run_all(cfg, runs, args):
+    """The selected runs one after another in this process; with several, one bar over them beside each
+    run's own bar ("run k of N")."""
+    overall = tqdm(total=len(runs), unit="run", dynamic_ncols=True, file=sys.stdout, disable=len(runs) < 2,
+                   bar_format="{desc} |{bar}| {elapsed}<{remaining}")
+    for i, (case, method, k) in enumerate(runs, 1):
+        overall.set_description(f"run {i} of {len(runs)}")
+        train_run(cfg, case, method, k, force=args.force, stop_after=args.stop_after_episodes)
+        overall.update(1)
+    overall.close()
+
+
 def main():
     args = parser.parse_args()
     if args.list_runs:  # for the Makefile: the run list only, no config printout
@@ -423,8 +435,7 @@ def main():
     if args.launcher == "ray":
         from infra import cluster  # Ray is optional: imported only on this path
         sys.exit(cluster.run_grid(cfg, runs, args))
-    for case, method, k in runs:
-        train_run(cfg, case, method, k, force=args.force, stop_after=args.stop_after_episodes)
+    run_all(cfg, runs, args)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 # mprrl-kit: the pipeline 01 -> 05 as file targets, so `make` reruns only what is stale.
 #   make all       full reproduction on the default profile (both cores), both domains (peg, then maze)
-#   make smoke     the same chain on the smoke profile (a few minutes; artifacts_smoke/<domain>/)
+#   make smoke     the same chain on the smoke profile (artifacts_smoke/<domain>/), each case's RL runs in one
+#                  process; ends with each domain's results.md, its gate count and the wall time
 #   make test      unit + integration + end-to-end smoke tests (what CI runs)
 #   make bench     simulation and SAC-update speed, and the SB3 peer script on tiny settings
 #   make peer      SB3's SAC (defaults) on the registered peg env, rl.seeds seeds of PEER_CASE (both cores)
@@ -9,7 +10,8 @@
 #                  (installs requirements-cluster.txt; see README "Running on a cluster")
 # Choose a domain with DOMAIN=maze (default: `all` and `smoke` run every domain the profile runs, a single
 # stage runs params.yaml's `domain`), a profile with PROFILE=smoke, extra dotted overrides with ARGS="seed=3".
-# Every target installs .venv from requirements.txt first when it is missing or older than the file.
+# Every target installs .venv from requirements.txt first when it is missing or older than the file, and the
+# kit itself in editable mode (pyproject.toml), so its gymnasium ids work from any directory.
 
 PYTHON  ?= python3
 comma   := ,
@@ -21,6 +23,7 @@ ARGS    ?=
 JOBS    ?= 2
 RUNNER  ?= make
 RAY_ADDRESS ?=
+RL_LAUNCH ?= run
 CLUSTER := $(VENV)/.cluster-installed
 PEER_CASE ?= hexagon
 DOMAIN  ?=
@@ -30,12 +33,15 @@ export MKL_NUM_THREADS := 1
 .PHONY: all smoke test bench peer venv pipeline demos skills discriminator gates rl plots clean clean-smoke
 
 # `all` and `smoke`: the pipeline once per domain, one domain after the other (each on both cores).
+# Both end with the summary: each domain's results.md, how many of its gates hold, the wall time.
 all: $(STAMP)
-	for d in $(or $(DOMAIN),$(DOMAINS)); do \
-	  $(MAKE) --no-print-directory -j$(JOBS) pipeline PROFILE=$(PROFILE) DOMAIN=$$d || exit $$?; done
+	@started=$$(date +%s); for d in $(or $(DOMAIN),$(DOMAINS)); do \
+	  $(MAKE) --no-print-directory -j$(JOBS) pipeline PROFILE=$(PROFILE) DOMAIN=$$d || exit $$?; done; \
+	$(PY) -m infra.summary --profile $(PROFILE) --domains $(or $(DOMAIN),$(DOMAINS)) --started $$started $(ARGS)
 
+# A smoke run's RL runs take seconds, less than a launch's imports: one process per case (RL_LAUNCH=case).
 smoke: $(STAMP)
-	$(MAKE) --no-print-directory all PROFILE=smoke
+	$(MAKE) --no-print-directory all PROFILE=smoke RL_LAUNCH=case
 
 test: $(STAMP) $(CLUSTER)
 	$(PY) -m pytest -q tests
@@ -47,9 +53,10 @@ bench: $(STAMP) $(VENV)/.bench-installed
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt
+$(STAMP): requirements.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps -e .
 	touch $@
 
 $(CLUSTER): requirements-cluster.txt $(STAMP)
@@ -135,10 +142,21 @@ $(GATES): 03b_check_gates.py $(SKILLS) $(DISC) $(SIM_CODE) $(NET_CODE)
 # One RL run per target: $* is <case>/<method>/seed<k>, so `make -j2` runs two at a time.
 # The stage itself skips a run whose fingerprint (settings, models, code) is unchanged, so touching
 # params.yaml for another stage does not retrain; an incomplete run resumes from its checkpoint.
-$(ART)/rl/%/summary.json: 04_train_mprrl.py learners/sac.py learners/weights.py $(SKILLS) $(DISC) $(GATES) \
-                          $(SIM_CODE) $(NET_CODE)
+RL_DEPS := 04_train_mprrl.py learners/sac.py learners/weights.py $(SKILLS) $(DISC) $(GATES) $(SIM_CODE) $(NET_CODE)
+ifeq ($(RL_LAUNCH),case)
+# RL_LAUNCH=case: one launch per case, its runs one after another in one process (the same numbers: each
+# run seeds itself); a grouped target, so make runs the case's launch once for all its summary.json files.
+RL_CASES := $(sort $(foreach run,$(RUNS),$(word 1,$(subst /, ,$(run)))))
+define RL_CASE_RULE
+$(filter $(ART)/rl/$(1)/%,$(RL_RUNS)) &: $(RL_DEPS)
+	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --case $(1)
+endef
+$(foreach case,$(RL_CASES),$(eval $(call RL_CASE_RULE,$(case))))
+else
+$(ART)/rl/%/summary.json: $(RL_DEPS)
 	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --case $(word 1,$(subst /, ,$*)) \
 	  --method $(word 2,$(subst /, ,$*)) --seed $(patsubst seed%,%,$(word 3,$(subst /, ,$*)))
+endif
 
 # The peer curve (bench-only, SB3): one run per seed, $* is <case>/sb3_sac/seed<k>; `make plots` draws it.
 $(ART)/peer/%/summary.json: bench/peer_sb3.py $(SIM_CODE)
