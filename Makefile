@@ -35,9 +35,9 @@ export MKL_NUM_THREADS := 1
 # `all` and `smoke`: the pipeline once per domain, one domain after the other (each on both cores).
 # Both end with the summary: each domain's results.md, how many of its gates hold, the wall time.
 all: $(STAMP)
-	@started=$$(date +%s); for d in $(or $(DOMAIN),$(DOMAINS)); do \
+	@started=$$(date +%s); domains="$(RUN_DOMAINS)"; for d in $$domains; do \
 	  $(MAKE) --no-print-directory -j$(JOBS) pipeline PROFILE=$(PROFILE) DOMAIN=$$d || exit $$?; done; \
-	$(PY) -m infra.summary --profile $(PROFILE) --domains $(or $(DOMAIN),$(DOMAINS)) --started $$started $(ARGS)
+	$(PY) -m infra.summary --profile $(PROFILE) --domains $$domains --started $$started $(ARGS)
 
 # A smoke run's RL runs take seconds, less than a launch's imports: one process per case (RL_LAUNCH=case).
 smoke: $(STAMP)
@@ -80,13 +80,19 @@ ART     := $(word 2,$(RESOLVED))
 RESULTS := $(word 3,$(RESOLVED))
 MODEL_CASES := $(subst $(comma), ,$(word 4,$(RESOLVED)))
 DOMAINS := $(wordlist 5,99,$(RESOLVED))
+# The run list costs a start of stage 04 (its imports, ~3-5 s): not read where the goals only start sub-makes.
+ifneq ($(filter-out all smoke pipeline venv test bench clean clean-smoke,$(or $(MAKECMDGOALS),all)),)
 RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(CFG_ARGS) 2>/dev/null)
+endif
 ifneq ($(filter peer,$(MAKECMDGOALS)),)
 PEER_SEEDS := $(shell $(PY) -c 'from infra.config import load; \
                 print(*range(load("$(PROFILE)", "$(CFG_ARGS)".split()).rl.seeds))' 2>/dev/null)
 endif
 endif
 STAGE_ARGS := --profile $(PROFILE) $(CFG_ARGS)
+# The domains `all` runs; where .venv was made by this very make, params.yaml is read once it exists.
+RUN_DOMAINS = $(or $(DOMAIN),$(DOMAINS),$$($(PY) -c 'from infra.config import profile_domains as d; \
+                                                      print(*d("$(PROFILE)"))'))
 # What each stage's code depends on (a change reruns that stage and everything after it; a stage itself
 # skips what its fingerprint says is up to date, so a change elsewhere in the domain costs only a start).
 SIM_CODE   := infra/config.py infra/artifacts.py domains/__init__.py $(wildcard domains/$(D)/*.py) \
