@@ -402,15 +402,15 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
 
 
 def run_all(cfg, runs, args):
-    """The selected runs one after another in this process; with several, one bar over them beside each
-    run's own bar ("run k of N")."""
-    overall = tqdm(total=len(runs), unit="run", dynamic_ncols=True, file=sys.stdout, disable=len(runs) < 2,
-                   bar_format="{desc} |{bar}| {elapsed}<{remaining}")
-    for i, (case, method, k) in enumerate(runs, 1):
-        overall.set_description(f"run {i} of {len(runs)}")
+    """The selected runs one after another in this process; with several, the overall bar above each run's
+    own: "run k of N", drawn as a line when a run starts (a live second bar would glue to the runs' printed
+    lines, and `make -j2` draws two of these processes on one terminal)."""
+    t0 = time.perf_counter()
+    for i, (case, method, k) in enumerate(runs):
+        if len(runs) > 1:
+            print(tqdm.format_meter(i, len(runs), time.perf_counter() - t0, ncols=100, prefix=f"run {i + 1} of "
+                                    f"{len(runs)}", bar_format="{desc} |{bar}| {elapsed}<{remaining}"), flush=True)
         train_run(cfg, case, method, k, force=args.force, stop_after=args.stop_after_episodes)
-        overall.update(1)
-    overall.close()
 
 
 def main():
