@@ -64,7 +64,7 @@ def test_rerun_skips_complete_shapes_and_force_recollects(smoke_chain, tmp_path)
     assert before == {s: (tmp_path / "demos" / f"{s}.npz").stat().st_mtime_ns for s in SHAPES}
     out = run_stage("01_collect_demos.py", *args, "--force", "--task", "square").stdout
     after = {s: (tmp_path / "demos" / f"{s}.npz").stat().st_mtime_ns for s in SHAPES}
-    assert "[square] complete, skipped" not in out and f"[square] {SMOKE.demos.per_task} episodes kept" in out
+    assert "[square] complete, skipped" not in out and f"[square] {SMOKE.demos.per_task} demos kept of" in out
     assert all(after[s] == before[s] for s in SHAPES if s != "square")
     # same seed, same demos: the recollected file is identical to the first one (and, being byte
     # for byte the same, it is not rewritten, so make sees nothing new downstream)
