@@ -10,6 +10,7 @@
 #                  (installs requirements-cluster.txt; see README "Running on a cluster")
 # Choose a domain with DOMAIN=maze (default: `all` and `smoke` run every domain the profile runs, a single
 # stage runs params.yaml's `domain`), a profile with PROFILE=smoke, extra dotted overrides with ARGS="seed=3".
+# VERBOSE=1: each stage prints its whole resolved config (else one line names the config.yaml it saved).
 # Every target installs .venv from requirements.txt first when it is missing or older than the file, and the
 # kit itself in editable mode (pyproject.toml), so its gymnasium ids work from any directory.
 
@@ -89,7 +90,7 @@ PEER_SEEDS := $(shell $(PY) -c 'from infra.config import load; \
                 print(*range(load("$(PROFILE)", "$(CFG_ARGS)".split()).rl.seeds))' 2>/dev/null)
 endif
 endif
-STAGE_ARGS := --profile $(PROFILE) $(CFG_ARGS)
+STAGE_ARGS := --profile $(PROFILE) $(CFG_ARGS) $(if $(VERBOSE),--verbose)
 # The domains `all` runs; where .venv was made by this very make, params.yaml is read once it exists.
 RUN_DOMAINS = $(or $(DOMAIN),$(DOMAINS),$$($(PY) -c 'from infra.config import profile_domains as d; \
                                                       print(*d("$(PROFILE)"))'))
