@@ -481,6 +481,18 @@ def is_done(cfg, case, method, k):
         stored_run(cfg, (case, method, k), stamp) is not None
 
 
+def run_all(cfg, runs, args):
+    """The selected runs one after another in this process; with several, the overall bar above each run's
+    own: "run k of N", drawn as a line when a run starts (a live second bar would glue to the runs' printed
+    lines, and `make -j2` draws two of these processes on one terminal)."""
+    t0 = time.perf_counter()
+    for i, (case, method, k) in enumerate(runs):
+        if len(runs) > 1:
+            print(tqdm.format_meter(i, len(runs), time.perf_counter() - t0, ncols=100, prefix=f"run {i + 1} of "
+                                    f"{len(runs)}", bar_format="{desc} |{bar}| {elapsed}<{remaining}"), flush=True)
+        train_run(cfg, case, method, k, force=args.force, stop_after=args.stop_after_episodes)
+
+
 def main():
     args = parser.parse_args()
     if args.list_runs:  # for the Makefile: the run list only, no config printout
@@ -503,8 +515,7 @@ def main():
     if args.launcher == "ray":
         from infra import cluster  # Ray is optional: imported only on this path
         sys.exit(cluster.run_grid(cfg, runs, args))
-    for case, method, k in runs:
-        train_run(cfg, case, method, k, force=args.force, stop_after=args.stop_after_episodes)
+    run_all(cfg, runs, args)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 # mprrl-kit: the pipeline 01 -> 05 as file targets, so `make` reruns only what is stale.
 #   make all       full reproduction on the default profile (both cores), both domains (peg, then maze)
-#   make smoke     the same chain on the smoke profile (a few minutes; artifacts_smoke/<domain>/)
+#   make smoke     the same chain on the smoke profile (artifacts_smoke/<domain>/), each case's RL runs in one
+#                  process; ends with each domain's results.md, its gate count and the wall time
 #   make test      unit + integration + end-to-end smoke tests (what CI runs)
 #   make bench     simulation and SAC-update speed, and the SB3 peer script on tiny settings
 #   make peer      SB3's SAC (defaults) on the registered peg env, rl.seeds seeds of PEER_CASE (both cores)
@@ -13,7 +14,9 @@
 #                  (installs requirements-cluster.txt; see README "Running on a cluster")
 # Choose a domain with DOMAIN=maze (default: `all` and `smoke` run every domain the profile runs, a single
 # stage runs params.yaml's `domain`), a profile with PROFILE=smoke, extra dotted overrides with ARGS="seed=3".
-# Every target installs .venv from requirements.txt first when it is missing or older than the file.
+# VERBOSE=1: each stage prints its whole resolved config (else one line names the config.yaml it saved).
+# Every target installs .venv from requirements.txt first when it is missing or older than the file, and the
+# kit itself in editable mode (pyproject.toml), so its gymnasium ids work from any directory.
 
 PYTHON  ?= python3
 comma   := ,
@@ -25,6 +28,7 @@ ARGS    ?=
 JOBS    ?= 2
 RUNNER  ?= make
 RAY_ADDRESS ?=
+RL_LAUNCH ?= run
 CLUSTER := $(VENV)/.cluster-installed
 PEER_CASE ?= hexagon
 DOMAIN  ?=
@@ -34,12 +38,15 @@ export MKL_NUM_THREADS := 1
 .PHONY: all smoke test bench peer venv pipeline demos skills discriminator gates rl plots clean clean-smoke
 
 # `all` and `smoke`: the pipeline once per domain, one domain after the other (each on both cores).
+# Both end with the summary: each domain's results.md, how many of its gates hold, the wall time.
 all: $(STAMP)
-	for d in $(or $(DOMAIN),$(DOMAINS)); do \
-	  $(MAKE) --no-print-directory -j$(JOBS) pipeline PROFILE=$(PROFILE) DOMAIN=$$d || exit $$?; done
+	@started=$$(date +%s); domains="$(RUN_DOMAINS)"; for d in $$domains; do \
+	  $(MAKE) --no-print-directory -j$(JOBS) pipeline PROFILE=$(PROFILE) DOMAIN=$$d || exit $$?; done; \
+	$(PY) -m infra.summary --profile $(PROFILE) --domains $$domains --started $$started $(ARGS)
 
+# A smoke run's RL runs take seconds, less than a launch's imports: one process per case (RL_LAUNCH=case).
 smoke: $(STAMP)
-	$(MAKE) --no-print-directory all PROFILE=smoke
+	$(MAKE) --no-print-directory all PROFILE=smoke RL_LAUNCH=case
 
 test: $(STAMP) $(CLUSTER)
 	$(PY) -m pytest -q tests
@@ -51,9 +58,10 @@ bench: $(STAMP) $(VENV)/.bench-installed
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt
+$(STAMP): requirements.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps -e .
 	touch $@
 
 $(CLUSTER): requirements-cluster.txt $(STAMP)
@@ -77,18 +85,24 @@ ART     := $(word 2,$(RESOLVED))
 RESULTS := $(word 3,$(RESOLVED))
 MODEL_CASES := $(subst $(comma), ,$(word 4,$(RESOLVED)))
 DOMAINS := $(wordlist 5,99,$(RESOLVED))
+# The run list costs a start of stage 04 (its imports, ~3-5 s): not read where the goals only start sub-makes.
+ifneq ($(filter-out all smoke pipeline venv test bench clean clean-smoke,$(or $(MAKECMDGOALS),all)),)
 RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(CFG_ARGS) 2>/dev/null)
+endif
 ifneq ($(filter peer,$(MAKECMDGOALS)),)
 PEER_SEEDS := $(shell $(PY) -c 'from infra.config import load; \
                 print(*range(load("$(PROFILE)", "$(CFG_ARGS)".split()).rl.seeds))' 2>/dev/null)
 endif
 endif
-STAGE_ARGS := --profile $(PROFILE) $(CFG_ARGS)
+STAGE_ARGS := --profile $(PROFILE) $(CFG_ARGS) $(if $(VERBOSE),--verbose)
+# The domains `all` runs; where .venv was made by this very make, params.yaml is read once it exists.
+RUN_DOMAINS = $(or $(DOMAIN),$(DOMAINS),$$($(PY) -c 'from infra.config import profile_domains as d; \
+                                                      print(*d("$(PROFILE)"))'))
 # What each stage's code depends on (a change reruns that stage and everything after it; a stage itself
 # skips what its fingerprint says is up to date, so a change elsewhere in the domain costs only a start).
-SIM_CODE   := infra/config.py infra/artifacts.py domains/__init__.py $(wildcard domains/$(D)/*.py) \
+SIM_CODE   := infra/config.py infra/artifacts.py infra/numerics.py domains/__init__.py $(wildcard domains/$(D)/*.py) \
               $(wildcard domains/$(D)/assets/*) params.yaml
-NET_CODE   := infra/config.py infra/artifacts.py learners/nets.py learners/demo_data.py params.yaml
+NET_CODE   := infra/config.py infra/artifacts.py infra/numerics.py learners/nets.py learners/demo_data.py params.yaml
 
 DEMOS   := $(ART)/demos/summary.csv
 SKILLS  := $(ART)/skills/metrics.csv
@@ -140,10 +154,21 @@ $(GATES): 03b_check_gates.py $(SKILLS) $(DISC) $(SIM_CODE) $(NET_CODE)
 # The stage itself skips a run whose fingerprint (settings, models, code) is unchanged, so touching
 # params.yaml for another stage does not retrain; an incomplete run resumes from its checkpoint. A run the
 # run store holds with that fingerprint is skipped too: the stage writes its target from the store's copy.
-$(ART)/rl/%/summary.json: 04_train_mprrl.py learners/sac.py learners/weights.py $(SKILLS) $(DISC) $(GATES) \
-                          $(SIM_CODE) $(NET_CODE)
+RL_DEPS := 04_train_mprrl.py learners/sac.py learners/weights.py $(SKILLS) $(DISC) $(GATES) $(SIM_CODE) $(NET_CODE)
+ifeq ($(RL_LAUNCH),case)
+# RL_LAUNCH=case: one launch per case, its runs one after another in one process (the same numbers: each
+# run seeds itself); a grouped target, so make runs the case's launch once for all its summary.json files.
+RL_CASES := $(sort $(foreach run,$(RUNS),$(word 1,$(subst /, ,$(run)))))
+define RL_CASE_RULE
+$(filter $(ART)/rl/$(1)/%,$(RL_RUNS)) &: $(RL_DEPS)
+	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --case $(1)
+endef
+$(foreach case,$(RL_CASES),$(eval $(call RL_CASE_RULE,$(case))))
+else
+$(ART)/rl/%/summary.json: $(RL_DEPS)
 	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --case $(word 1,$(subst /, ,$*)) \
 	  --method $(word 2,$(subst /, ,$*)) --seed $(patsubst seed%,%,$(word 3,$(subst /, ,$*)))
+endif
 
 # The peer curve (bench-only, SB3): one run per seed, $* is <case>/sb3_sac/seed<k>; `make plots` draws it.
 $(ART)/peer/%/summary.json: bench/peer_sb3.py $(SIM_CODE)

@@ -163,9 +163,13 @@ def save_figure(path, fig, dpi=120):
     return write_bytes(path, buf.getvalue())
 
 
-def save_config(cfg, folder):
-    """Write the resolved config beside a stage's artifacts as config.yaml."""
-    return write_text(Path(folder) / "config.yaml", dump(cfg))
+def save_config(cfg, folder, announce=True):
+    """Write the resolved config beside a stage's artifacts as config.yaml; `announce`: print the one line
+    that names it (a stage's copies beside each of its models stay silent; `-v` prints the config itself)."""
+    path = write_text(Path(folder) / "config.yaml", dump(cfg))
+    if announce:
+        print(f"config: {path}", flush=True)
+    return path
 
 
 def derive_seed(*parts):
@@ -187,10 +191,10 @@ def eval_reset_seeds(master_seed, n):
 
 # ---- skip what is up to date: a fingerprint of settings, inputs and code, written last ----------
 def fingerprint(settings, files=()):
-    """Hash of `settings` (JSON-able), the numerics mode (pinned or native: other numbers) and the bytes of
+    """Hash of `settings` (JSON-able), the CPU numerics (the pins, or native: other numbers) and the bytes of
     `files` (input artifacts, source code)."""
     h = hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode())
-    h.update(f"numerics={numerics.mode()}".encode())
+    h.update(json.dumps(numerics.environment(), sort_keys=True).encode())
     for path in files:
         h.update(Path(path).read_bytes())
     return h.hexdigest()

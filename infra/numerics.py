@@ -10,7 +10,7 @@ Measured on an AMD EPYC (AVX-512): MKL's default path and ATen's AVX-512 path gi
 than COMPATIBLE / avx2, and OpenBLAS's SkylakeX kernel gives another peg trajectory than Haswell's.
 The pins below choose, for each library, a path every AVX2 CPU runs the same way. They cost speed
 (`make bench` measures it); `MPRRL_NUMERICS=native` keeps each library's own choice (faster, numbers tied
-to the CPU). The mode enters every fingerprint (infra/artifacts.fingerprint), so the two never mix.
+to the CPU). The pins enter every fingerprint (infra/artifacts.fingerprint), so the two never mix.
 
 The variables are read when the libraries load, so this must run before numpy or torch is imported:
 `import infra` does it (infra/__init__.py), and every stage imports infra first.
