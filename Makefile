@@ -129,7 +129,9 @@ rl: $(STAMP) $(CLUSTER)
 else
 rl: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(RL_RUNS)
 endif
-plots: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(PLOTS)
+# Stage 05 alone: it reads each run from the run store where it is there, else from artifacts_dir, so a clone
+# with a committed store rebuilds the tables and curves without rerunning anything.
+plots: $(STAMP) ; $(PY) 05_eval_plots.py $(STAGE_ARGS)
 peer: $(STAMP) $(VENV)/.bench-installed ; $(MAKE) --no-print-directory -j$(JOBS) $(PEER_RUNS)
 
 $(DEMOS): 01_collect_demos.py $(SIM_CODE)
