@@ -8,7 +8,8 @@ same format; success is recorded, not required). Writes, under artifacts_dir/dem
   <task>.npz        obs, next_obs, actions, rewards, episode, step (per transition), lengths,
                     success, seeds (per kept episode); written atomically, so it exists only complete
   <task>.json       attempts, failures and the settings the npz was made with; written after the
-                    npz, it marks the task complete (a rerun skips it unless a setting changed)
+                    npz, it marks the task complete (a rerun skips it unless a setting changed, or
+                    either file does not match its digest <file>.sha256: then it is recollected)
   <task>.png        the task's scene at the start of its first demo
   summary.csv       task, kind, demos, attempts, failed, success_rate, mean_length, max_length
                     (written last, and only once every task is complete)
@@ -50,8 +51,9 @@ fingerprint = artifacts.fingerprint(settings, code)
 
 
 def is_complete(name):
+    """The task's npz and stats json match their digests, and the json was made with these settings and code."""
     stats_path, npz_path = out / f"{name}.json", out / f"{name}.npz"
-    if not (stats_path.exists() and npz_path.exists()):
+    if not (artifacts.is_intact(stats_path) and artifacts.is_intact(npz_path)):
         return False
     return json.loads(stats_path.read_text()).get("fingerprint") == fingerprint
 
@@ -109,7 +111,7 @@ def collect(task, probe):
 
 def save_episodes(name, task, kept, seeds, attempts, failed, seconds):
     """One npz per task and kind in the shared format, then its stats json (the completion marker)."""
-    (out / f"{name}.json").unlink(missing_ok=True)    # incomplete until the new npz is in place
+    artifacts.remove_checked(out / f"{name}.json")    # incomplete until the new npz is in place
     lengths = np.array([len(r["rewards"]) for r in kept], dtype=np.int32)
     cat = lambda key, dtype: np.concatenate([np.asarray(r[key], dtype=dtype) for r in kept])
     stats = {"task": task, "demos": len(kept), "attempts": attempts, "failed": failed,
@@ -124,7 +126,7 @@ def save_episodes(name, task, kept, seeds, attempts, failed, seconds):
         step=np.concatenate([np.arange(n, dtype=np.int32) for n in lengths]),
         lengths=lengths, success=np.array([r["success"] for r in kept], dtype=bool),
         seeds=np.array(seeds, dtype=np.int64))
-    artifacts.write_text(out / f"{name}.json", json.dumps(stats, indent=1))
+    artifacts.save_json(out / f"{name}.json", stats, indent=1)
     print(f"[{name}] {len(kept)} episodes kept, {failed} failed of {attempts} "
           f"({stats['success_rate']:.1%} success), mean length {lengths.mean():.1f}, {stats['seconds']} s")
 
@@ -144,7 +146,7 @@ for name, task, probe in todo:
 
 # ---- summary (last; only when every task is complete, as make takes it for the whole stage) ----
 names = [n for s in TASKS for n in (s, f"probe_{s}")]
-rows = [json.loads((out / f"{n}.json").read_text()) | {"kind": "probe" if n.startswith("probe_") else "demos"}
+rows = [artifacts.read_json(out / f"{n}.json") | {"kind": "probe" if n.startswith("probe_") else "demos"}
         for n in names if is_complete(n)]
 table = pd.DataFrame(rows, columns=["task", "kind", "demos", "attempts", "failed", "success_rate",
                                     "mean_length", "max_length"])

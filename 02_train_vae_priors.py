@@ -37,6 +37,8 @@ from learners import demo_data, nets, skill_fit
 from learners.demo_data import (action_windows, demo_path, load_demos, split_episodes, transitions,
                                 window_ids, window_states)
 
+MADE_BY = "02_train_vae_priors.py (make skills)"
+
 # ---- arguments ----
 parser = config.make_parser(__doc__)
 parser.add_argument("--case", default="all",
@@ -278,14 +280,15 @@ for name in selected:
     artifacts.save_figure(model_dir / "losses.png", fig)
     plt.close(fig)
 
-    artifacts.save_csv(model_dir / "metrics.csv", pd.DataFrame(rows))
-    artifacts.save_csv(model_dir / "fit_windows.csv", fit)
+    artifacts.save_csv(model_dir / "metrics.csv", pd.DataFrame(rows), checked=True)
+    artifacts.save_csv(model_dir / "fit_windows.csv", fit, checked=True)
     artifacts.save_config(cfg, model_dir)
     artifacts.mark_complete(model_dir, stamp)  # last: marks the model complete
 
 # ---- the metrics table of every model (skills/metrics.csv, the stage's make target, last) ----
-missing = [m for m in all_models if not (out_dir / m / "metrics.csv").exists()]
-tables = [pd.read_csv(out_dir / m / "metrics.csv", keep_default_na=False, na_values={"value": [""]}) for m in all_models if m not in missing]
+missing = [m for m in all_models if not artifacts.is_intact(out_dir / m / "metrics.csv")]
+tables = [artifacts.read_csv(out_dir / m / "metrics.csv", MADE_BY, keep_default_na=False, na_values={"value": [""]})
+          for m in all_models if m not in missing]
 metrics = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()
 for m in dict.fromkeys(metrics["model"]) if len(metrics) else []:
     t = metrics[metrics["model"] == m]

@@ -38,6 +38,8 @@ from infra import artifacts, config
 from learners import demo_data, nets
 from learners.demo_data import demo_path, episode_rows, load_demos, split_episodes
 
+MADE_BY = "03_train_discriminator.py (make discriminator)"
+
 # ---- arguments ----
 parser = config.make_parser(__doc__)
 parser.add_argument("--case", default="all", help="train only this case's discriminator, or 'all'")
@@ -173,7 +175,7 @@ for name in selected:
     add("held_out_ce", held_curve[-1][1], "all")
 
     confusion_df = pd.DataFrame(confusion, index=pd.Index(shapes, name="true"), columns=shapes)
-    artifacts.save_csv(case_dir / "confusion.csv", confusion_df.reset_index())
+    artifacts.save_csv(case_dir / "confusion.csv", confusion_df.reset_index(), checked=True)
     fig, (ax_c, ax_l) = plt.subplots(1, 2, figsize=(9, 3.6))
     normalized = confusion / confusion.sum(1, keepdims=True).clip(min=1)
     ax_c.imshow(normalized, vmin=0, vmax=1, cmap="Blues")
@@ -194,13 +196,13 @@ for name in selected:
     ax_l.legend(fontsize=7)
     artifacts.save_figure(case_dir / "confusion.png", fig)
     plt.close(fig)
-    artifacts.save_csv(case_dir / "metrics.csv", pd.DataFrame(rows))
+    artifacts.save_csv(case_dir / "metrics.csv", pd.DataFrame(rows), checked=True)
     artifacts.save_config(cfg, case_dir)
     artifacts.mark_complete(case_dir, stamp)  # last: marks the case complete
 
 # ---- the metrics table of every model (discriminator/metrics.csv, the stage's make target, last) ----
-missing = [n for n in all_models if not (out_dir / n / "metrics.csv").exists()]
-tables = [pd.read_csv(out_dir / n / "metrics.csv", keep_default_na=False, na_values={"value": [""]})
+missing = [n for n in all_models if not artifacts.is_intact(out_dir / n / "metrics.csv")]
+tables = [artifacts.read_csv(out_dir / n / "metrics.csv", MADE_BY, keep_default_na=False, na_values={"value": [""]})
           for n in all_models if n not in missing]
 for t in tables:
     name, case = t["model"].iloc[0], t["case"].iloc[0]
@@ -208,7 +210,7 @@ for t in tables:
     wide = t.pivot(index="metric", columns="data", values="value")
     print(wide[[c for c in wide.columns if c not in cfg.cases[case]] + list(cfg.cases[case])].to_string(
         float_format="%.3f", na_rep=""))
-    print(pd.read_csv(out_dir / name / "confusion.csv").to_string(index=False))
+    print(artifacts.read_csv(out_dir / name / "confusion.csv", MADE_BY).to_string(index=False))
 if missing:
     print(f"\nnot writing discriminator/metrics.csv: models not trained yet: {', '.join(missing)} "
           f"(run without --case to train them)")

@@ -31,7 +31,6 @@ target), with config.yaml beside them.
 
   python 03b_check_gates.py [--profile smoke] [key=value ...]
 """
-import json
 from pathlib import Path
 
 import matplotlib
@@ -78,7 +77,7 @@ def gate_row(gate, case, source, task, value, threshold, at_least=True):
 def expert_gates(cfg, case):
     rows = []
     for task in [case, *cfg.cases[case]]:
-        stats = json.loads((Path(cfg.artifacts_dir) / "demos" / f"{task}.json").read_text())
+        stats = artifacts.read_json(Path(cfg.artifacts_dir) / "demos" / f"{task}.json")
         rows.append(gate_row("expert", case, "scripted expert", task, stats["success_rate"], cfg.gates.expert_min))
     return rows
 
@@ -171,7 +170,7 @@ def card_figure(cfg, card, path):
 def discriminator_gates(cfg, case, domain):
     rows = []
     for name in (case, f"{case}_dynamics"):
-        metrics = pd.read_csv(Path(cfg.artifacts_dir) / "discriminator" / name / "metrics.csv")
+        metrics = artifacts.read_csv(Path(cfg.artifacts_dir) / "discriminator" / name / "metrics.csv")
         accuracy = metrics[metrics.metric == "accuracy"].set_index("data")["value"]
         side = next(d for d in accuracy.index if d not in ("all", *cfg.cases[case]))  # the split's in-side
         dynamics = metrics[metrics.metric == "dynamics_accuracy"].set_index("data")["value"]

@@ -19,8 +19,9 @@ episode, with the learner's mean losses, Q, alpha, divergence and floor over its
 (deterministic-policy evaluations on rl.eval_episodes fixed reset seeds), config.yaml, checkpoint.pt
 (every rl.checkpoint_period episodes: a killed run resumes from it and ends with the same numbers; its
 digest checkpoint.pt.sha256 is checked on load, and a corrupt or truncated one is reported and the run
-restarts from scratch), and summary.json last. A run with summary.json is skipped unless --force (then
-it restarts from scratch).
+restarts from scratch), and summary.json last. progress.csv and eval.csv have digests beside them too. A
+run with summary.json whose files match their digests is skipped unless --force (then it restarts from
+scratch); a finished run's files are deleted only once every input of its rerun has loaded.
 
   python 04_train_mprrl.py                                   # every case, method, seed
   python 04_train_mprrl.py --case hexagon --method mprrl_adaptive --seed 0
@@ -299,9 +300,9 @@ def load_checkpoint(ckpt, agent, buffer):
 
 
 def write_tables(run_dir, progress, evals):
-    artifacts.save_csv(run_dir / "progress.csv", pd.DataFrame(progress))
+    artifacts.save_csv(run_dir / "progress.csv", pd.DataFrame(progress), checked=True)
     artifacts.save_csv(run_dir / "eval.csv", pd.DataFrame(evals, columns=["episode", "env_steps", "eval_success_rate",
-                                                                          "eval_return"]))
+                                                                          "eval_return"]), checked=True)
 
 
 # ---- one run ----
@@ -309,18 +310,18 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     r = cfg.rl
     run_dir = Path(cfg.artifacts_dir) / "rl" / case / method / f"seed{k}"  # made by its first write, after the inputs
     summary_path, ckpt_path = run_dir / "summary.json", run_dir / "checkpoint.pt"
-    stamp = run_fingerprint(cfg, case, method, k)
-    if summary_path.exists():
-        if not force and artifacts.is_up_to_date(run_dir, stamp):
-            print(f"[{case}/{method}/seed{k}] complete and up to date; skipped (--force to rerun)")
-            return json.loads(summary_path.read_text())
-        # forced, or made with other settings, models or code: start afresh (summary first, so no stale target)
-        summary_path.unlink()
-        ckpt_path.unlink(missing_ok=True)
+    stamp = run_fingerprint(cfg, case, method, k)  # checks its inputs' digests: a corrupt one stops the stage here
+    if summary_path.exists() and not force and artifacts.is_up_to_date(run_dir, stamp):
+        print(f"[{case}/{method}/seed{k}] complete and up to date; skipped (--force to rerun)")
+        return json.loads(summary_path.read_text())
 
     # -- models, agent, replay (seeded: network init identical for a seed across reruns) --
     artifacts.seed_everything(artifacts.derive_seed(cfg.seed, k))
     models = load_method(cfg, case, method)
+    if summary_path.exists():  # forced, or made with other settings, models or code (or a file of it is corrupt):
+        # start afresh, only now that every input has loaded (summary first, so no stale target)
+        summary_path.unlink()
+        artifacts.remove_checked(ckpt_path)
     artifacts.save_config(cfg, run_dir)
     agent, fields = make_agent(cfg, method, models)
     buffer = sac.ReplayBuffer(r.buffer_size, fields)

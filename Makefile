@@ -74,6 +74,15 @@ RESULTS := $(word 3,$(RESOLVED))
 MODEL_CASES := $(subst $(comma), ,$(word 4,$(RESOLVED)))
 DOMAINS := $(wordlist 5,99,$(RESOLVED))
 RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(CFG_ARGS) 2>/dev/null)
+# A config that does not resolve (DOMAIN=<unknown>, a bad override) stops every pipeline goal here with the
+# config error: with no artifacts folder its targets would be /gates.md, /skills/metrics.csv, ...
+ifeq ($(strip $(RESOLVED)),)
+ifneq ($(filter all smoke pipeline demos skills discriminator gates rl plots peer %.csv %.md %.json %.txt,\
+                $(or $(MAKECMDGOALS),all)),)
+$(error config error (PROFILE=$(PROFILE) $(strip $(CFG_ARGS))): $(shell $(PY) -c 'from infra.config import load; \
+          load("$(PROFILE)", "$(CFG_ARGS)".split())' 2>&1 | tail -1 | sed 's/^infra.config.ConfigError: //'))
+endif
+endif
 ifneq ($(filter peer,$(MAKECMDGOALS)),)
 PEER_SEEDS := $(shell $(PY) -c 'from infra.config import load; \
                 print(*range(load("$(PROFILE)", "$(CFG_ARGS)".split()).rl.seeds))' 2>/dev/null)
@@ -96,8 +105,6 @@ PLOTS   := $(RESULTS)/results.md
 PEER_RUNS := $(foreach k,$(PEER_SEEDS),$(ART)/peer/$(PEER_CASE)/sb3_sac/seed$(k)/summary.json)
 
 pipeline: $(STAMP)
-	@test -n "$(ART)" || { echo "error: cannot resolve params.yaml for PROFILE=$(PROFILE) $(CFG_ARGS)"; \
-	  $(PY) -c 'from infra.config import load; load("$(PROFILE)", "$(CFG_ARGS)".split())'; exit 2; }
 	$(MAKE) --no-print-directory $(PLOTS)
 
 demos: $(STAMP) ; $(MAKE) --no-print-directory $(DEMOS)

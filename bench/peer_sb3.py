@@ -31,6 +31,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import torch  # noqa: E402
 
+import domains  # noqa: E402
 from infra import artifacts, config  # noqa: E402
 from domains.peg.env import ENV_ID  # noqa: E402  (importing domains.peg.env registers the ids)
 
@@ -113,8 +114,8 @@ class KitTables(BaseCallback):
         return e + 1 < r.episodes
 
     def write_tables(self):
-        artifacts.save_csv(self.run_dir / "progress.csv", pd.DataFrame(self.progress))
-        artifacts.save_csv(self.run_dir / "eval.csv", pd.DataFrame(self.evals, columns=EVAL_COLUMNS))
+        artifacts.save_csv(self.run_dir / "progress.csv", pd.DataFrame(self.progress), checked=True)
+        artifacts.save_csv(self.run_dir / "eval.csv", pd.DataFrame(self.evals, columns=EVAL_COLUMNS), checked=True)
 
 
 def train_run(cfg, case, k, force=False):
@@ -122,7 +123,7 @@ def train_run(cfg, case, k, force=False):
     settings = {"seed": cfg.seed, "case": case, "k": k, "env": cfg.env.to_dict(),
                 "rl": {key: cfg.rl[key] for key in ("episodes", "eval_period", "eval_episodes")},
                 "stable_baselines3": stable_baselines3.__version__}
-    code = [__file__] + [f"{config.ROOT}/common/{f}.py" for f in ("env", "sim", "shapes")]
+    code = [__file__] + domains.get("peg").CODE["env"]  # the registered env's code, as the domain lists it
     stamp = artifacts.fingerprint(settings, code)
     summary_path = run_dir / "summary.json"
     if summary_path.exists():
@@ -145,7 +146,7 @@ def train_run(cfg, case, k, force=False):
 
     buf = io.BytesIO()
     model.save(buf)
-    artifacts.write_bytes(run_dir / "model.zip", buf.getvalue())
+    artifacts.write_checked(run_dir / "model.zip", buf.getvalue())
     hyperparameters = {name: str(getattr(model, name)) for name in (
         "learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq",
         "gradient_steps", "ent_coef", "target_entropy")} | {"net_arch": str(model.policy.net_arch)}

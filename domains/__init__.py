@@ -24,8 +24,9 @@ package and its section, not editing stages 02-04. Its module domain.py provides
   gates_figures(cfg, results_dir)     optional: markdown lines of the domain's figures of stage 03b
   results(cfg, runs, results_dir)     optional: {case: [markdown lines]} of the domain's own figures and
                         tables (stage 05); runs is {(case, method): [Run(seed, dir, progress, evals)]}
-and a schema module domains/<name>/schema.py with SCHEMA ({dotted key: validator} of its own keys)
-that imports nothing heavy: the config reads it before any stage runs.
+and a schema module domains/<name>/schema.py with SCHEMA ({dotted key: validator} of its own keys) and
+optionally check(cfg) (the constraints across keys of the resolved config, raising infra.config.ConfigError:
+the maze's geometry), that imports nothing heavy: the config reads it before any stage runs.
 """
 import importlib
 
@@ -46,3 +47,10 @@ def domain_tasks(cfg):
     """The task names of the resolved config's domain (fixed, or data of its config)."""
     schema = importlib.import_module(f"domains.{cfg['domain']}.schema")
     return tuple(schema.tasks(cfg)) if hasattr(schema, "tasks") else tuple(schema.TASKS)
+
+
+def domain_check(cfg):
+    """The domain's constraints across keys of the resolved config (schema.check), if it has any."""
+    schema = importlib.import_module(f"domains.{cfg['domain']}.schema")
+    if hasattr(schema, "check"):
+        schema.check(cfg)

@@ -1,8 +1,12 @@
-"""Artifact I/O shared by every stage: atomic writes, input checks, saved configs, seeding.
+"""Artifact I/O shared by every stage: atomic writes, digests, input checks, saved configs, seeding.
 
 Every file a stage writes goes through `atomic_write`: it is written to a temporary file in the same
 folder and renamed into place, so an interrupted stage never leaves a half-written file that a later
-stage (or `make`) would take for a finished one.
+stage (or `make`) would take for a finished one. Every artifact a later stage reads (npz, pt, the csv
+and json it parses) also gets its SHA-256 in <file>.sha256 (`write_checked`); a stage takes an input
+(`require`, `load_npz`, `load_torch`, `read_csv`, `read_json`) and calls a folder up to date
+(`is_up_to_date`) only when the digests match, so a truncated or altered file is named and remade,
+never used.
 """
 import hashlib
 import io
@@ -32,6 +36,10 @@ os.umask(_UMASK)
 
 
 class MissingArtifact(SystemExit):
+    """A stage's input is missing or corrupt: exits with one line naming it, its stage and the remake command."""
+
+
+class CorruptArtifact(Exception):
     pass
 
 
@@ -42,15 +50,52 @@ def stage_dir(cfg, *parts):
     return path
 
 
+def remake_command(stage):
+    """`python <the stage's script> --profile .. key=value ..`: the maker with this process's profile and overrides
+    (the stage that reads an artifact runs with the settings that made it)."""
+    argv, kept = sys.argv[1:], []
+    for i, arg in enumerate(argv):
+        if arg in ("--profile", "--params") and i + 1 < len(argv):
+            kept += [arg, argv[i + 1]]
+        elif arg.startswith(("--profile=", "--params=")) or ("=" in arg and not arg.startswith("-")):
+            kept.append(arg)
+    return " ".join(["python", stage.split()[0], *kept])
+
+
+def _maker(path, stage):
+    """The stage that makes `path` (guessed from its folder under artifacts_dir when not given)."""
+    return stage or next((v for k, v in MADE_BY.items() if k in Path(path).parts), "an earlier stage")
+
+
+def _input_bytes(path, stage):
+    """The bytes of a stage's input, its digest checked; else exit with one line naming the artifact, the stage
+    that makes it and the command that remakes it."""
+    path, stage = Path(path), _maker(path, stage)
+    if not path.exists():
+        raise MissingArtifact(f"missing input artifact: {path}; it is made by {stage}: run it first "
+                              f"(`{remake_command(stage)}`, with the same --profile and artifacts_dir)")
+    try:
+        return checked_bytes(path)
+    except CorruptArtifact as e:
+        raise MissingArtifact(f"corrupt input artifact: {e}; it is made by {stage}: remake it with "
+                              f"`{remake_command(stage)}`") from None
+
+
 def require(path, stage=None):
-    """Return `path` if it exists, else exit with a message naming the artifact and its maker."""
-    path = Path(path)
-    if path.exists():
-        return path
-    if stage is None:  # guess the maker from the folder under artifacts_dir
-        stage = next((v for k, v in MADE_BY.items() if k in path.parts), "an earlier stage")
-    raise MissingArtifact(f"missing input artifact: {path}\n  it is made by {stage}; run that first "
-                          f"(with the same --profile and artifacts_dir).")
+    """Return `path` if it exists and matches its digest, else exit naming it (see _input_bytes)."""
+    _input_bytes(path, stage)
+    return Path(path)
+
+
+def _parsed(path, stage, parse):
+    """parse(the verified bytes of `path`); a file that matches its digest but does not parse is corrupt too."""
+    data = _input_bytes(path, stage)
+    try:
+        return parse(data)
+    except Exception as e:
+        stage = _maker(path, stage)
+        raise MissingArtifact(f"corrupt input artifact: {path}: unreadable ({type(e).__name__}: {e}); it is made by "
+                              f"{stage}: remake it with `{remake_command(stage)}`") from None
 
 
 def atomic_write(path, write):
@@ -87,52 +132,20 @@ def write_text(path, text: str):
     return write_bytes(path, text.encode())
 
 
-def save_npz(path, **arrays):
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    return write_bytes(path, buf.getvalue())
-
-
-def load_npz(path, stage=None):
-    with np.load(require(path, stage), allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
-
-
-def save_torch(path, obj):
-    import torch
-    buf = io.BytesIO()
-    torch.save(obj, buf)
-    return write_bytes(path, buf.getvalue())
-
-
-def load_torch(path, stage=None):
-    import torch
-    return torch.load(require(path, stage), map_location="cpu", weights_only=False)
-
-
-# ---- files a run resumes from (checkpoints): a SHA-256 digest beside each, checked on load -------
-class CorruptArtifact(Exception):
-    pass
-
-
 def digest_path(path):
     return Path(f"{path}.sha256")
 
 
-def save_torch_checked(path, obj):
-    """save_torch, then the file's SHA-256 into <path>.sha256. A death between the two writes leaves
-    a digest that does not match: the file is then refused, never trusted."""
-    import torch
-    buf = io.BytesIO()
-    torch.save(obj, buf)
-    data = buf.getvalue()
+def write_checked(path, data: bytes):
+    """write_bytes, then the file's SHA-256 into <path>.sha256. A death between the two writes leaves a digest
+    that does not match: the file is then refused and remade, never trusted."""
     write_bytes(path, data)
     write_text(digest_path(path), hashlib.sha256(data).hexdigest() + "\n")
-    return path
+    return Path(path)
 
 
 def checked_bytes(path):
-    """The bytes of a file saved by save_torch_checked; CorruptArtifact if they do not match its digest."""
+    """The bytes of a file saved by write_checked; CorruptArtifact if they do not match its digest."""
     data, digest = Path(path).read_bytes(), digest_path(path)
     if not digest.exists():
         raise CorruptArtifact(f"{path}: no digest {digest.name} beside it")
@@ -141,9 +154,53 @@ def checked_bytes(path):
     return data
 
 
+def is_intact(path):
+    """The file exists and matches its digest."""
+    try:
+        checked_bytes(path)
+    except (CorruptArtifact, FileNotFoundError):
+        return False
+    return True
+
+
+def remove_checked(path):
+    """Delete a file and its digest (no orphan digest left behind)."""
+    Path(path).unlink(missing_ok=True)
+    digest_path(path).unlink(missing_ok=True)
+
+
+def save_npz(path, **arrays):
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return write_checked(path, buf.getvalue())
+
+
+def load_npz(path, stage=None):
+    def parse(data):
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    return _parsed(path, stage, parse)
+
+
+def save_torch(path, obj):
+    import torch
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return write_checked(path, buf.getvalue())
+
+
+save_torch_checked = save_torch  # the checkpoints' name for it
+
+
+def load_torch(path, stage=None):
+    """A saved object, its digest checked; a missing or corrupt file stops the stage (one line)."""
+    import torch
+    return _parsed(path, stage, lambda data: torch.load(io.BytesIO(data), map_location="cpu", weights_only=False))
+
+
 def load_torch_checked(path):
-    """The object saved by save_torch_checked; CorruptArtifact if the file is truncated, altered,
-    unreadable or has no digest (a node died mid-write, a disk flipped bits)."""
+    """The object saved by save_torch; CorruptArtifact if the file is truncated, altered, unreadable or has no
+    digest (a node died mid-write, a disk flipped bits): for files a stage may redo (checkpoints)."""
     import torch
     data = checked_bytes(path)
     try:
@@ -152,8 +209,25 @@ def load_torch_checked(path):
         raise CorruptArtifact(f"{path}: unreadable ({type(e).__name__}: {e})") from None
 
 
-def save_csv(path, df):
-    return write_text(path, df.to_csv(index=False))
+def save_csv(path, df, checked=False):
+    """A table; checked: with its digest (a table a later stage reads)."""
+    data = df.to_csv(index=False).encode()
+    return write_checked(path, data) if checked else write_bytes(path, data)
+
+
+def read_csv(path, stage=None, **kwargs):
+    """A table saved with save_csv(checked=True), its digest checked."""
+    import pandas as pd
+    return _parsed(path, stage, lambda data: pd.read_csv(io.BytesIO(data), **kwargs))
+
+
+def save_json(path, obj, **kwargs):
+    """A json file a later stage reads, with its digest."""
+    return write_checked(path, json.dumps(obj, **kwargs).encode())
+
+
+def read_json(path, stage=None):
+    return _parsed(path, stage, json.loads)
 
 
 def save_figure(path, fig, dpi=120):
@@ -189,14 +263,22 @@ def fingerprint(settings, files=()):
     """Hash of `settings` (JSON-able) and the bytes of `files` (input artifacts, source code)."""
     h = hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode())
     for path in files:
+        if not Path(path).is_file():  # a moved source file: say so, not a FileNotFoundError deep in a stage
+            raise MissingArtifact(f"a fingerprint hashes {path}, which does not exist: update the list of files "
+                                  "that names it (moved or renamed?)")
         h.update(Path(path).read_bytes())
     return h.hexdigest()
 
 
 def is_up_to_date(folder, stamp):
-    """True if `folder` was completed (mark_complete) with this fingerprint."""
-    marker = Path(folder) / "fingerprint.txt"
-    return marker.exists() and marker.read_text() == stamp
+    """True if `folder` was completed (mark_complete) with this fingerprint and its artifacts are intact: every
+    .pt and .npz in it, and every other file with a digest beside it, matches its digest."""
+    folder, marker = Path(folder), Path(folder) / "fingerprint.txt"
+    if not (marker.exists() and marker.read_text() == stamp):
+        return False
+    checked = {p for p in folder.iterdir() if p.suffix in (".pt", ".npz")}
+    checked |= {p.with_suffix("") for p in folder.glob("*.sha256")}
+    return all(is_intact(p) for p in checked)
 
 
 def mark_complete(folder, stamp):

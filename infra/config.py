@@ -16,7 +16,7 @@ from pathlib import Path
 
 import yaml
 
-from domains import DOMAINS, domain_schema, domain_tasks
+from domains import DOMAINS, domain_check, domain_schema, domain_tasks
 
 ROOT = Path(__file__).resolve().parent.parent
 PARAMS_PATH = ROOT / "params.yaml"
@@ -389,6 +389,7 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
     prof = _flatten(prof_shared) | _flatten(prof_sections.get(domain, {}))
     _check_keys(prof, schema, f"profile '{profile}' (domain {domain})")
     flat.update(prof)
+    set_at = {key: "profile" for key in prof}  # where each key was last set (for results_dir's rule)
     for key, value in items:
         head, _, rest = key.partition(".")
         if head in DOMAINS and rest:  # <domain>.key=value: only for that domain
@@ -400,7 +401,8 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
             flat[leaf] = {**flat[leaf], key[len(leaf) + 1:]: value}
             continue
         _check_keys({key: value}, schema, "override")
-        flat[key] = value
+        flat[key], set_at[key] = value, "command line"
+    _results_follow_artifacts(flat, set_at)
     flat = {key: schema[key](key, v) for key, v in flat.items()}
     cfg = _unflatten(flat)
     Cases(domain_tasks(cfg))("cases", cfg.cases)  # the tasks may be data of the config (the maze's layouts)
@@ -408,8 +410,17 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
     if set(cfg.cases) & set(cfg.card_cases):
         raise ConfigError(f"card_cases: {sorted(set(cfg.cases) & set(cfg.card_cases))} already a case (the card "
                           "reads every case; card_cases adds targets that have no RL grid)")
+    domain_check(cfg)  # the domain's constraints across keys (the maze's geometry)
     cfg["profile"] = profile
     return cfg
+
+
+def _results_follow_artifacts(flat, set_at):
+    """A scratch run never writes into the committed results: where artifacts_dir is set later than results_dir
+    (a profile over params.yaml, the command line over both), results_dir becomes <artifacts_dir>/results."""
+    rank = {None: 0, "profile": 1, "command line": 2}
+    if rank[set_at.get("artifacts_dir")] > rank[set_at.get("results_dir")]:
+        flat["results_dir"] = str(Path(str(flat["artifacts_dir"])) / "results")
 
 
 def model_cases(cfg):

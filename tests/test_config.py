@@ -128,7 +128,7 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
     assert os.listdir(tmp_path) == []
     artifacts.save_npz(target, x=[1, 2, 3])
     assert artifacts.load_npz(target)["x"].tolist() == [1, 2, 3]
-    assert os.listdir(tmp_path) == ["a.npz"]
+    assert sorted(os.listdir(tmp_path)) == ["a.npz", "a.npz.sha256"]  # the file and its digest, no temporary
 
 
 def test_require_names_the_artifact_and_its_stage(tmp_path):

@@ -3,7 +3,7 @@
 infra/config.py validates them beside the shared keys when `domain: maze`; the values live in params.yaml.
 The mazes are data: env.layouts names each one's open gates, and those names are the domain's tasks.
 """
-from infra.config import Bool, Float, Int, List, Str, _fail
+from infra.config import Bool, ConfigError, Float, Int, List, Str, _fail
 
 GATE_TUPLE = List(Int(0, 1), 4, 4)  # (U1, L1, U2, L2): the upper and lower gate of each wall column, 1 = open
 
@@ -15,6 +15,17 @@ def Layouts():
             _fail(key, v, "expected a mapping of at least two maze names to gate tuples [U1, L1, U2, L2]")
         return {Str()(key, name): GATE_TUPLE(f"{key}.{name}", gates) for name, gates in v.items()}
     return check
+
+
+def check(cfg):
+    """The family's geometry across the env keys (layouts.py's checks, before any stage writes): wall columns and
+    gate rows inside the outer walls, one gate entry per (wall column, gate row) in every layout, fins in room
+    cells, the goal and every start cell free, the goal reachable from every free cell of every maze."""
+    from domains.maze import layouts  # numpy only
+    try:
+        layouts.family_grids(cfg["env"])
+    except ValueError as e:
+        raise ConfigError(f"env (the maze's geometry): {e}") from None
 
 
 def tasks(cfg):

@@ -3,7 +3,7 @@
 infra/config.py validates them beside the shared keys when `domain: peg`; the values live in params.yaml.
 """
 from domains.peg.shapes import SHAPES as TASKS  # noqa: F401 (the domain's tasks)
-from infra.config import Bool, Choice, Float, Int, Range
+from infra.config import Bool, Choice, ConfigError, Float, Int, Range
 
 # --- env: simulation, controller, shapes, task (sim.py, shapes.py, env.py) ---
 ENV_SCHEMA = {
@@ -76,3 +76,14 @@ DEMOS_SCHEMA = {
 SCHEMA = {**{f"env.{k}": v for k, v in ENV_SCHEMA.items()}, **{f"demos.{k}": v for k, v in DEMOS_SCHEMA.items()},
           "discriminator.contact_threshold": Float(0.0, 1000.0),  # the split of D's accuracy table
           "plots.waypoint_seed": Int(0, 2**31 - 1)}               # the state of the 10-waypoint figure
+
+
+def check(cfg):
+    """The constraints across the peg's keys, before any stage writes."""
+    env, demos = cfg["env"], cfg["demos"]
+    if env["success_depth"] > env["hole_depth"]:
+        raise ConfigError(f"env.success_depth ({env['success_depth']}) is deeper than env.hole_depth "
+                          f"({env['hole_depth']}): no episode could succeed")
+    if demos["expert"] == "field" and demos["estimate_error"] > 0:
+        raise ConfigError("demos.estimate_error > 0 is a private per-episode estimate that the field expert does "
+                          "not keep: set it to 0 or use demos.expert: spiral (v1)")
