@@ -36,6 +36,7 @@ def artifacts_with(src, dst, files=INPUTS):
     for f in files:
         (dst / f).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(src / f, dst / f)
+        shutil.copy(src / f"{f}.sha256", dst / f"{f}.sha256")  # its digest: a stage takes no input without it
     return dst
 
 
@@ -93,7 +94,7 @@ def test_second_submission_runs_nothing_and_a_failed_run_is_listed(ray_grid, ray
 
     # an unreadable BC policy fails inside its run: the complete ones are still skipped, the error is listed
     missing.parent.mkdir(parents=True, exist_ok=True)
-    missing.write_bytes(b"not a torch file")
+    artifacts.write_checked(missing, b"not a torch file")  # its digest matches: only torch.load, in the run, fails
     proc = stage04(ray_grid, *ray_args, overrides=grid, check=False)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "3 runs selected, 2 complete and up to date (skipped), 1 to run" in proc.stdout

@@ -46,6 +46,7 @@ def isolated_artifacts(src, dst, files):
     for f in files:
         (dst / f).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(src / f, dst / f)
+        shutil.copy(src / f"{f}.sha256", dst / f"{f}.sha256")  # its digest: a stage takes no input without it
     return dst
 
 
