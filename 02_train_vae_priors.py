@@ -18,7 +18,8 @@ with |demo sum| > skills.fit_min_channel_sum, counted in fit_<c>_windows_<split>
 the same decoded from the posterior mean. Outputs in artifacts_dir/skills/:
   <case>/skill_model.pt, <case>/bc_policy.pt, oracle_<shape>/skill_model.pt,
   <model>/losses.png, <model>/metrics.csv, <model>/fit_windows.csv (the fit of every window, with its
-  episode and step), and metrics.csv (all models, written last).
+  episode and step), and metrics.csv (all models, written last). Each .pt and each model's csv has its digest
+  <file>.sha256 beside it: a model whose files do not match is not up to date, and is retrained.
 
   python 02_train_vae_priors.py [--profile smoke] [--case hexagon] [--force] [key=value ...]
 """

@@ -19,7 +19,8 @@ A domain with dynamics_classes (maze) also gets dynamics_accuracy: a prediction 
 the predicted task gives the true task's s' from the transition's (s, a): no (s, a, s') tells those apart.
 Outputs in artifacts_dir/discriminator/, for <model> = <case> and <case>_dynamics:
   <model>/discriminator.pt, <model>/confusion.csv, <model>/confusion.png, <model>/metrics.csv,
-  and metrics.csv (all models, written last).
+  and metrics.csv (all models, written last). Each model's .pt and csv files have their digests <file>.sha256
+  beside them: a model whose files do not match is not up to date, and is retrained.
 
   python 03_train_discriminator.py [--profile smoke] [--case hexagon] [--force] [key=value ...]
 """

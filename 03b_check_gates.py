@@ -25,9 +25,10 @@ the same seeds: each other task's prior, the pooled and the uniform product prio
 and the target's own prior (its oracle). A target tests transfer when no single other task's prior reaches
 gates.non_target_max_ratio x the own (and, if set, stays at most gates.non_target_max).
 
-Writes into results_dir: gates.csv (gate, case, source, task, value, threshold, holds), family_card.csv
-(target, source, success), family_card.png (the heatmap) and gates.md (both tables, last: the Makefile's
-target), with config.yaml beside them.
+Writes into results_dir (<artifacts_dir>/results for a scratch artifacts_dir, infra/config.py): gates.csv
+(gate, case, source, task, value, threshold, holds), family_card.csv (target, source, success),
+family_card.png (the heatmap) and gates.md (both tables, last: the Makefile's target), with config.yaml
+beside them.
 
   python 03b_check_gates.py [--profile smoke] [key=value ...]
 """

@@ -72,8 +72,8 @@ def _input_bytes(path, stage):
     that makes it and the command that remakes it."""
     path, stage = Path(path), _maker(path, stage)
     if not path.exists():
-        raise MissingArtifact(f"missing input artifact: {path}; it is made by {stage}: run it first "
-                              f"(`{remake_command(stage)}`, with the same --profile and artifacts_dir)")
+        raise MissingArtifact(f"missing input artifact: {path}; it is made by {stage}: run it first with "
+                              f"`{remake_command(stage)}`")
     try:
         return checked_bytes(path)
     except CorruptArtifact as e:

@@ -4,9 +4,12 @@ Resolution order (later wins):
   1. the top level of params.yaml (the default profile),
   2. `profiles.<name>` of params.yaml, merged key by key (`--profile smoke`),
   3. dotted overrides from the command line: `demos.per_task=5 seed=7 artifacts_dir=/tmp/a`.
+An artifacts_dir set later than results_dir takes the results with it (<artifacts_dir>/results), so a scratch
+run never writes into the committed results/.
 
 Every key must be declared in SCHEMA below with its type and range; an unknown key, a wrong type
-or an out-of-range value raises ConfigError naming the key. Stage scripts turn that into a one-line
+or an out-of-range value raises ConfigError naming the key, and so does a domain's check across keys (its
+schema's check(cfg): the maze's geometry). Stage scripts turn that into a one-line
 message and exit code 2 before anything is written (`from_cli`).
 """
 import argparse
@@ -153,7 +156,7 @@ SCHEMA = {
 }
 PER_DOMAIN = {  # and `cases`, `card_cases`, checked against the domain's tasks
     "artifacts_dir": Str(),                   # where every stage writes (one folder per stage)
-    "results_dir": Str(),                     # where stage 05 writes the figures and tables
+    "results_dir": Str(),                     # where stages 03b, 05 write (follows a later artifacts_dir: below)
     "demos.per_task": Int(1, 100000),         # stage 01: successful demos kept per task
     "demos.max_attempts": Int(1, 1000000),    # expert episodes per task before stage 01 gives up
     "demos.probe_episodes": Int(1, 100000),   # episodes per task of the shared probe policy

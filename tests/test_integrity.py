@@ -153,7 +153,9 @@ def test_stage_01_recollects_a_task_whose_stats_file_is_corrupt(smoke_chain, tmp
     stats.write_bytes(original + b" ")  # still valid json, but not what stage 01 wrote
     out = run_stage(STAGES[1], "--profile", "smoke", f"artifacts_dir={tmp_path}", "--task", "square").stdout
     assert "[square] complete, skipped" in out and "[probe_square] complete" not in out
-    assert stats.read_bytes() == original and artifacts.is_intact(stats)
+    remade = json.loads(stats.read_text())
+    assert artifacts.is_intact(stats) and remade.pop("seconds") > 0
+    assert remade == {k: v for k, v in json.loads(original).items() if k != "seconds"}  # the same episodes again
 
 
 # ---- 3. validation before any write -----------------------------------------------------------
