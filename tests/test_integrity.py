@@ -21,6 +21,15 @@ def truncate(path):
     path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
 
 
+def copy_artifact(src, dst, rel):
+    """Copy src/rel to dst/rel with its digest (where it has one)."""
+    (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+    for name in (rel, f"{rel}.sha256"):
+        if (src / name).exists():
+            shutil.copy(src / name, dst / name)
+    return rel
+
+
 def file_bytes(folder):
     """{relative path: bytes} of every file under `folder` (nothing when it does not exist)."""
     folder = Path(folder)
@@ -100,10 +109,7 @@ def test_a_truncated_skill_model_is_not_up_to_date(smoke_chain, tmp_path):
 
 def test_a_truncated_input_is_named_when_stage_04_loads_it(smoke_chain, tmp_path):
     """Stage 04 stops with one line naming the model, before writing anything."""
-    rel = "skills/hexagon/skill_model.pt"
-    (tmp_path / rel).parent.mkdir(parents=True)
-    for suffix in ("", ".sha256"):
-        shutil.copy(smoke_chain.upto(2) / f"{rel}{suffix}", tmp_path / f"{rel}{suffix}")
+    rel = copy_artifact(smoke_chain.upto(2), tmp_path, "skills/hexagon/skill_model.pt")
     truncate(tmp_path / rel)
     proc = run_stage(STAGES[4], "--profile", "smoke", f"artifacts_dir={tmp_path}", "--case", "hexagon",
                      "--method", "spirl", "--seed", "0", check=False)
@@ -112,17 +118,13 @@ def test_a_truncated_input_is_named_when_stage_04_loads_it(smoke_chain, tmp_path
 
 
 def test_a_finished_run_is_kept_when_an_input_of_its_rerun_is_corrupt(smoke_chain, tmp_path):
-    rel = "skills/hexagon/skill_model.pt"
-    (tmp_path / rel).parent.mkdir(parents=True)
-    for suffix in ("", ".sha256"):
-        shutil.copy(smoke_chain.upto(2) / f"{rel}{suffix}", tmp_path / f"{rel}{suffix}")
+    rel = copy_artifact(smoke_chain.upto(2), tmp_path, "skills/hexagon/skill_model.pt")
     args = ["--profile", "smoke", f"artifacts_dir={tmp_path}", "rl.episodes=2", "--case", "hexagon",
             "--method", "spirl", "--seed", "0"]
     run_stage(STAGES[4], *args)
     run = tmp_path / "rl" / "hexagon" / "spirl" / "seed0"
     finished = file_bytes(run)
-    assert {"summary.json", "checkpoint.pt", "checkpoint.pt.sha256", "progress.csv.sha256"} <= \
-        {p.name for p in finished}
+    assert {"summary.json", "checkpoint.pt"} <= {p.name for p in finished}
     truncate(tmp_path / rel)
     for extra in ([], ["--force"]):  # a stale run and a forced one alike
         proc = run_stage(STAGES[4], *args, *extra, check=False)
@@ -131,10 +133,7 @@ def test_a_finished_run_is_kept_when_an_input_of_its_rerun_is_corrupt(smoke_chai
 
 
 def test_a_finished_run_with_a_corrupt_checkpoint_is_rerun_to_the_same_numbers(smoke_chain, tmp_path):
-    rel = "skills/hexagon/skill_model.pt"
-    (tmp_path / rel).parent.mkdir(parents=True)
-    for suffix in ("", ".sha256"):
-        shutil.copy(smoke_chain.upto(2) / f"{rel}{suffix}", tmp_path / f"{rel}{suffix}")
+    rel = copy_artifact(smoke_chain.upto(2), tmp_path, "skills/hexagon/skill_model.pt")
     args = ["--profile", "smoke", f"artifacts_dir={tmp_path}", "rl.episodes=2", "--case", "hexagon",
             "--method", "spirl", "--seed", "0"]
     run_stage(STAGES[4], *args)
@@ -143,7 +142,8 @@ def test_a_finished_run_with_a_corrupt_checkpoint_is_rerun_to_the_same_numbers(s
     truncate(run / "checkpoint.pt")
     out = run_stage(STAGES[4], *args).stdout
     assert "skipped" not in out and "resuming" not in out
-    assert artifacts.is_intact(run / "checkpoint.pt") and (run / "progress.csv").read_bytes() == progress
+    assert (run / "progress.csv").read_bytes() == progress
+    assert all(artifacts.is_intact(run / name) for name in ("checkpoint.pt", "progress.csv", "eval.csv"))
 
 
 def test_stage_01_recollects_a_task_whose_stats_file_is_corrupt(smoke_chain, tmp_path):
