@@ -73,7 +73,6 @@ ART     := $(word 2,$(RESOLVED))
 RESULTS := $(word 3,$(RESOLVED))
 MODEL_CASES := $(subst $(comma), ,$(word 4,$(RESOLVED)))
 DOMAINS := $(wordlist 5,99,$(RESOLVED))
-RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(CFG_ARGS) 2>/dev/null)
 # A config that does not resolve (DOMAIN=<unknown>, a bad override) stops every pipeline goal here with the
 # config error: with no artifacts folder its targets would be /gates.md, /skills/metrics.csv, ...
 ifeq ($(strip $(RESOLVED)),)
@@ -83,6 +82,7 @@ $(error config error (PROFILE=$(PROFILE) $(strip $(CFG_ARGS))): $(shell $(PY) -c
           load("$(PROFILE)", "$(CFG_ARGS)".split())' 2>&1 | tail -1 | sed 's/^infra.config.ConfigError: //'))
 endif
 endif
+RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(CFG_ARGS) 2>/dev/null)
 ifneq ($(filter peer,$(MAKECMDGOALS)),)
 PEER_SEEDS := $(shell $(PY) -c 'from infra.config import load; \
                 print(*range(load("$(PROFILE)", "$(CFG_ARGS)".split()).rl.seeds))' 2>/dev/null)
