@@ -169,7 +169,6 @@ OTHER_CONSTRAINTS = {  # (domain, override) -> what the message says
     ("maze", "env.fins=[[3,4]]"): "fin (3, 4) is not a room cell",
     ("maze", "env.layouts.A=[0,0,1,0]"): "maze A: no way to the goal",
     ("peg", "env.success_depth=0.05"): "env.success_depth (0.05) is deeper than env.hole_depth",
-    ("peg", "demos.estimate_error=0.005"): "demos.estimate_error > 0",
 }
 
 

@@ -80,10 +80,7 @@ SCHEMA = {**{f"env.{k}": v for k, v in ENV_SCHEMA.items()}, **{f"demos.{k}": v f
 
 def check(cfg):
     """The constraints across the peg's keys, before any stage writes."""
-    env, demos = cfg["env"], cfg["demos"]
+    env = cfg["env"]
     if env["success_depth"] > env["hole_depth"]:
         raise ConfigError(f"env.success_depth ({env['success_depth']}) is deeper than env.hole_depth "
                           f"({env['hole_depth']}): no episode could succeed")
-    if demos["expert"] == "field" and demos["estimate_error"] > 0:
-        raise ConfigError("demos.estimate_error > 0 is a private per-episode estimate that the field expert does "
-                          "not keep: set it to 0 or use demos.expert: spiral (v1)")
