@@ -25,13 +25,13 @@ the same seeds: each other task's prior, the pooled and the uniform product prio
 and the target's own prior (its oracle). A target tests transfer when no single other task's prior reaches
 gates.non_target_max_ratio x the own (and, if set, stays at most gates.non_target_max).
 
-Writes into results_dir: gates.csv (gate, case, source, task, value, threshold, holds), family_card.csv
-(target, source, success), family_card.png (the heatmap) and gates.md (both tables, last: the Makefile's
-target), with config.yaml beside them.
+Writes into results_dir (<artifacts_dir>/results for a scratch artifacts_dir, infra/config.py): gates.csv
+(gate, case, source, task, value, threshold, holds), family_card.csv (target, source, success),
+family_card.png (the heatmap) and gates.md (both tables, last: the Makefile's target), with config.yaml
+beside them.
 
   python 03b_check_gates.py [--profile smoke] [key=value ...]
 """
-import json
 from pathlib import Path
 
 import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
@@ -79,7 +79,7 @@ def gate_row(gate, case, source, task, value, threshold, at_least=True):
 def expert_gates(cfg, case):
     rows = []
     for task in [case, *cfg.cases[case]]:
-        stats = json.loads((Path(cfg.artifacts_dir) / "demos" / f"{task}.json").read_text())
+        stats = artifacts.read_json(Path(cfg.artifacts_dir) / "demos" / f"{task}.json")
         rows.append(gate_row("expert", case, "scripted expert", task, stats["success_rate"], cfg.gates.expert_min))
     return rows
 
@@ -172,7 +172,7 @@ def card_figure(cfg, card, path):
 def discriminator_gates(cfg, case, domain):
     rows = []
     for name in (case, f"{case}_dynamics"):
-        metrics = pd.read_csv(Path(cfg.artifacts_dir) / "discriminator" / name / "metrics.csv")
+        metrics = artifacts.read_csv(Path(cfg.artifacts_dir) / "discriminator" / name / "metrics.csv")
         accuracy = metrics[metrics.metric == "accuracy"].set_index("data")["value"]
         side = next(d for d in accuracy.index if d not in ("all", *cfg.cases[case]))  # the split's in-side
         dynamics = metrics[metrics.metric == "dynamics_accuracy"].set_index("data")["value"]

@@ -85,6 +85,15 @@ ART     := $(word 2,$(RESOLVED))
 RESULTS := $(word 3,$(RESOLVED))
 MODEL_CASES := $(subst $(comma), ,$(word 4,$(RESOLVED)))
 DOMAINS := $(wordlist 5,99,$(RESOLVED))
+# A config that does not resolve (DOMAIN=<unknown>, a bad override) stops every pipeline goal here with the
+# config error: with no artifacts folder its targets would be /gates.md, /skills/metrics.csv, ...
+ifeq ($(strip $(RESOLVED)),)
+ifneq ($(filter all smoke pipeline demos skills discriminator gates rl plots peer %.csv %.md %.json %.txt,\
+                $(or $(MAKECMDGOALS),all)),)
+$(error config error (PROFILE=$(PROFILE) $(strip $(CFG_ARGS))): $(shell $(PY) -c 'from infra.config import load; \
+          load("$(PROFILE)", "$(CFG_ARGS)".split())' 2>&1 | tail -1 | sed 's/^infra.config.ConfigError: //'))
+endif
+endif
 # The run list costs a start of stage 04 (its imports, ~3-5 s): not read where the goals only start sub-makes.
 ifneq ($(filter-out all smoke pipeline venv test bench clean clean-smoke,$(or $(MAKECMDGOALS),all)),)
 RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(CFG_ARGS) 2>/dev/null)
@@ -114,8 +123,6 @@ PLOTS   := $(RESULTS)/results.md
 PEER_RUNS := $(foreach k,$(PEER_SEEDS),$(ART)/peer/$(PEER_CASE)/sb3_sac/seed$(k)/summary.json)
 
 pipeline: $(STAMP)
-	@test -n "$(ART)" || { echo "error: cannot resolve params.yaml for PROFILE=$(PROFILE) $(CFG_ARGS)"; \
-	  $(PY) -c 'from infra.config import load; load("$(PROFILE)", "$(CFG_ARGS)".split())'; exit 2; }
 	$(MAKE) --no-print-directory $(PLOTS)
 
 demos: $(STAMP) ; $(MAKE) --no-print-directory $(DEMOS)

@@ -4,9 +4,12 @@ Resolution order (later wins):
   1. the top level of params.yaml (the default profile),
   2. `profiles.<name>` of params.yaml, merged key by key (`--profile smoke`),
   3. dotted overrides from the command line: `demos.per_task=5 seed=7 artifacts_dir=/tmp/a`.
+An artifacts_dir set later than results_dir takes the results with it (<artifacts_dir>/results), so a scratch
+run never writes into the committed results/.
 
 Every key must be declared in SCHEMA below with its type and range; an unknown key, a wrong type
-or an out-of-range value raises ConfigError naming the key. Stage scripts turn that into a one-line
+or an out-of-range value raises ConfigError naming the key, and so does a domain's check across keys (its
+schema's check(cfg): the maze's geometry). Stage scripts turn that into a one-line
 message and exit code 2 before anything is written (`from_cli`).
 """
 import argparse
@@ -18,7 +21,7 @@ import yaml
 
 from infra import numerics
 
-from domains import DOMAINS, domain_schema, domain_tasks
+from domains import DOMAINS, domain_check, domain_schema, domain_tasks
 
 ROOT = Path(__file__).resolve().parent.parent
 PARAMS_PATH = ROOT / "params.yaml"
@@ -155,7 +158,7 @@ SCHEMA = {
 }
 PER_DOMAIN = {  # and `cases`, `card_cases`, checked against the domain's tasks
     "artifacts_dir": Str(),                   # where every stage writes (one folder per stage)
-    "results_dir": Str(),                     # where stage 05 writes the figures and tables
+    "results_dir": Str(),                     # where stages 03b, 05 write (follows a later artifacts_dir: below)
     "demos.per_task": Int(1, 100000),         # stage 01: successful demos kept per task
     "demos.max_attempts": Int(1, 1000000),    # expert episodes per task before stage 01 gives up
     "demos.probe_episodes": Int(1, 100000),   # episodes per task of the shared probe policy
@@ -391,6 +394,7 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
     prof = _flatten(prof_shared) | _flatten(prof_sections.get(domain, {}))
     _check_keys(prof, schema, f"profile '{profile}' (domain {domain})")
     flat.update(prof)
+    set_at = {key: "profile" for key in prof}  # where each key was last set (for results_dir's rule)
     for key, value in items:
         head, _, rest = key.partition(".")
         if head in DOMAINS and rest:  # <domain>.key=value: only for that domain
@@ -402,7 +406,8 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
             flat[leaf] = {**flat[leaf], key[len(leaf) + 1:]: value}
             continue
         _check_keys({key: value}, schema, "override")
-        flat[key] = value
+        flat[key], set_at[key] = value, "command line"
+    _results_follow_artifacts(flat, set_at)
     flat = {key: schema[key](key, v) for key, v in flat.items()}
     cfg = _unflatten(flat)
     Cases(domain_tasks(cfg))("cases", cfg.cases)  # the tasks may be data of the config (the maze's layouts)
@@ -410,8 +415,17 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
     if set(cfg.cases) & set(cfg.card_cases):
         raise ConfigError(f"card_cases: {sorted(set(cfg.cases) & set(cfg.card_cases))} already a case (the card "
                           "reads every case; card_cases adds targets that have no RL grid)")
+    domain_check(cfg)  # the domain's constraints across keys (the maze's geometry)
     cfg["profile"] = profile
     return cfg
+
+
+def _results_follow_artifacts(flat, set_at):
+    """A scratch run never writes into the committed results: where artifacts_dir is set later than results_dir
+    (a profile over params.yaml, the command line over both), results_dir becomes <artifacts_dir>/results."""
+    rank = {None: 0, "profile": 1, "command line": 2}
+    if rank[set_at.get("artifacts_dir")] > rank[set_at.get("results_dir")]:
+        flat["results_dir"] = str(Path(str(flat["artifacts_dir"])) / "results")
 
 
 def model_cases(cfg):

@@ -143,8 +143,8 @@ def read_files(folder, record):
 def restore(data, dest, stamp):
     """Write a stored run's files (read_files) into an artifacts run folder as a complete run with fingerprint
     `stamp`: summary.json last (the Makefile's target), after the completion marker."""
-    for name in FILES[:-1]:
-        artifacts.write_bytes(Path(dest) / name, data[name])
+    for name in FILES[:-1]:  # with their digests, as stage 04 writes them
+        artifacts.write_checked(Path(dest) / name, data[name])
     artifacts.mark_complete(dest, stamp)
     artifacts.write_bytes(Path(dest) / "summary.json", data["summary.json"])
 
