@@ -117,29 +117,39 @@ def test_a_truncated_input_is_named_when_stage_04_loads_it(smoke_chain, tmp_path
     assert not (tmp_path / "rl").exists()
 
 
-def test_a_finished_run_is_kept_when_an_input_of_its_rerun_is_corrupt(smoke_chain, tmp_path):
+def finished_spirl_run(smoke_chain, tmp_path):
+    """A finished 2-episode spirl run under tmp_path (its own copy of the skill model): (model, args, run dir)."""
     rel = copy_artifact(smoke_chain.upto(2), tmp_path, "skills/hexagon/skill_model.pt")
     args = ["--profile", "smoke", f"artifacts_dir={tmp_path}", "rl.episodes=2", "--case", "hexagon",
             "--method", "spirl", "--seed", "0"]
     run_stage(STAGES[4], *args)
-    run = tmp_path / "rl" / "hexagon" / "spirl" / "seed0"
+    return tmp_path / rel, args, tmp_path / "rl" / "hexagon" / "spirl" / "seed0"
+
+
+def test_a_finished_run_is_kept_when_an_input_of_its_rerun_is_corrupt(smoke_chain, tmp_path):
+    model, args, run = finished_spirl_run(smoke_chain, tmp_path)
     finished = file_bytes(run)
     assert {"summary.json", "checkpoint.pt"} <= {p.name for p in finished}
-    truncate(tmp_path / rel)
+    truncate(model)
     for extra in ([], ["--force"]):  # a stale run and a forced one alike
         proc = run_stage(STAGES[4], *args, *extra, check=False)
-        one_line_error(proc, str(tmp_path / rel), "02_train_vae_priors.py")
+        one_line_error(proc, str(model), "02_train_vae_priors.py")
         assert file_bytes(run) == finished  # nothing deleted, nothing rewritten
 
 
-def test_a_finished_run_with_a_corrupt_checkpoint_is_rerun_to_the_same_numbers(smoke_chain, tmp_path):
-    rel = copy_artifact(smoke_chain.upto(2), tmp_path, "skills/hexagon/skill_model.pt")
-    args = ["--profile", "smoke", f"artifacts_dir={tmp_path}", "rl.episodes=2", "--case", "hexagon",
-            "--method", "spirl", "--seed", "0"]
-    run_stage(STAGES[4], *args)
-    run = tmp_path / "rl" / "hexagon" / "spirl" / "seed0"
+def test_a_finished_run_with_a_corrupt_checkpoint_is_never_trusted(smoke_chain, tmp_path):
+    """The run store holds the finished run: its tables come back from there, the bad checkpoint goes. Without
+    the store the run is trained again, to the same numbers."""
+    _, args, run = finished_spirl_run(smoke_chain, tmp_path)
     progress = (run / "progress.csv").read_bytes()
     truncate(run / "checkpoint.pt")
+    out = run_stage(STAGES[4], *args).stdout
+    assert "in the run store" in out and not (run / "checkpoint.pt").exists()
+    assert (run / "progress.csv").read_bytes() == progress and artifacts.is_intact(run / "progress.csv")
+    shutil.rmtree(tmp_path / "results" / "runs")
+    run_stage(STAGES[4], *args, "--force")
+    truncate(run / "checkpoint.pt")
+    shutil.rmtree(tmp_path / "results" / "runs")
     out = run_stage(STAGES[4], *args).stdout
     assert "skipped" not in out and "resuming" not in out
     assert (run / "progress.csv").read_bytes() == progress

@@ -5,6 +5,7 @@ make commands run as dry runs (`make -n`: the target exists and the config resol
 the smoke chain's, tested elsewhere), stage commands run for real on the smoke profile into a scratch folder, and
 the Python snippet runs from outside the repository."""
 import re
+import shlex
 import subprocess
 import sys
 
@@ -38,10 +39,10 @@ def test_the_readme_shows_commands():
 def test_every_make_command_of_the_readme_resolves(command):
     if any(part in command for part in NEEDS_A_CLUSTER):
         pytest.skip("needs a running Ray cluster")
-    words = command.split()
     if any(c in command for c in "<[$"):  # a placeholder such as DOMAIN=<name> or [RAY_ADDRESS=host:port]
         pytest.skip("a placeholder, not a command")
-    out = subprocess.run(["make", "-n", *words[1:]], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    out = subprocess.run(["make", "-n", *shlex.split(command)[1:]], cwd=ROOT, capture_output=True, text=True,
+                         timeout=300)
     assert out.returncode == 0, f"{command}:\n{out.stdout[-2000:]}\n{out.stderr[-2000:]}"
 
 
@@ -51,7 +52,7 @@ def test_every_stage_command_of_the_readme_runs(command, tmp_path):
     commands list the run they select (--list-runs: the same parsing and config, no models needed)."""
     if any(part in command for part in NEEDS_A_CLUSTER):
         pytest.skip("needs a running Ray cluster")
-    words = [w for w in command.split()[1:] if not w.startswith("artifacts_dir=")]
+    words = [w for w in shlex.split(command)[1:] if not w.startswith("artifacts_dir=")]
     if "--profile" not in words:
         words += ["--profile", "smoke"]
     if words[0] == "04_train_mprrl.py" and "--list-runs" not in words:
