@@ -22,7 +22,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from infra import artifacts, config
+from infra import artifacts, config, numerics
 
 STAGE = config.ROOT / "04_train_mprrl.py"
 
