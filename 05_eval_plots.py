@@ -234,7 +234,7 @@ def find_run(cfg, case, method, seed, art_dir):
     if found is None:
         if not in_artifacts:
             return "incomplete (no summary.json)" if art_dir.exists() else "missing"
-        return read_run(seed, art_dir, checked=True)
+        return read_run(seed, art_dir)
     folder, record = found
     same = in_artifacts and (art_dir / "summary.json").read_bytes() == (folder / "summary.json").read_bytes()
     if in_artifacts and not same:
@@ -243,14 +243,10 @@ def find_run(cfg, case, method, seed, art_dir):
     return read_run(seed, folder, art_dir if same else folder, record)
 
 
-def read_run(seed, tables_dir, run_dir=None, provenance=None, checked=False):
-    """A Run of the tables in tables_dir; run_dir is where its checkpoint.pt would be (default: tables_dir).
-    checked: an artifacts_dir run's tables, each against its digest (the store's were checked by run_store)."""
-    def read(name):
-        path = tables_dir / name
-        return artifacts.read_csv(path, artifacts.MADE_BY["rl"]) if checked else pd.read_csv(path)
-    return Run(seed, Path(run_dir or tables_dir), read("progress.csv").sort_values("episode"), read("eval.csv"),
-               provenance)
+def read_run(seed, tables_dir, run_dir=None, provenance=None):
+    """A Run of the tables in tables_dir; run_dir is where its checkpoint.pt would be (default: tables_dir)."""
+    return Run(seed, Path(run_dir or tables_dir), pd.read_csv(tables_dir / "progress.csv").sort_values("episode"),
+               pd.read_csv(tables_dir / "eval.csv"), provenance)
 
 
 def peer_runs(cfg):

@@ -91,7 +91,7 @@ def test_a_truncated_demo_file_is_named_by_stage_02_and_recollected_by_stage_01(
     assert f"python 01_collect_demos.py --profile smoke artifacts_dir={tmp_path}" in line  # the remake command
     assert not (tmp_path / "skills").exists()  # nothing written first
     out = run_stage(STAGES[1], *args, "--task", "circle").stdout
-    assert "[circle] complete" not in out and "[circle] 4 episodes kept" in out
+    assert "[circle] complete" not in out and "[circle] 4 demos kept" in out
     assert "[probe_circle] complete, skipped" in out
     assert demo.read_bytes() == original and artifacts.is_intact(demo)  # recollected to the same bytes
 

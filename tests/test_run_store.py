@@ -9,7 +9,7 @@ import shutil
 import pytest
 import torch
 
-from infra import cluster, config, run_store
+from infra import cluster, config, numerics, run_store
 from conftest import run_stage
 
 CASE = "hexagon"
