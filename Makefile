@@ -51,9 +51,12 @@ smoke: $(STAMP)
 test: $(STAMP) $(CLUSTER)
 	$(PY) -m pytest -q tests
 
+# Each speed twice: under the pinned CPU numerics (the default) and the libraries' own (native) choice.
 bench: $(STAMP) $(VENV)/.bench-installed
 	$(PY) bench/bench_sim.py
+	MPRRL_NUMERICS=native $(PY) bench/bench_sim.py
 	$(PY) bench/bench_sac.py
+	MPRRL_NUMERICS=native $(PY) bench/bench_sac.py
 	$(PY) -m pytest -q tests/test_peer.py
 
 venv: $(STAMP)

@@ -268,7 +268,8 @@ def main():
     rates = best_rates(learners, args.updates, args.rounds)
 
     print(f"# SAC gradient updates/s (batch {BATCH}, critics 2x{HIDDEN} + targets, actor {HIDDEN}, obs {OBS}, "
-          f"act {ACT}, skill space nz {NZ} m {M}; 1 thread, torch {torch.__version__}, {args.clock} clock, "
+          f"act {ACT}, skill space nz {NZ} m {M}; 1 thread, torch {torch.__version__}, numerics "
+          f"{infra.numerics.mode()}, {args.clock} clock, "
           f"best of {args.rounds} interleaved rounds of {args.updates})")
     print(f"{'learner':<34}{'updates/s':>10}{'ms/update':>11}{'vs SB3':>8}")
     ref = rates.get(SB3)

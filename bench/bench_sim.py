@@ -154,7 +154,8 @@ def env_steps_per_second(env, steps):
 
 
 def print_table(best, title):
-    print(f"\n{title}\nus per physics step: bare stepSimulation, controller+env (env.step); "
+    print(f"\n{title} (numerics {infra.numerics.mode()})\n"
+          "us per physics step: bare stepSimulation, controller+env (env.step); "
           "ratio = controller+env / bare;\noverhead = controller+env - bare, of which the controller "
           "(PandaSim.control_step alone) and the env")
     for name, *_ in SITUATIONS:
