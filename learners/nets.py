@@ -35,6 +35,18 @@ def gaussian_kl(mean_p, log_std_p, mean_q, log_std_q):
     return kl.sum(-1)
 
 
+def product_prior(prior_mean, prior_log_std, w):
+    """pi* = N(mu*, sigma*^2) prop. to prod_i p_i^{w_i}, per latent dimension -> (mean, log_std) [B, nz]:
+    1/sigma*^2 = sum_i w_i / sigma_i^2,  mu* = sigma*^2 sum_i w_i mu_i / sigma_i^2 (priors [B, m, nz], w [B, m]).
+    With weights summing to 1 it is the minimiser of sum_i w_i KL(pi || p_i) over Gaussians pi, and its log std
+    lies between the priors' (the precision is a weighted mean of theirs)."""
+    if prior_mean.shape[-2] == 1:  # m = 1 (w = 1): pi* is the prior itself, exactly (so c = 0 exactly)
+        return prior_mean[..., 0, :], prior_log_std[..., 0, :]
+    precision = w.unsqueeze(-1) * (-2 * prior_log_std).exp()  # w_i / sigma_i^2 (0 where w_i = 0)
+    total = precision.sum(-2)
+    return (precision * prior_mean).sum(-2) / total, -0.5 * total.log()
+
+
 def gaussian_nll(x, mean, log_std):
     """-log N(x; mean, std^2), summed over the last dimension."""
     return (0.5 * ((x - mean) / log_std.exp()) ** 2 + log_std + 0.5 * LOG_2PI).sum(-1)
@@ -72,6 +84,36 @@ class GaussianMLP(nn.Module):
     def sample(self, x):
         """A reparameterised sample, with the mean and log_std it came from."""
         mean, log_std = self(x)
+        return mean + log_std.exp() * torch.randn_like(mean), mean, log_std
+
+
+class WeightedPriorPolicy(nn.Module):
+    """pi(z|s) that starts at the weighted prior (the _wps methods; beyond the paper): the w-weighted product
+    pi*(.|s) of the priors at s (product_prior) plus a residual MLP r(s) = (r_mean, r_log_std),
+        mean = mu*(s) + r_mean(s),   log_std = clamp(log sigma*(s) + r_log_std(s), min_log_std, LOG_STD_MAX).
+    r's last layer starts at zero, so pi = pi* exactly at the start (the clamp is inactive there: sigma* lies
+    between the priors' stds): SPiRL's prior-initialised policy, for m priors and their weights. The caller
+    passes the priors' Gaussians and the weights at s (stage 04 stores them with every transition).
+    The clamp is the pooled-start policy's (rl.policy_min_log_std), on the sum: both starts have the same range.
+    """
+
+    def __init__(self, in_dim, out_dim, hidden, in_scale=None, min_log_std=LOG_STD_MIN):
+        super().__init__()
+        self.in_dim, self.out_dim, self.hidden = in_dim, out_dim, list(hidden)
+        self.min_log_std = float(min_log_std)
+        self.net = Scaled(mlp(in_dim, 2 * out_dim, hidden), in_scale, in_dim)  # the residual r(s)
+        nn.init.zeros_(self.net.net[-1].weight)
+        nn.init.zeros_(self.net.net[-1].bias)
+
+    def forward(self, x, prior_mean, prior_log_std, w):
+        """x [B, in_dim], priors [B, m, nz], w [B, m] -> (mean, log_std) [B, nz]."""
+        star_mean, star_log_std = product_prior(prior_mean, prior_log_std, w)
+        mean, log_std = self.net(x).chunk(2, dim=-1)
+        return star_mean + mean, (star_log_std + log_std).clamp(self.min_log_std, LOG_STD_MAX)
+
+    def sample(self, x, prior_mean, prior_log_std, w):
+        """A reparameterised sample, with the mean and log_std it came from."""
+        mean, log_std = self(x, prior_mean, prior_log_std, w)
         return mean + log_std.exp() * torch.randn_like(mean), mean, log_std
 
 

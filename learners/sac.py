@@ -9,6 +9,10 @@ Two learners share everything but their regulariser:
   depend on pi. They differ where D enters as a value: the critic target and the alpha loss. alpha_target
   "above_floor" tunes alpha on D - c (= KL(pi || pi*) for both): no policy gets D below c, so where
   c > delta, alpha tuned on D itself ("divergence", v1 and v2) grows without bound.
+  pi(z|s) is either an MLP that starts as a copy of one prior, or (the weighted-prior start, beyond the paper)
+  pi* of the weights and priors at s plus a residual MLP whose last layer starts at zero (nets.WeightedPriorPolicy):
+  that pi starts at pi*, follows the weights from the first episode, and D(s) = KL(pi || pi*) (+ c) measures
+  only its residual.
 - flat SAC (sac, bc_sac): a tanh-squashed actor (`nets.SquashedGaussianActor`), entropy
   regularised, alpha tuned towards a target entropy (Haarnoja et al. 2018).
 
@@ -27,7 +31,8 @@ import torch
 import torch.nn as nn
 
 from learners import fastmlp
-from learners.nets import LOG_STD_MAX, LOG_STD_MIN, gaussian_kl, squashed_log_prob
+from learners import nets
+from learners.nets import LOG_STD_MAX, LOG_STD_MIN, gaussian_kl, product_prior, squashed_log_prob
 
 REGULARIZERS = ("weighted_kl", "product_prior")
 ALPHA_TARGETS = ("divergence", "above_floor")  # what alpha tunes towards delta: D(s), or D(s) - c(s)
@@ -177,16 +182,6 @@ def weighted_kl(kls, weights):
     return (weights * kls).sum(-1)
 
 
-def product_prior(prior_mean, prior_log_std, w):
-    """pi* = N(mu*, sigma*^2) prop. to prod_i p_i^{w_i}, per latent dimension -> (mean, log_std) [B, nz]:
-    1/sigma*^2 = sum_i w_i / sigma_i^2,  mu* = sigma*^2 sum_i w_i mu_i / sigma_i^2."""
-    if prior_mean.shape[-2] == 1:  # m = 1 (w = 1): pi* is the prior itself, exactly (so c = 0 exactly)
-        return prior_mean[..., 0, :], prior_log_std[..., 0, :]
-    precision = w.unsqueeze(-1) * (-2 * prior_log_std).exp()  # w_i / sigma_i^2 (0 where w_i = 0)
-    total = precision.sum(-2)
-    return (precision * prior_mean).sum(-2) / total, -0.5 * total.log()
-
-
 def prior_floor(prior_mean, prior_log_std, w, star=None):
     """c(s) = sum_i w_i KL(pi* || p_i) >= 0 [B]: sum_i w_i KL(pi || p_i) - KL(pi || pi*) for every pi.
     star: pi* = product_prior(prior_mean, prior_log_std, w) if the caller has it."""
@@ -264,6 +259,9 @@ def set_grads(layers, grads):
 class SkillSAC:
     """Skill-space SAC with a multi-prior regulariser (m = 1: SPiRL); alpha is clamped to max_alpha.
 
+    policy: a nets.GaussianMLP pi(z|s), or a nets.WeightedPriorPolicy (pi* of the stored priors and weights at
+    each s plus a residual MLP: the weighted-prior start), whose MLP is the one updated either way.
+
     Batch fields: obs, z, reward (summed over the skill), next_obs, done, w, next_w and the priors'
     Gaussians at s and s' (prior_mean, prior_log_std, next_prior_mean, next_prior_log_std, each
     [m, nz]): the priors are frozen, so their outputs are computed once when a transition is stored.
@@ -276,6 +274,7 @@ class SkillSAC:
         self.policy, self.regularizer = policy, regularizer
         self.tune_above_floor = alpha_target == "above_floor" and regularizer == "weighted_kl"
         self.pi_layers, self.pi_scale = mlp_layers(policy.net.net), policy.net.in_scale
+        self.weighted_prior_start = isinstance(policy, nets.WeightedPriorPolicy)  # pi = pi* + a residual MLP
         self.critic = TwinQ(obs_dim, latent_dim, critic_hidden, in_scale)
         self.critic_target = make_target(self.critic)
         self.log_alpha = torch.tensor(math.log(init_alpha), requires_grad=True)
@@ -295,15 +294,17 @@ class SkillSAC:
     def update(self, b):
         B, critic, alpha = len(b["reward"]), self.critic, self.log_alpha.exp()
         # ---- losses ----
-        # pi(.|s') and pi(.|s) in one pass: rows :B are s', rows B: are s; z = mean + sigma eps
-        pi_acts = fastmlp.forward(self.pi_layers, torch.cat([b["next_obs"], b["obs"]]) / self.pi_scale)
-        mean, log_std, in_range = gaussian_head(pi_acts[-1], self.policy.min_log_std)
-        std, eps = log_std.exp(), torch.randn_like(mean)
-        z = mean + std * eps
-        # the priors and weights at s' and s (same rows), their product prior pi*, and D(s) of pi there
+        # the priors and weights at s' and s (rows :B are s', rows B: are s) and their product prior pi*
         priors = [torch.cat([b["next_" + k], b[k]]) for k in ("prior_mean", "prior_log_std", "w")]
         star = product_prior(*priors)
-        div = divergence(mean, log_std, *priors, self.regularizer, star)
+        # pi(.|s') and pi(.|s) in one pass (same rows); z = mean + sigma eps. The weighted-prior start adds pi*
+        # to the residual MLP's output: the head's gradient is the MLP's, so the backward below is unchanged
+        pi_acts = fastmlp.forward(self.pi_layers, torch.cat([b["next_obs"], b["obs"]]) / self.pi_scale)
+        out = pi_acts[-1] + torch.cat(star, -1) if self.weighted_prior_start else pi_acts[-1]
+        mean, log_std, in_range = gaussian_head(out, self.policy.min_log_std)
+        std, eps = log_std.exp(), torch.randn_like(mean)
+        z = mean + std * eps
+        div = divergence(mean, log_std, *priors, self.regularizer, star)  # D(s') and D(s) of pi
         # critic: y = R + gamma (1 - done) (min_j Qtarget_j(s', z') - alpha D(s'));  0.5 sum_j E[(Q_j - y)^2]
         y = skill_critic_target(b["reward"], b["done"], self.critic_target(b["next_obs"], z[:B]), div[:B],
                                 alpha, self.gamma)

@@ -80,6 +80,71 @@ def test_weighted_kl_is_kl_to_product_prior_plus_floor(onehot):
                                    kl_divergence(pi, star))
 
 
+def test_the_product_prior_minimises_the_weighted_kl():
+    """pi* = argmin over Gaussians q of sum_i w_i KL(q || p_i) (weights summing to 1), by torch.distributions' KL:
+    an optimiser from a random start ends at pi*, and no small perturbation of pi* lowers the sum."""
+    g = torch.Generator().manual_seed(5)
+    B, m, nz = 4, 3, 2
+    p_mean, p_log_std, w = (x.double() for x in random_priors(B, m, nz, g))
+    priors = [normal(p_mean[:, i], p_log_std[:, i]) for i in range(m)]
+    objective = lambda mean, log_std: sum(w[:, i] * kl_divergence(normal(mean, log_std), priors[i]) for i in range(m))
+    star_mean, star_log_std = sac.product_prior(p_mean, p_log_std, w)
+    mean, log_std = (torch.randn(B, nz, generator=g, dtype=torch.float64).requires_grad_(True) for _ in range(2))
+    opt = torch.optim.LBFGS([mean, log_std], max_iter=500, tolerance_grad=1e-12, tolerance_change=1e-14)
+
+    def closure():
+        opt.zero_grad()
+        loss = objective(mean, log_std).sum()
+        loss.backward()
+        return loss
+    opt.step(closure)
+    torch.testing.assert_close(mean.detach(), star_mean, atol=1e-6, rtol=0)
+    torch.testing.assert_close(log_std.detach(), star_log_std, atol=1e-6, rtol=0)
+    at_star = objective(star_mean, star_log_std)
+    for _ in range(20):
+        d_mean, d_log_std = (1e-2 * torch.randn(B, nz, generator=g, dtype=torch.float64) for _ in range(2))
+        assert (objective(star_mean + d_mean, star_log_std + d_log_std) > at_star).all()
+
+
+def reference_product(p_mean, p_log_std, w):
+    """The normalised product of N(mu_i, sigma_i^2)^{w_i}, written out in float64: precision sum_i w_i / sigma_i^2,
+    mean the precision-weighted mean of the mu_i."""
+    precision = w.double()[..., None] / p_log_std.double().exp() ** 2
+    return (precision * p_mean.double()).sum(-2) / precision.sum(-2), -0.5 * torch.log(precision.sum(-2))
+
+
+def test_weighted_prior_policy_starts_at_the_product_prior():
+    """At zero residual (its initialisation) the policy's mean, log std and the log-density of its samples are those
+    of the float64 product prior; a residual adds to mean and log std, clamped to [min_log_std, LOG_STD_MAX]."""
+    g = torch.Generator().manual_seed(6)
+    torch.manual_seed(0)
+    policy = nets.WeightedPriorPolicy(OBS, NZ, HIDDEN, in_scale=SCALE, min_log_std=-10.0)
+    obs = torch.randn(B, OBS, generator=g)
+    p_mean, p_log_std, w = random_priors(B, 3, NZ, g)
+    p_log_std = p_log_std.clamp(-2.0, 2.0)  # stage 02's priors: log std in [prior_min_log_std, LOG_STD_MAX]
+    ref_mean, ref_log_std = reference_product(p_mean, p_log_std, w)
+    mean, log_std = policy(obs, p_mean, p_log_std, w)
+    torch.testing.assert_close(mean.double(), ref_mean, atol=1e-6, rtol=1e-6)
+    torch.testing.assert_close(log_std.double(), ref_log_std, atol=1e-6, rtol=1e-6)
+    torch.manual_seed(1)
+    z, mean_z, log_std_z = policy.sample(obs, p_mean, p_log_std, w)
+    assert torch.equal(mean_z, mean) and torch.equal(log_std_z, log_std) and not torch.equal(z, mean)
+    log_prob = Independent(Normal(mean, log_std.exp()), 1).log_prob(z)
+    ref_log_prob = Independent(Normal(ref_mean, ref_log_std.exp()), 1).log_prob(z.double())
+    torch.testing.assert_close(log_prob.double(), ref_log_prob, atol=1e-4, rtol=1e-6)
+    # a residual (as after training): its output is added, the log std clamped
+    last = policy.net.net[-1]
+    with torch.no_grad():
+        last.weight.normal_(0, 0.1)
+        last.bias[NZ] = 20.0  # one log std far above LOG_STD_MAX
+    r_mean, r_log_std = policy.net(obs).chunk(2, -1)
+    mean, log_std = policy(obs, p_mean, p_log_std, w)
+    torch.testing.assert_close(mean.double(), ref_mean + r_mean.double(), atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(log_std.double(), (ref_log_std + r_log_std.double()).clamp(-10.0, nets.LOG_STD_MAX),
+                               atol=1e-5, rtol=1e-5)
+    assert (log_std[:, 0] == nets.LOG_STD_MAX).all()
+
+
 def test_both_regularisers_have_the_same_policy_gradient():
     g = torch.Generator().manual_seed(3)
     B, m, nz, obs_dim = 8, 3, 4, 5
@@ -238,6 +303,14 @@ def test_the_fast_path_reads_the_networks_as_their_forward_does():
         torch.testing.assert_close(mean, ref_mean)
         torch.testing.assert_close(log_std, ref_log_std)
         assert (log_std == low).any() and (log_std == nets.LOG_STD_MAX).any()
+    # the weighted-prior start: pi* added to the residual MLP's output before the head (as SkillSAC.update does)
+    priors = random_priors(9, 3, NZ, torch.Generator().manual_seed(8))
+    net = with_clamped_log_stds(nets.WeightedPriorPolicy(OBS, NZ, HIDDEN, in_scale=SCALE, min_log_std=-1.0), -1.0, 2.0)
+    out = fastmlp.forward(sac.mlp_layers(net.net.net), x / net.net.in_scale)[-1] + torch.cat(sac.product_prior(*priors), -1)
+    mean, log_std, _ = sac.gaussian_head(out, -1.0)
+    ref_mean, ref_log_std = net(x, *priors)
+    assert torch.equal(mean, ref_mean) and torch.equal(log_std, ref_log_std)
+    assert (log_std == -1.0).any() and (log_std == nets.LOG_STD_MAX).any()
 
 
 # ---- the fast update against a plain reference ----
@@ -286,9 +359,18 @@ def flat_batch(seed):
             "done": (torch.rand(B, generator=g) < 0.2).float()}
 
 
-def make_skill(regularizer, seed=0, m=3, alpha_target="divergence"):
+def make_skill(regularizer, seed=0, m=3, alpha_target="divergence", wps=False):
+    """wps: the weighted-prior start, its residual's last layer moved off zero (as after some training), so that
+    every gradient path of the update is exercised."""
     torch.manual_seed(seed)
-    policy = with_clamped_log_stds(nets.GaussianMLP(OBS, NZ, HIDDEN, in_scale=SCALE, min_log_std=-2.0), -2.0, 2.0)
+    if wps:
+        policy = nets.WeightedPriorPolicy(OBS, NZ, HIDDEN, in_scale=SCALE, min_log_std=-2.0)
+        with torch.no_grad():
+            policy.net.net[-1].weight.normal_(0, 0.05)
+            policy.net.net[-1].bias.normal_(0, 0.05)
+    else:
+        policy = nets.GaussianMLP(OBS, NZ, HIDDEN, in_scale=SCALE, min_log_std=-2.0)
+    policy = with_clamped_log_stds(policy, -2.0, 2.0)
     return sac.SkillSAC(policy, OBS, NZ, HIDDEN, SCALE, GAMMA, TAU, *LRS, init_alpha=0.7, target_divergence=DELTA,
                         regularizer=regularizer, alpha_target=alpha_target)
 
@@ -305,6 +387,7 @@ class Reference:
 
     def __init__(self, agent):
         self.skill = isinstance(agent, sac.SkillSAC)
+        self.wps = isinstance(agent.policy, nets.WeightedPriorPolicy)  # the policy reads the priors and w at s
         self.policy = copy.deepcopy(agent.policy)
         self.q = mlps_of(agent.critic)
         self.q_target = mlps_of(agent.critic_target)
@@ -322,8 +405,8 @@ class Reference:
             return sum(w[:, i] * kl_divergence(pi, normal(p_mean[:, i], p_log_std[:, i])) for i in range(w.shape[1]))
         return kl_divergence(pi, normal(*sac.product_prior(p_mean, p_log_std, w)))  # pi*: tested above
 
-    def sample(self, obs, eps):
-        mean, log_std = self.policy(obs)
+    def sample(self, obs, eps, priors=()):
+        mean, log_std = self.policy(obs, *priors) if self.wps else self.policy(obs)
         u = mean + log_std.exp() * eps
         if self.skill:
             return u, mean, log_std
@@ -336,8 +419,8 @@ class Reference:
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():
             if self.skill:
-                z_next, mean, log_std = self.sample(b["next_obs"], eps[:B])
                 next_priors = b["next_prior_mean"], b["next_prior_log_std"], b["next_w"]
+                z_next, mean, log_std = self.sample(b["next_obs"], eps[:B], next_priors)
                 soft = -alpha * self.divergence(mean, log_std, *next_priors)
             else:
                 z_next, log_prob_next = self.sample(b["next_obs"], eps[:B])
@@ -348,8 +431,9 @@ class Reference:
         q_loss = 0.5 * ((q1 - y) ** 2).mean() + 0.5 * ((q2 - y) ** 2).mean()
         frozen = [copy.deepcopy(q).requires_grad_(False) for q in self.q]
         if self.skill:
-            z, mean, log_std = self.sample(b["obs"], eps[B:])
-            reg = self.divergence(mean, log_std, b["prior_mean"], b["prior_log_std"], b["w"])
+            priors = b["prior_mean"], b["prior_log_std"], b["w"]
+            z, mean, log_std = self.sample(b["obs"], eps[B:], priors)
+            reg = self.divergence(mean, log_std, *priors)
             a_loss = -(self.log_alpha * (reg.detach() - DELTA)).mean()
         else:
             z, reg = self.sample(b["obs"], eps[B:])
@@ -391,8 +475,11 @@ def assert_same_params(agent, ref, atol, rtol):
     torch.testing.assert_close(agent.log_alpha.detach(), ref.log_alpha.detach(), atol=atol, rtol=rtol)
 
 
-CASES = [("weighted_kl", 3, False), ("weighted_kl", 3, True), ("weighted_kl", 1, False),
-         ("product_prior", 3, False), ("product_prior", 3, True), ("product_prior", 1, False), ("flat", 0, False)]
+CASES = [("weighted_kl", 3, False, False), ("weighted_kl", 3, True, False), ("weighted_kl", 1, False, False),
+         ("product_prior", 3, False, False), ("product_prior", 3, True, False), ("product_prior", 1, False, False),
+         ("flat", 0, False, False),  # and the weighted-prior start (wps):
+         ("weighted_kl", 3, False, True), ("weighted_kl", 3, True, True), ("weighted_kl", 1, False, True),
+         ("product_prior", 3, False, True)]
 
 
 @pytest.mark.parametrize("regularizer", sac.REGULARIZERS)
@@ -414,9 +501,9 @@ def test_alpha_above_the_floor_tunes_the_kl_to_the_product_prior(regularizer):
         torch.testing.assert_close(agent.log_alpha.grad, DELTA - tuned.mean(), atol=1e-5, rtol=1e-5)
 
 
-@pytest.mark.parametrize("regularizer,m,onehot", CASES)
-def test_one_fast_update_equals_the_reference(regularizer, m, onehot):
-    agent = make_flat() if regularizer == "flat" else make_skill(regularizer, m=m)
+@pytest.mark.parametrize("regularizer,m,onehot,wps", CASES)
+def test_one_fast_update_equals_the_reference(regularizer, m, onehot, wps):
+    agent = make_flat() if regularizer == "flat" else make_skill(regularizer, m=m, wps=wps)
     b = flat_batch(5) if regularizer == "flat" else skill_batch(m, 5, onehot)
     ref = Reference(agent)
     torch.manual_seed(7)
@@ -475,9 +562,10 @@ def test_with_one_prior_both_regularisers_give_the_same_update():
         torch.testing.assert_close(p, q, atol=1e-6, rtol=1e-6)
 
 
-@pytest.mark.parametrize("regularizer", ["weighted_kl", "product_prior", "flat"])
+@pytest.mark.parametrize("regularizer", ["weighted_kl", "product_prior", "flat", "weighted_kl_wps"])
 def test_fifty_fast_updates_stay_close_to_the_reference(regularizer):
-    agent = make_flat() if regularizer == "flat" else make_skill(regularizer)
+    wps = regularizer.endswith("_wps")
+    agent = make_flat() if regularizer == "flat" else make_skill(regularizer.removesuffix("_wps"), wps=wps)
     ref = Reference(agent)
     for t in range(50):
         b = flat_batch(100 + t) if regularizer == "flat" else skill_batch(3, 100 + t)
