@@ -10,12 +10,15 @@ with what each one is, in infra/config.py METHODS:
   spirl_oracle    skill-space SAC with the target shape's own skill model and prior (m = 1)
   sac             flat SAC on the 8-d action from scratch (target entropy -8)
   bc_sac          flat SAC whose actor starts from the case's BC policy
+  *_wps           (beyond the paper) an mprrl row whose pi(z|s) starts at the weighted prior: the w-weighted
+                  product pi* of the priors at s plus a residual MLP that starts at zero (nets.WeightedPriorPolicy)
 Skill-space methods: pi(z|s) picks a skill z every H actions, the skill decoder turns it into H
 actions, the high-level reward is their sum (a skill ends early if the episode ends), and the task
 weights for the next skill come from the last skill's transitions (uniform at an episode's start).
 
 Outputs per run in artifacts_dir/rl/<case>/<method>/seed<k>/: progress.csv (one row per training
-episode, with the learner's mean losses, Q, alpha, divergence and floor over its updates), eval.csv
+episode, with the learner's mean losses, Q, alpha, divergence and floor over its updates; _wps rows also
+kl_weighted_prior, the episode's mean KL(pi(.|s) || pi*(.|s)), 0 until the first update), eval.csv
 (deterministic-policy evaluations on rl.eval_episodes fixed reset seeds), config.yaml, checkpoint.pt
 (every rl.checkpoint_period episodes: a killed run resumes from it and ends with the same numbers; its
 digest checkpoint.pt.sha256 is checked on load, and a corrupt or truncated one is reported and the run
@@ -191,12 +194,15 @@ def make_agent(cfg, method, models):
             actor.load_state_dict(models["bc_actor"].state_dict())
         agent = sac.FlatSAC(actor, act_dim=ACT_DIM, target_entropy=r.target_entropy, alpha_lr=r.alpha_lr, **common)
         return agent, sac.FlatSAC.buffer_fields(OBS_DIM, ACT_DIM)
-    # pi(z|s) has the prior's architecture; SPiRL initialises it from the prior.
     init = models["init_prior"]
-    policy = nets.GaussianMLP(init.in_dim, init.out_dim, init.hidden, in_scale=OBS_SCALE,
-                              min_log_std=r.policy_min_log_std)  # the prior's weights, its own log-std floor
-    if r.policy_init == "prior":
-        policy.load_state_dict(init.state_dict())
+    if METHODS[method]["start"] == "weighted_prior":  # pi* of the weights and priors at s + a residual MLP (zero)
+        policy = nets.WeightedPriorPolicy(init.in_dim, init.out_dim, r.residual_hidden, in_scale=OBS_SCALE,
+                                          min_log_std=r.policy_min_log_std)
+    else:  # pi(z|s) has the prior's architecture; SPiRL initialises it from the prior
+        policy = nets.GaussianMLP(init.in_dim, init.out_dim, init.hidden, in_scale=OBS_SCALE,
+                                  min_log_std=r.policy_min_log_std)  # the prior's weights, its own log-std floor
+        if r.policy_init == "prior":
+            policy.load_state_dict(init.state_dict())
     policy.requires_grad_(True).train()
     agent = sac.SkillSAC(policy, latent_dim=models["latent_dim"], target_divergence=r.target_divergence,
                          max_alpha=config.alpha_bound(r, method),
@@ -221,6 +227,16 @@ def prior_stats(models, obs):
     return torch.cat([o[0] for o in out]), torch.cat([o[1] for o in out])
 
 
+def choose_skill(policy, obs, p_mean, p_log_std, w):
+    """z ~ pi(.|s) with its mean and log std, and the KL from pi(.|s) to the weighted prior pi* at s (None unless
+    the policy starts there: it reads the priors' Gaussians and the weights at s)."""
+    if not isinstance(policy, nets.WeightedPriorPolicy):
+        return (*policy.sample(as_batch(obs)), None)
+    prior_at_s = p_mean[None], p_log_std[None], torch.as_tensor(w)[None]
+    z, mean, log_std = policy.sample(as_batch(obs), *prior_at_s)
+    return z, mean, log_std, float(nets.gaussian_kl(mean, log_std, *nets.product_prior(*prior_at_s)))
+
+
 @torch.no_grad()
 def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=False, on_step=None,
                   time_limit_done=False):
@@ -233,9 +249,10 @@ def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=Fal
     obs, info = env.reset(seed=reset_seed)
     w = weights.uniform_weights(m)  # an episode starts with uniform weights
     p_mean, p_log_std = prior_stats(models, obs)
-    ep_return, ep_steps, done, ws, kls = 0.0, 0, False, [], []
+    ep_return, ep_steps, done, ws, kls, star_kls = 0.0, 0, False, [], [], []
     while not done:
-        z, mean, log_std = agent.policy.sample(as_batch(obs))
+        z, mean, log_std, star_kl = choose_skill(agent.policy, obs, p_mean, p_log_std, w)
+        star_kls.append(star_kl)
         if deterministic:
             z = mean
         kls.append(float(sac.weighted_kl(sac.prior_kls(mean, log_std, p_mean[None], p_log_std[None]),
@@ -270,7 +287,8 @@ def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=Fal
         ep_return += skill_return
         obs, w, p_mean, p_log_std = next_obs, next_w, next_p_mean, next_p_log_std
     return {"return": ep_return, "steps": ep_steps, "success": bool(info["success"]), **episode_info(env, info),
-            "w": np.mean(ws, axis=0), "kl": float(np.mean(kls))}
+            "w": np.mean(ws, axis=0), "kl": float(np.mean(kls)),
+            "kl_weighted_prior": None if star_kls[0] is None else float(np.mean(star_kls))}
 
 
 @torch.no_grad()
@@ -402,6 +420,8 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
         for i, s in enumerate(prior_shapes):  # mean weight of each prior shape over the episode's skills
             row[f"w_{s}"] = float(ep["w"][i]) if method.startswith("mprrl") else math.nan
         row["alpha"], row["kl"] = float(agent.log_alpha.detach().exp()), ep["kl"]
+        if METHODS[method]["start"] == "weighted_prior":  # how far pi has moved from its start, pi*
+            row["kl_weighted_prior"] = ep["kl_weighted_prior"]
         for key in LEARNER_LOGS[learner]:  # episode means of the learner's losses, Q, divergence, floor
             row[key] = float(torch.stack([u[key] for u in episode_logs]).mean()) if episode_logs else math.nan
         state["progress"].append(row)

@@ -709,7 +709,7 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
             if path not in skill_models:
                 skill_models[path] = nets.load_skill_model(path)
             skill_model = skill_models[path]
-        frames, row = rollout_panel(cfg, env, method, run, skill_model)
+        frames, row = rollout_panel(cfg, env, case, method, run, skill_model)
         panels.append(frames)
         rows.append(dict(case=case, **row))
     env.close()
@@ -721,11 +721,12 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
     return None
 
 
-def rollout_panel(cfg, env, method, run, skill_model):
+def rollout_panel(cfg, env, case, method, run, skill_model):
     """One method's labelled frames of its evaluation episode, and the episode's row for rollouts.csv."""
     every, width = cfg.plots.video_every, cfg.plots.video_width
     height, reset_seed = width * 3 // 4, artifacts.eval_reset_seeds(cfg.seed, 1)[0]
-    act = rollout.deterministic_actor(rollout.load_checkpoint(run.dir / "checkpoint.pt"), method, skill_model)
+    act = rollout.deterministic_actor(rollout.load_checkpoint(run.dir / "checkpoint.pt"), method, skill_model,
+                                      rollout.weighting(cfg, case, method))
     shots = []
 
     def grab(t, info):

@@ -45,7 +45,8 @@ rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and fla
   buffer_size: 100000        # replay capacity (transitions); holds every transition of a default run
   critic_hidden: [256, 256]  # hidden sizes of each of the two Q networks (input: obs / OBS_SCALE and z or a)
   actor_hidden: [256, 256]   # flat SAC actor hidden sizes; MUST equal skills.bc_hidden (bc_sac loads the BC policy into it)
-  policy_init: prior         # prior | random: pi(z|s) starts as a copy of a skill prior (SPiRL does; mprrl: the case's pooled prior, spirl: pooled, oracle: its own) or fresh weights of the same architecture
+  policy_init: prior         # prior | random: pi(z|s) (methods with start prior_copy) starts as a copy of a skill prior (SPiRL does; mprrl: the case's pooled prior, spirl: pooled, oracle: its own) or fresh weights of the same architecture
+  residual_hidden: [256, 256]  # the weighted-prior start's residual MLP of s (_wps methods; its last layer starts at 0): the prototype's size, [64, 64] gave maze T 0.71 against 0.83 (SPEC 12)
   init_alpha: 1.0            # initial alpha of both learners (log alpha = 0, as SPiRL and SB3; 0.1 let the KL run away early)
   target_divergence: 5.0     # delta: alpha is tuned so that the regularised divergence approaches this (nats; SPiRL's value)
   max_alpha: null            # bound on alpha of every skill-space method; null = none, as SPiRL (v1: 10, a safeguard; README)
@@ -233,8 +234,10 @@ profiles:
     plots: {prior_rollout_episodes: 2, bootstrap_reps: 200}  # bootstrap: 1 seed has no CI; 200 keeps any override of rl.seeds quick
     gates: {episodes: 2}       # the gates' code paths, not their values
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
-                   mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, spirl, spirl_oracle, sac, bc_sac],  # every method
-         seeds: 1, episodes: 3, warmup_episodes: 1, skill_updates_per_step: 2, batch_size: 32, eval_period: 2, eval_episodes: 1, checkpoint_period: 1, critic_hidden: [32, 32]}  # every method in seconds
+                   mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, spirl, spirl_oracle, sac, bc_sac, mprrl_uniform_wps,
+                   mprrl_adaptive_wps],  # every method
+         seeds: 1, episodes: 3, warmup_episodes: 1, skill_updates_per_step: 2, batch_size: 32, eval_period: 2, eval_episodes: 1, checkpoint_period: 1, critic_hidden: [32, 32],
+         residual_hidden: [32, 32]}  # every method in seconds
     maze:
       artifacts_dir: artifacts_smoke/maze
       results_dir: artifacts_smoke/maze/results

@@ -204,9 +204,20 @@ DISCRIMINATOR_SCHEMA = {
 #   weights   adaptive | hardmax | uniform (learners/weights.py); None for one prior or flat
 #   regularizer  weighted_kl (the paper's Gamma) | product_prior (KL to the weighted product of priors)
 #   discriminator  demos (trained on the experts' demos) | dynamics (on one shared probe policy's transitions)
-def _skill(priors, weights=None, regularizer="weighted_kl", discriminator=None, what=""):
+#   start     how pi(z|s) starts: prior_copy (a copy of one prior's network, rl.policy_init: the pooled prior for
+#             mprrl and spirl, the own prior for the oracle; the paper's) | weighted_prior (the w-weighted product of
+#             the priors at s plus a residual MLP whose last layer starts at zero, rl.residual_hidden: the _wps
+#             methods, beyond the paper; docs/method.md) | None (flat)
+def _skill(priors, weights=None, regularizer="weighted_kl", discriminator=None, what="", start="prior_copy"):
     return dict(learner="skill", priors=priors, weights=weights, regularizer=regularizer,
-                discriminator=discriminator, what=what)
+                discriminator=discriminator, what=what, start=start)
+
+
+def _wps(base):
+    """The method `base` with the weighted-prior start (beyond the paper): pi(z|s) = pi*(w(s), priors at s) + a
+    residual MLP, so it follows the weights from the first episode and the regulariser acts on the residual only."""
+    return {**METHODS[base], "start": "weighted_prior", "what": f"as {base}, the policy starts at the weighted prior "
+            "(pi* of the weights and priors at s + a residual MLP; beyond the paper)"}
 
 
 METHODS = {
@@ -228,10 +239,13 @@ METHODS = {
     "spirl": _skill("pooled", what="SPiRL: one prior on the pooled prior-shape demos"),
     "spirl_oracle": _skill("oracle", what="SPiRL with the target shape's own skill model and prior"),
     "sac": dict(learner="flat", priors="none", weights=None, regularizer=None, discriminator=None,
-                what="flat SAC from scratch (published settings)"),
+                what="flat SAC from scratch (published settings)", start=None),
     "bc_sac": dict(learner="flat", priors="none", weights=None, regularizer=None, discriminator=None,
-                   what="flat SAC whose actor starts from BC on the pooled prior-shape demos"),
+                   what="flat SAC whose actor starts from BC on the pooled prior-shape demos", start=None),
 }
+# The weighted-prior start (beyond the paper): a _wps row is its base row with start="weighted_prior".
+METHODS["mprrl_uniform_wps"] = _wps("mprrl_uniform")
+METHODS["mprrl_adaptive_wps"] = _wps("mprrl_adaptive")
 RL_METHODS = tuple(METHODS)
 
 
@@ -260,6 +274,7 @@ RL_SCHEMA = {
     "critic_hidden": List(Int(1, 4096), 1, 8),
     "actor_hidden": List(Int(1, 4096), 1, 8),
     "policy_init": Choice("prior", "random"),
+    "residual_hidden": List(Int(1, 4096), 1, 8),
     "init_alpha": Float(1e-8, 1e4),
     "target_divergence": Float(0.0, 1e4),
     "max_alpha": OrNone(Float(1e-8, 1e8)),

@@ -4,17 +4,20 @@ Stage 05 uses it for the rollout videos and the weights the agent saw. An episod
 evaluation episode: flat methods act with tanh(mean) every step; skill-space methods take the mean z of
 pi(z|s) every H actions and run skill z through the case's skill decoder (nets.skill_policy: open loop,
 or closed loop at each step's observation; a skill ends early if the episode does). The task weights do
-not change the mean z, so the discriminator is not needed.
+not change the mean z of a policy that starts as a prior's copy, so no discriminator is needed for those; a
+policy with the weighted-prior start (the _wps methods) reads the weights and the priors at s, so its actor
+tracks the weights as stage 04 does (`weighting`: the discriminator on the last skill's transitions, or 1/m).
 
 An actor is act(obs, k) -> the action at step k of the current decision (k = 0 chooses), with
 act.horizon its decision length: H for skill-space actors, 1 for flat ones.
 """
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from infra import artifacts
-from learners import nets, sac
+from learners import nets, sac, weights
 from infra.config import METHODS
 
 
@@ -65,12 +68,64 @@ def skill_actor(vae, choose):
     return act
 
 
-def deterministic_actor(checkpoint, method, skill_model=None):
+def weighting(cfg, case, method):
+    """(the case's prior shapes, weight rule) for a method with the weighted-prior start, else None. The rule maps
+    the last skill's (obs, actions, next_obs) to the weights of the next one (stage 04's: the discriminator's
+    weights.next_skill_weights, or 1/m); the discriminator is loaded only when the method has one."""
+    spec = METHODS[method]
+    if spec["start"] != "weighted_prior":
+        return None
+    shapes = list(cfg.cases[case])
+    if not spec["discriminator"]:
+        return shapes, lambda obs, act, next_obs: weights.uniform_weights(len(shapes))
+    folder = case if spec["discriminator"] == "demos" else f"{case}_dynamics"  # stage 04's discriminator_path
+    disc, _ = nets.load_discriminator(artifacts.require(Path(cfg.artifacts_dir) / "discriminator" / folder /
+                                                        "discriminator.pt"))
+    return shapes, lambda obs, act, next_obs: weights.next_skill_weights(disc, obs, act, next_obs, spec["weights"])
+
+
+def weighted_prior_actor(vae, policy, priors, rule):
+    """The actor of a weighted-prior-start policy (nets.WeightedPriorPolicy): at each decision, the mean z of pi at
+    the priors' Gaussians and the weights there; the weights are 1/m at an episode's start (act.reset(), which
+    `episode` calls) and then rule(the last skill's transitions), as in stage 04's episodes."""
+    track = {}
+
+    def reset():
+        track.update(w=weights.uniform_weights(len(priors)), obs=[], actions=[])
+
+    def choose(obs):
+        x = as_batch(obs)
+        p_mean, p_log_std = (torch.cat(g)[None] for g in zip(*(p(x) for p in priors)))  # [1, m, nz]
+        return policy(x, p_mean, p_log_std, torch.as_tensor(track["w"])[None])[0]
+    skill = skill_actor(vae, choose)
+
+    def act(obs, k):
+        if k == 0 and track["actions"]:  # a new skill: its weights from the last one's transitions
+            track["w"] = rule(np.array(track["obs"]), np.array(track["actions"]), np.array(track["obs"][1:] + [obs]))
+            track["obs"], track["actions"] = [], []
+        track["obs"].append(obs)
+        track["actions"].append(skill(obs, k))
+        return track["actions"][-1]
+    reset()
+    act.horizon, act.reset = vae.horizon, reset
+    return act
+
+
+def deterministic_actor(checkpoint, method, skill_model=None, weights_at=None):
     """The run's deterministic actor: tanh(mean) every step (flat) or the skill of the mean z every H steps.
 
     checkpoint: a stage-04 checkpoint.pt as loaded (ckpt["agent"]["policy"] is the policy's state_dict
-    for both kinds); skill_model: nets.load_skill_model's dict, for skill-space methods."""
+    for both kinds); skill_model: nets.load_skill_model's dict, for skill-space methods; weights_at: `weighting`'s
+    (prior shapes, rule), for the weighted-prior start."""
     flat = METHODS[method]["learner"] == "flat"
+    if METHODS[method]["start"] == "weighted_prior":
+        state = checkpoint["agent"]["policy"]
+        weights_ = [v for k, v in state.items() if k.endswith(".weight")]
+        policy = nets.WeightedPriorPolicy(weights_[0].shape[1], weights_[-1].shape[0] // 2,
+                                          [w.shape[0] for w in weights_[:-1]])
+        policy.load_state_dict(state)
+        shapes, rule = weights_at
+        return weighted_prior_actor(skill_model["vae"], policy.eval(), [skill_model["priors"][s] for s in shapes], rule)
     policy = policy_from_state(checkpoint["agent"]["policy"], flat)
     if not flat:
         return skill_actor(skill_model["vae"], lambda obs: policy(as_batch(obs))[0])
@@ -86,6 +141,8 @@ def episode(env, act, reset_seed, on_step=None):
     """One episode from env.reset(seed=reset_seed); on_step(t, info) after the reset (t = 0) and after
     each action. Returns return, steps, success and env.EPISODE_INFO (summed as stage 04 sums them)."""
     obs, info = env.reset(seed=reset_seed)
+    if hasattr(act, "reset"):  # an actor that tracks the task weights starts them afresh
+        act.reset()
     if on_step is not None:
         on_step(0, info)
     ep_return, t, done = 0.0, 0, False

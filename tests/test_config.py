@@ -157,7 +157,8 @@ V2_NEW_KEYS = {"domain": "peg", "card_cases": {}, "skills.decoder": "open_loop",
                "demos.rim_height": None, "demos.search_radius": None, "demos.descend_yaw_tolerance": None,
                "demos.rim_yaw_tolerance": None, "rl.alpha_target": "divergence", "rl.multi_prior_max_alpha": None,
                "skills.fit_min_channel_sum": None, "env.observe_setpoint": False, "demos.probe": "spiral",
-               **{f"demos.probe_{k}": None for k in ("force", "sweep_amplitude", "sweep_rate", "yaw_stiffness")}}
+               **{f"demos.probe_{k}": None for k in ("force", "sweep_amplitude", "sweep_rate", "yaw_stiffness")},
+               "rl.residual_hidden": None}  # the _wps methods' (none in v1, v2)
 V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "plots.prior_rollout_episodes": None,
                "rl.skill_time_limit_done": False, "rl.policy_min_log_std": -2.0, "rl.matmul_precision": "fp32",
                "rl.skill_alpha_lr": 3.0e-3, "plots.video_every": None, "plots.video_width": None, **V2_NEW_KEYS}
@@ -216,6 +217,8 @@ def test_committed_results_of_the_defaults_are_not_stale(domain, folder, overrid
     skip = WHERE
     if not (config.ROOT / folder / "results.md").exists():
         skip += ("rl.", "plots.")
+    if not any(config.METHODS[m]["start"] == "weighted_prior" for m in recorded.get("rl.methods", [])):
+        skip += ("rl.residual_hidden",)  # read by the _wps methods only: none of the recorded grid's runs
     differ = {k: (recorded.get(k), resolved.get(k)) for k in set(recorded) | set(resolved)
               if not k.startswith(skip) and recorded.get(k) != resolved.get(k)}
     assert not differ, f"{folder} was made with other settings (recorded, today): {differ}"

@@ -1,6 +1,7 @@
 """Stage 04 end to end on the smoke profile: every method runs with ONLY the artifacts it may use
 (the no-leak rule of SPEC section 1), its tables have the specified columns, task weights are
 proper, a stopped run resumes to the same numbers as an uninterrupted one, reruns are skipped."""
+import hashlib
 import json
 import os
 import re
@@ -11,7 +12,9 @@ import pandas as pd
 import pytest
 import torch
 
-from infra import config
+import domains
+from infra import artifacts, config
+from learners import nets, rollout
 from conftest import run_stage
 
 CASE = "hexagon"  # one case keeps the suite fast; --list-runs covers both
@@ -34,7 +37,10 @@ ALLOWED = {
     "spirl_oracle": [ORACLE],
     "sac": [],
     "bc_sac": [BC],
+    "mprrl_uniform_wps": [SKILLS],
+    "mprrl_adaptive_wps": [SKILLS, DISCRIMINATOR["demos"]],
 }
+WPS = [m for m in METHODS if config.METHODS[m]["start"] == "weighted_prior"]  # log kl_weighted_prior too
 PROGRESS_COLUMNS = ["episode", "env_steps", "return", "success", "insertion_depth"] + \
                    [f"w_{s}" for s in PRIORS] + ["alpha", "kl"]
 LEARNER_COLUMNS = {"skill": ["critic_loss", "q", "actor_loss", "divergence", "floor"],
@@ -76,7 +82,8 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
         assert (run / name).exists(), name
     progress = pd.read_csv(run / "progress.csv")
     learner = config.METHODS[method]["learner"]
-    assert list(progress.columns) == PROGRESS_COLUMNS + LEARNER_COLUMNS[learner]
+    assert list(progress.columns) == PROGRESS_COLUMNS + (["kl_weighted_prior"] if method in WPS else []) + \
+        LEARNER_COLUMNS[learner]
     updated = progress["episode"] >= 1  # smoke: warm-up 1 episode, then updates in every episode
     assert progress.loc[updated, LEARNER_COLUMNS[learner]].notna().all().all()
     assert progress.loc[~updated, LEARNER_COLUMNS[learner]].isna().all().all()
@@ -102,6 +109,47 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
         assert w.isna().all().all()  # no weights over the case's prior shapes
     if method in ("sac", "bc_sac"):
         assert progress["kl"].isna().all()
+
+
+# Digests of the smoke run of mprrl_adaptive (hexagon, seed 0) on main's code before the weighted-prior start was
+# added (commit ef9b1c4, measured on a `git archive` copy of it, on this machine's CPU under the pinned numerics):
+# the paper's rows keep their code path and their numbers, byte for byte.
+MAIN_DIGESTS = {"progress.csv": "baad566c538389d6225c62e02a5df7ff697708314d552ac621e291bb438af1ec",
+                "eval.csv": "8c1e731a8e317ec0d2b09fc3b9c228be9f974d8410736fc05d8624e83be0f01c"}
+
+
+def test_the_paper_rows_give_the_numbers_of_main(method_runs):
+    run = method_runs["mprrl_adaptive"]
+    assert {f: hashlib.sha256((run / f).read_bytes()).hexdigest() for f in MAIN_DIGESTS} == MAIN_DIGESTS
+
+
+@pytest.mark.parametrize("method", WPS)
+def test_the_weighted_prior_start_starts_at_the_weighted_prior(method_runs, method):
+    """Before the first update (the warm-up episode) pi is pi* exactly: the KL to the weighted prior is 0; after it
+    the residual has moved, a little. The policy's MLP is the residual of rl.residual_hidden, last layer moved."""
+    progress = pd.read_csv(method_runs[method] / "progress.csv")
+    assert progress["kl_weighted_prior"].iloc[0] == 0.0
+    assert (progress["kl_weighted_prior"].iloc[1:] > 0).all() and (progress["kl_weighted_prior"] < 1.0).all()
+    state = torch.load(method_runs[method] / "checkpoint.pt", weights_only=False)["agent"]["policy"]
+    hidden = config.load("smoke").rl.residual_hidden
+    assert [state[f"net.net.{2 * i}.weight"].shape[0] for i in range(len(hidden))] == hidden
+    assert state[f"net.net.{2 * len(hidden)}.weight"].abs().max() > 0
+
+
+@pytest.mark.parametrize("method", WPS)
+def test_stage05s_actor_of_the_weighted_prior_start_is_stage04s_evaluation(method_runs, method):
+    """rollout.deterministic_actor rebuilds the policy and tracks the weights as stage 04 does: its episode on the
+    evaluation seed has the return stage 04's last evaluation logged (smoke: one episode)."""
+    run = method_runs[method]
+    cfg = config.load("smoke", [f"artifacts_dir={run.parents[3]}"])
+    skill_model = nets.load_skill_model(run.parents[3] / SKILLS)
+    act = rollout.deterministic_actor(rollout.load_checkpoint(run / "checkpoint.pt"), method, skill_model,
+                                      rollout.weighting(cfg, CASE, method))
+    env = domains.get(cfg.domain).make_env(CASE, cfg.env)
+    ep = rollout.episode(env, act, artifacts.eval_reset_seeds(cfg.seed, 1)[0])
+    last = pd.read_csv(run / "eval.csv").iloc[-1]
+    assert ep["return"] == pytest.approx(last["eval_return"], abs=1e-9) and ep["success"] == last["eval_success_rate"]
+    assert rollout.weighting(cfg, CASE, "mprrl_adaptive") is None  # a prior-copy start needs no weights
 
 
 @pytest.mark.parametrize("method", [m for m in METHODS if config.METHODS[m]["weights"]])
@@ -140,7 +188,7 @@ def test_list_runs_prints_only_the_runs():
     assert proc.stdout.split() == ["square/spirl/seed0", "square/spirl/seed1"]
 
 
-@pytest.mark.parametrize("method", ["mprrl_adaptive", "sac"])
+@pytest.mark.parametrize("method", ["mprrl_adaptive", "sac", "mprrl_adaptive_wps"])
 def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, method):
     src = smoke_chain.upto(3)
     art = isolated_artifacts(src, tmp_path, ALLOWED[method])

@@ -216,7 +216,8 @@ def method_actor(cfg, case, method, run, skill_models):
         if path not in skill_models:
             skill_models[path] = nets.load_skill_model(path)
         skill_model = skill_models[path]
-    return rollout.deterministic_actor(rollout.load_checkpoint(checkpoint), method, skill_model)
+    return rollout.deterministic_actor(rollout.load_checkpoint(checkpoint), method, skill_model,
+                                       rollout.weighting(cfg, case, method))
 
 
 def method_paths(cfg, case, runs, env, reset_seed):
