@@ -30,8 +30,7 @@ import math
 import torch
 import torch.nn as nn
 
-from learners import fastmlp
-from learners import nets
+from learners import fastmlp, nets
 from learners.nets import LOG_STD_MAX, LOG_STD_MIN, gaussian_kl, product_prior, squashed_log_prob
 
 REGULARIZERS = ("weighted_kl", "product_prior")
