@@ -5,14 +5,17 @@ with what each one is, in infra/config.py METHODS:
   mprrl_*         skill-space SAC regularised towards each prior shape's skill prior with task
                   weights (adaptive softmax / hard-max one-hot of a discriminator, or uniform 1/m),
                   by the paper's weighted KL or (_pp) the KL to the weighted product prior; the
-                  discriminator is the demo-trained one or (_dyn) the dynamics one
+                  discriminator is the demo-trained one or (_dyn) the dynamics one; beyond the paper,
+                  a Bayes filter over the dynamics discriminator (_bayes_w) and the domain's privileged
+                  oracle weights (_oracle_w, a diagnostic)
   spirl           skill-space SAC, one prior: the case's pooled prior (m = 1)
   spirl_oracle    skill-space SAC with the target shape's own skill model and prior (m = 1)
   sac             flat SAC on the 8-d action from scratch (target entropy -8)
   bc_sac          flat SAC whose actor starts from the case's BC policy
 Skill-space methods: pi(z|s) picks a skill z every H actions, the skill decoder turns it into H
 actions, the high-level reward is their sum (a skill ends early if the episode ends), and the task
-weights for the next skill come from the last skill's transitions (uniform at an episode's start).
+weights come from the method's weight rule (learners/weights.py): set at an episode's start, updated from
+each skill's transitions for the next (the paper's: uniform at the start, then the last skill's D).
 
 Outputs per run in artifacts_dir/rl/<case>/<method>/seed<k>/: progress.csv (one row per training
 episode, with the learner's mean losses, Q, alpha, divergence and floor over its updates), eval.csv
@@ -78,7 +81,8 @@ parser.add_argument("--address", default=None,
 
 
 def select_runs(cfg, args):
-    """[(case, method, k)] chosen by --case/--method/--seed (each may be 'all')."""
+    """[(case, method, k)] chosen by --case/--method/--seed (each may be 'all'); a method whose weight rule
+    the run cannot have is a config error (check_rules)."""
     cases = list(cfg.cases) if args.case == "all" else [args.case]
     methods = list(cfg.rl.methods) if args.method == "all" else [args.method]
     if args.seed != "all" and not args.seed.isdigit():
@@ -90,7 +94,32 @@ def select_runs(cfg, args):
     for m in methods:
         if m not in config.RL_METHODS:
             artifacts.fail(f"--method {m}: unknown (methods: {', '.join(config.RL_METHODS)})")
+    check_rules(cfg, cases, methods)
     return [(c, m, k) for c in cases for m in methods for k in seeds]
+
+
+def check_rules(cfg, cases, methods):
+    """Each method's weight rule exists, and a privileged one (oracle) has the domain's oracle_weights hook with a
+    rule for every case: else a config error (exit 2) before anything is written."""
+    for m in methods:
+        rule = METHODS[m]["weights"]
+        if rule is not None and rule not in weights.RULES:
+            config_error(f"method {m}: unknown weight rule {rule!r} (rules: {', '.join(weights.RULES)})")
+        if rule != "oracle":
+            continue
+        domain = domains.get(cfg.domain)
+        if not hasattr(domain, "oracle_weights"):
+            config_error(f"method {m} needs privileged oracle weights, which domain {cfg.domain!r} does not "
+                         "define (domains/<name>/domain.py oracle_weights); leave it out of rl.methods there")
+        for c in cases:
+            if domain.oracle_weights(cfg, c) is None:
+                config_error(f"method {m}: domain {cfg.domain!r} has no oracle weights for case {c} "
+                             f"(priors {cfg.cases[c]})")
+
+
+def config_error(message):
+    print(f"config error: {message}", file=sys.stderr)
+    sys.exit(2)
 
 
 # ---- what each method loads (and only that: SPEC section 1's data-use table) ----
@@ -121,7 +150,9 @@ def run_settings(cfg, case, method, k):
                 "env": cfg.env.to_dict(), "rl": rl, "method_spec": METHODS[method],
                 "max_alpha": config.alpha_bound(cfg.rl, method)}
     code = [__file__, sac.__file__, fastmlp.__file__, nets.__file__, weights.__file__]
-    return settings, code + domains.get(cfg.domain).CODE["env"]
+    domain = domains.get(cfg.domain)
+    oracle = domain.CODE["oracle"] if METHODS[method]["weights"] == "oracle" else []  # what oracle_weights runs
+    return settings, code + domain.CODE["env"] + oracle
 
 
 def settings_fingerprint(cfg, case, method, k):
@@ -168,7 +199,6 @@ def load_method(cfg, case, method):
         out["priors"] = [model["priors"]["pooled"]]
         return out
     out["priors"] = [model["priors"][s] for s in cfg.cases[case]]
-    out["weight_mode"] = spec["weights"]
     if spec["discriminator"]:
         path = discriminator_path(cfg, case, spec["discriminator"])
         disc, disc_shapes = nets.load_discriminator(artifacts.require(path))
@@ -177,6 +207,15 @@ def load_method(cfg, case, method):
                            f"{cfg.cases[case]}: rerun stage 03")
         out["discriminator"] = disc
     return out
+
+
+def weight_rule(cfg, case, method, models):
+    """The skill-space method's weight rule (learners/weights.py): its own, or uniform over its one prior. The
+    privileged oracle's function of the state comes from the domain (check_rules made sure it has one)."""
+    rule = METHODS[method]["weights"] or "uniform"
+    oracle = domains.get(cfg.domain).oracle_weights(cfg, case) if rule == "oracle" else None
+    return weights.make_rule(rule, len(models["priors"]), discriminator=models.get("discriminator"), oracle=oracle,
+                             bayes_decay=cfg.rl.bayes_decay, bayes_floor=cfg.rl.bayes_floor)
 
 
 def make_agent(cfg, method, models):
@@ -229,9 +268,9 @@ def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=Fal
     time_limit_done: the last transition of a truncated episode is stored as done (SPiRL's sampler),
     so the critic does not bootstrap past the time limit. on_step() is called after each stored
     transition (the updates). Returns the episode's stats."""
-    m = len(models["priors"])
+    rule = models["rule"]
     obs, info = env.reset(seed=reset_seed)
-    w = weights.uniform_weights(m)  # an episode starts with uniform weights
+    w = rule.reset(obs)  # the paper's rules: uniform at an episode's start
     p_mean, p_log_std = prior_stats(models, obs)
     ep_return, ep_steps, done, ws, kls = 0.0, 0, False, [], []
     while not done:
@@ -254,11 +293,7 @@ def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=Fal
             if terminated or truncated:
                 done = True
                 break
-        if "discriminator" in models:  # mprrl: weights for the next skill from this skill's transitions
-            next_w = weights.next_skill_weights(models["discriminator"], np.array(skill_obs), np.array(actions),
-                                                np.array(skill_next), models["weight_mode"])
-        else:
-            next_w = weights.uniform_weights(m)  # m = 1: the single prior has weight 1
+        next_w = rule.update(np.array(skill_obs), np.array(actions), np.array(skill_next))  # for the next skill
         next_p_mean, next_p_log_std = prior_stats(models, next_obs)
         if buffer is not None:
             stored_done = terminated or (truncated and time_limit_done)
@@ -308,16 +343,19 @@ def evaluate(cfg, env, agent, method, models):
 
 
 # ---- checkpoints: everything a resumed run needs to continue exactly ----
-def save_checkpoint(path, agent, buffer, state, stamp):
+def save_checkpoint(path, agent, buffer, rule, state, stamp):
+    """rule: the skill-space method's weight rule (its state across episodes), None for flat SAC."""
     artifacts.save_torch_checked(path, {"agent": agent.state_dict(), "buffer": buffer.state_dict(), **state,
-                                        "fingerprint": stamp,
+                                        "rule": None if rule is None else rule.state_dict(), "fingerprint": stamp,
                                         "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(),
                                                 "python": random.getstate()}})
 
 
-def load_checkpoint(ckpt, agent, buffer):
+def load_checkpoint(ckpt, agent, buffer, rule):
     agent.load_state_dict(ckpt["agent"])
     buffer.load_state_dict(ckpt["buffer"])
+    if rule is not None:
+        rule.load_state_dict(ckpt["rule"])
     torch.set_rng_state(ckpt["rng"]["torch"])
     np.random.set_state(ckpt["rng"]["numpy"])
     random.setstate(ckpt["rng"]["python"])
@@ -348,6 +386,9 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     # -- models, agent, replay (seeded: network init identical for a seed across reruns) --
     artifacts.seed_everything(artifacts.derive_seed(cfg.seed, k))
     models = load_method(cfg, case, method)
+    learner = METHODS[method]["learner"]
+    if learner == "skill":
+        models["rule"] = weight_rule(cfg, case, method, models)
     if summary_path.exists():  # forced, or made with other settings, models or code (or a file of it is corrupt):
         # start afresh, only now that every input has loaded (summary first, so no stale target)
         summary_path.unlink()
@@ -365,12 +406,11 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
             print(f"warning: [{case}/{method}/seed{k}] {e}; starting afresh from episode 0", flush=True)
         else:
             if ckpt["fingerprint"] == stamp:
-                state = load_checkpoint(ckpt, agent, buffer)
+                state = load_checkpoint(ckpt, agent, buffer, models.get("rule"))
                 print(f"[{case}/{method}/seed{k}] resuming from checkpoint at episode {state['episode']}")
             else:  # a checkpoint of other parameters cannot continue this run
                 print(f"[{case}/{method}/seed{k}] checkpoint.pt was made with other settings; starting afresh")
 
-    learner = METHODS[method]["learner"]
     updates_per = r.skill_updates_per_step if learner == "skill" else r.flat_updates_per_step
     episode_logs = []  # what the learner's updates return during the current episode (0-d tensors)
 
@@ -413,7 +453,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
                                    "eval_return": ret})
         if state["episode"] % r.checkpoint_period == 0 or state["episode"] == r.episodes:
             state["wall_time"] = time.perf_counter() - t0
-            save_checkpoint(ckpt_path, agent, buffer, state, stamp)
+            save_checkpoint(ckpt_path, agent, buffer, models.get("rule"), state, stamp)
             write_tables(run_dir, state["progress"], state["evals"])
         recent_success = np.mean([p["success"] for p in state["progress"][-20:]])
         steps_per_s = (state["env_steps"] - steps0) / max(time.perf_counter() - t_start, 1e-9)

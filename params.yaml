@@ -51,6 +51,8 @@ rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and fla
   max_alpha: null            # bound on alpha of every skill-space method; null = none, as SPiRL (v1: 10, a safeguard; README)
   multi_prior_max_alpha: 1.0  # bound on alpha of the methods with one prior per task (pi does not see the weights): no fixed point, v3 dev 1 -> 2962; 1 = SPiRL's start
   alpha_target: above_floor    # alpha tunes D - c towards delta: no policy gets the weighted KL below its floor c (maze: 8-12 nats > delta, alpha 1 -> 65 in 90 episodes); v1, v2: divergence
+  bayes_decay: 0.9          # mprrl_bayes_w: lambda, the log-evidence kept per transition (SPEC 12's prototype): evidence halves in ~7 steps, under one skill (H = 10), so a wall left behind stops deciding
+  bayes_floor: 0.05         # mprrl_bayes_w: epsilon, D's softmax mixed with this much uniform (SPEC 12): one confident wrong transition moves a log-odds by at most log((1 - eps + eps/m) / (eps/m)) = 4.1 nats at m = 3
   skill_time_limit_done: true  # skill-space methods store the episode's last transition as done at the time limit, as SPiRL's sampler does (v1: false, bootstrap); flat SAC always bootstraps there (SB3)
   policy_min_log_std: -10.0  # floor of pi(z|s)'s log std, SPiRL's clamp [-10, 2] (v1: -2, the prior's floor, copied with its weights)
   target_entropy: -8.0       # flat SAC target entropy (-|A|)
@@ -233,13 +235,16 @@ profiles:
     plots: {prior_rollout_episodes: 2, bootstrap_reps: 200}  # bootstrap: 1 seed has no CI; 200 keeps any override of rl.seeds quick
     gates: {episodes: 2}       # the gates' code paths, not their values
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
-                   mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, spirl, spirl_oracle, sac, bc_sac],  # every method
+                   mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, mprrl_bayes_w, spirl, spirl_oracle, sac, bc_sac],  # every method the peg has (no oracle_weights)
          seeds: 1, episodes: 3, warmup_episodes: 1, skill_updates_per_step: 2, batch_size: 32, eval_period: 2, eval_episodes: 1, checkpoint_period: 1, critic_hidden: [32, 32]}  # every method in seconds
     maze:
       artifacts_dir: artifacts_smoke/maze
       results_dir: artifacts_smoke/maze/results
       demos: {per_task: 4, max_attempts: 20, probe_episodes: 15}  # 15 short probes: held-out transitions where s' differs (G5's side)
       gates: {scripted_episodes: 2}
+      rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
+                     mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, mprrl_bayes_w, mprrl_oracle_w, spirl, spirl_oracle, sac,
+                     bc_sac]}  # every method: the shared list and the maze's privileged oracle weights
     peg:
       artifacts_dir: artifacts_smoke/peg
       results_dir: artifacts_smoke/peg/results

@@ -9,7 +9,8 @@ package and its section, not editing stages 02-04. Its module domain.py provides
                         observation's size under env_cfg
   obs_dim(env_cfg)      optional: the observation's size under env_cfg where settings change it (peg:
                         env.observe_setpoint); a stage reads it, else OBS_DIM
-  CODE                  {"env": [files], "expert": [files]}: what its env and expert depend on (fingerprints)
+  CODE                  {"env": [files], "expert": [files]}: what its env and expert depend on (fingerprints);
+                        with oracle_weights also "oracle": [files] (what it runs)
   FIT_CHANNELS          optional: {name: action index} whose sign over a skill's H actions stage 02's fit
                         metrics compare between the decoded prior mean and the demo (peg: {"yaw": 3})
   make_env(task, env_cfg, starts="task", render_mode=None)   a gymnasium.Env with info["success"] and
@@ -20,6 +21,9 @@ package and its section, not editing stages 02-04. Its module domain.py provides
   split(cfg, priors, obs, act, next_obs)   (bool mask [n], (name in, name out)): the split of D's table
   dynamics_classes(cfg, priors, obs, act, next_obs)   optional: int [n, m], tasks with one class at a
                         transition have the same dynamics there (stage 03's dynamics_accuracy; the gate)
+  oracle_weights(cfg, case)   optional: privileged task weights, a function obs -> float32 [m] over cfg.cases[case]
+                        (None if the case has none), for the diagnostic method mprrl_oracle_w; a domain without
+                        it cannot run that method (stage 04: a config error). The maze: G4's region switch
   gates(cfg, case, skill_model, reset_seeds)   optional: rows of the domain's own gates (stage 03b)
   gates_figures(cfg, results_dir)     optional: markdown lines of the domain's figures of stage 03b
   results(cfg, runs, results_dir)     optional: {case: [markdown lines]} of the domain's own figures and

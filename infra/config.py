@@ -201,7 +201,8 @@ DISCRIMINATOR_SCHEMA = {
 # The methods: the one home of their names and of what each one is (stages 04 and 05, README).
 #   learner   skill (SAC over skills z, regularised towards skill priors) | flat (SAC on the 8-d action)
 #   priors    per_task (one per prior task, task weights) | pooled | oracle (the target's own) | none
-#   weights   adaptive | hardmax | uniform (learners/weights.py); None for one prior or flat
+#   weights   the weight rule (learners/weights.py RULES): adaptive | hardmax | uniform (the paper's), bayes |
+#             oracle (privileged: the domain's oracle_weights); None for one prior or flat
 #   regularizer  weighted_kl (the paper's Gamma) | product_prior (KL to the weighted product of priors)
 #   discriminator  demos (trained on the experts' demos) | dynamics (on one shared probe policy's transitions)
 def _skill(priors, weights=None, regularizer="weighted_kl", discriminator=None, what=""):
@@ -225,6 +226,12 @@ METHODS = {
                                  what="as mprrl_adaptive, weights from the dynamics discriminator"),
     "mprrl_adaptive_dyn_pp": _skill("per_task", "adaptive", "product_prior", "dynamics",
                                     what="dynamics discriminator and product prior together"),
+    "mprrl_bayes_w": _skill("per_task", "bayes", discriminator="dynamics",
+                            what="beyond the paper: weighted KL, a Bayes filter over the dynamics discriminator's "
+                                 "evidence, carried across the episode's skills (SPEC 12)"),
+    "mprrl_oracle_w": _skill("per_task", "oracle",
+                             what="privileged diagnostic beyond the paper: weighted KL, the domain's oracle weights "
+                                  "(maze: G4's room rule), pooled start as the other mprrl rows"),
     "spirl": _skill("pooled", what="SPiRL: one prior on the pooled prior-shape demos"),
     "spirl_oracle": _skill("oracle", what="SPiRL with the target shape's own skill model and prior"),
     "sac": dict(learner="flat", priors="none", weights=None, regularizer=None, discriminator=None,
@@ -265,6 +272,8 @@ RL_SCHEMA = {
     "max_alpha": OrNone(Float(1e-8, 1e8)),
     "multi_prior_max_alpha": OrNone(Float(1e-8, 1e8)),
     "alpha_target": Choice("divergence", "above_floor"),
+    "bayes_decay": Float(0.0, 1.0),
+    "bayes_floor": Float(1e-6, 1.0),
     "skill_time_limit_done": Bool(),
     "policy_min_log_std": Float(-20.0, 1.0),
     "target_entropy": Float(-1e3, 1e3),

@@ -247,3 +247,30 @@ def test_split_replays_each_transition_in_every_prior_maze():
     mask, names = domain.split(c, priors, obs, act, nxt)
     assert mask.tolist() == [True, False] and names == ("differ", "alike")
 
+
+
+# ---- the privileged oracle weights (mprrl_oracle_w): G4's room rule ----
+@pytest.mark.parametrize("case, west, east", [("T", "A", "B"), ("C", "B", "A")])   # SPEC section 10's switches
+def test_oracle_weights_follow_the_room_boundary(case, west, east):
+    """One-hot on the prior whose maze has the target's west wall column while the ball is west of the middle
+    room (column 5; its west face at x = 5 - 11/2 = -0.5 m), on the east one from there on, wherever y is; the
+    cell the env itself (PointMaze) puts a position in decides the side."""
+    from domains.maze import domain
+    c = types.SimpleNamespace(env=cfg(), cases=MAZE.cases)
+    priors = list(MAZE.cases[case])
+    weights_of = domain.oracle_weights(c, case)
+    env = MazeEnv(case, c.env)
+    for x in (-4.4, -1.6, -0.5 - 1e-4, -0.5 + 1e-4, 0.3, 3.9):
+        for y in (-2.2, 0.0, 1.7):
+            obs = np.array([x, y, 0.7, -0.3], np.float32)
+            w = weights_of(obs)
+            expected = west if x < -0.5 else east
+            assert w.dtype == np.float32 and w.tolist() == [float(p == expected) for p in priors], (x, y)
+            assert (env.cell_of(obs[:2])[1] < 5) == (x < -0.5)
+    # the start states of the task: the west prior for the episode's first skill
+    for seed in range(5):
+        obs, _ = env.reset(seed=seed)
+        assert weights_of(obs)[priors.index(west)] == 1.0
+    # a case with no prior for one of the target's wall columns has no oracle rule
+    no_switch = types.SimpleNamespace(env=cfg(), cases={"T": ["C", "B"]})  # neither has T's west gates (1, 0)
+    assert domain.oracle_weights(no_switch, "T") is None

@@ -5,6 +5,8 @@ import json
 import os
 import re
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pandas as pd
@@ -12,11 +14,12 @@ import pytest
 import torch
 
 from infra import config
-from conftest import run_stage
+from conftest import ROOT, run_stage
 
 CASE = "hexagon"  # one case keeps the suite fast; --list-runs covers both
 PRIORS = ["circle", "square", "triangle"]
-METHODS = list(config.RL_METHODS)
+METHODS = list(config.load("smoke").rl.methods)  # the peg's smoke grid: every method the peg has
+PRIVILEGED = ["mprrl_oracle_w"]  # the domain's oracle_weights: the maze has them, the peg not
 SKILLS, ORACLE, BC = f"skills/{CASE}/skill_model.pt", f"skills/oracle_{CASE}/skill_model.pt", f"skills/{CASE}/bc_policy.pt"
 DISCRIMINATOR = {"demos": f"discriminator/{CASE}/discriminator.pt",
                  "dynamics": f"discriminator/{CASE}_dynamics/discriminator.pt"}
@@ -30,6 +33,8 @@ ALLOWED = {
     "mprrl_uniform_pp": [SKILLS],
     "mprrl_adaptive_dyn": [SKILLS, DISCRIMINATOR["dynamics"]],
     "mprrl_adaptive_dyn_pp": [SKILLS, DISCRIMINATOR["dynamics"]],
+    "mprrl_bayes_w": [SKILLS, DISCRIMINATOR["dynamics"]],
+    "mprrl_oracle_w": [SKILLS],  # and the domain's geometry (code, no artifact)
     "spirl": [SKILLS],
     "spirl_oracle": [ORACLE],
     "sac": [],
@@ -41,6 +46,11 @@ LEARNER_COLUMNS = {"skill": ["critic_loss", "q", "actor_loss", "divergence", "fl
                    "flat": ["critic_loss", "q", "actor_loss", "entropy"]}
 
 
+def test_the_peg_grid_is_every_method_but_the_privileged_ones():
+    assert sorted(METHODS + PRIVILEGED) == sorted(config.RL_METHODS) == sorted(ALLOWED)
+    assert set(PRIVILEGED) <= set(config.load("smoke", ["domain=maze"]).rl.methods)  # CI runs them on the maze
+
+
 def isolated_artifacts(src, dst, files):
     """An artifacts dir holding only `files` (copied from the smoke chain's dir)."""
     for f in files:
@@ -50,10 +60,10 @@ def isolated_artifacts(src, dst, files):
     return dst
 
 
-def stage04(art, *extra, overrides=()):
+def stage04(art, *extra, overrides=(), check=True):
     # overrides go in one contiguous block (argparse's positional list); the run store under art too
     return run_stage("04_train_mprrl.py", "--profile", "smoke", f"artifacts_dir={art}",
-                     f"results_dir={art / 'results'}", *overrides, *extra)
+                     f"results_dir={art / 'results'}", *overrides, *extra, check=check)
 
 
 @pytest.fixture(scope="module")
@@ -140,13 +150,35 @@ def test_list_runs_prints_only_the_runs():
     assert proc.stdout.split() == ["square/spirl/seed0", "square/spirl/seed1"]
 
 
-@pytest.mark.parametrize("method", ["mprrl_adaptive", "sac"])
-def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, method):
-    src = smoke_chain.upto(3)
-    art = isolated_artifacts(src, tmp_path, ALLOWED[method])
-    overrides = ["rl.episodes=4"]
-    args = ["--case", CASE, "--method", method, "--seed", "0"]
-    run = art / "rl" / CASE / method / "seed0"
+def test_a_privileged_or_unknown_weight_rule_is_a_config_error_and_writes_nothing(tmp_path):
+    """The peg has no oracle_weights: mprrl_oracle_w there stops with exit 2 (from --method or rl.methods, and
+    on --list-runs) before anything is written; so does a method whose weight rule learners/weights.py lacks."""
+    art = tmp_path / "art"
+    for extra, overrides in [(["--case", CASE, "--method", "mprrl_oracle_w"], ()),
+                             ([], ["rl.methods=[mprrl_adaptive, mprrl_oracle_w]"]),
+                             (["--list-runs", "--method", "mprrl_oracle_w"], ())]:
+        proc = stage04(art, *extra, overrides=overrides, check=False)
+        assert proc.returncode == 2, proc.stderr
+        assert "config error" in proc.stderr and "oracle" in proc.stderr and "peg" in proc.stderr
+        assert not art.exists()
+    # an unknown rule: a method whose spec names one (patched into METHODS before the stage runs)
+    code = ("import runpy, sys; from infra import config; config.METHODS['mprrl_bayes_w']['weights'] = 'bayse'; "
+            f"sys.argv = ['04_train_mprrl.py'] + sys.argv[1:]; runpy.run_path({str(ROOT / '04_train_mprrl.py')!r}, "
+            "run_name='__main__')")
+    proc = subprocess.run([sys.executable, "-c", code, "--profile", "smoke", f"artifacts_dir={art}", "--case", CASE,
+                           "--method", "mprrl_bayes_w"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert "config error" in proc.stderr and "unknown weight rule 'bayse'" in proc.stderr
+    assert not art.exists()
+
+
+def stop_and_resume_equals_uninterrupted(chain, tmp_path, method, case=CASE, domain_args=(), force=False):
+    """A run stopped with --stop-after-episodes and resumed ends with the uninterrupted run's files; returns
+    (artifacts dir, stage-04 args, overrides, run dir, the uninterrupted progress.csv and eval.csv)."""
+    art = isolated_artifacts(chain.upto(3), tmp_path, [f.replace(CASE, case) for f in ALLOWED[method]])
+    overrides = [*domain_args, "rl.episodes=4"]
+    args = ["--case", case, "--method", method, "--seed", "0"]
+    run = art / "rl" / case / method / "seed0"
     stage04(art, *args, overrides=overrides)
     full = {f: (run / f).read_bytes() for f in ["progress.csv", "eval.csv"]}
     full_summary = json.loads((run / "summary.json").read_text())
@@ -158,7 +190,7 @@ def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, metho
     assert not (run / "summary.json").exists() and (run / "checkpoint.pt").exists()
     assert len(pd.read_csv(run / "progress.csv")) == 2
     # the resumed invocation; with --force for one method: --force restarts only complete runs
-    out = stage04(art, *args, *(["--force"] if method == "mprrl_adaptive" else []), overrides=overrides).stdout
+    out = stage04(art, *args, *(["--force"] if force else []), overrides=overrides).stdout
     assert "resuming from checkpoint at episode 2" in out
     for f, data in full.items():
         assert (run / f).read_bytes() == data, f
@@ -166,7 +198,13 @@ def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, metho
     timing = {"wall_time_s", "env_steps_per_s"}
     assert {k: v for k, v in summary.items() if k not in timing} == \
            {k: v for k, v in full_summary.items() if k not in timing}
+    return art, args, overrides, run, full
 
+
+@pytest.mark.parametrize("method", ["mprrl_adaptive", "mprrl_bayes_w", "sac"])
+def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, method):
+    art, args, overrides, run, full = stop_and_resume_equals_uninterrupted(smoke_chain, tmp_path, method,
+                                                                           force=method == "mprrl_adaptive")
     if method != "mprrl_adaptive":
         return
     # a complete run is skipped on rerun (summary untouched) ...
@@ -198,3 +236,11 @@ def test_the_peg_smoke_chain_runs_a_closed_loop_decoder(smoke_chain):
     assert config.load("smoke").skills.decoder == "closed_loop"
     vae = torch.load(smoke_chain.upto(2) / SKILLS, weights_only=False)["vae"]
     assert vae["kwargs"]["obs_dim"] == 19 and "obs_scale" in vae["state_dict"]
+
+
+def test_resume_with_the_maze_oracle_weights_equals_uninterrupted_run(maze_smoke_chain, tmp_path):
+    """The privileged rule's run (its weights one-hot, from the ball's room) resumes to the same numbers too."""
+    *_, run, full = stop_and_resume_equals_uninterrupted(maze_smoke_chain, tmp_path, "mprrl_oracle_w", case="T",
+                                                         domain_args=["domain=maze"])
+    w = torch.load(run / "checkpoint.pt", weights_only=False)["buffer"]["data"]["next_w"].numpy()
+    assert ((w == 0) | (w == 1)).all() and (w.sum(1) == 1).all()

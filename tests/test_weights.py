@@ -1,10 +1,15 @@
 """Task weights: every mode sums to 1, hard-max is one-hot on the argmax, uniform at an episode's
-start, and the per-skill rule (softmax averaged over the last skill's transitions)."""
+start, and the per-skill rule (softmax averaged over the last skill's transitions). The weight rules:
+the paper's keep next_skill_weights' numbers, the Bayes filter against a hand-computed sequence, the
+oracle's calls, and the state a checkpoint carries."""
+import math
+
 import numpy as np
 import pytest
 import torch
 
-from learners.weights import MODES, next_skill_weights, task_weights, uniform_weights
+from learners import nets
+from learners.weights import MODES, RULES, make_rule, next_skill_weights, task_weights, uniform_weights
 
 
 class FixedLogits(torch.nn.Module):
@@ -72,3 +77,121 @@ def test_next_skill_weights_single_transition():
     disc = FixedLogits([[1.0, 2.0, 3.0]])
     w = next_skill_weights(disc, np.zeros(19), np.zeros(8), np.zeros(19), "adaptive")  # 1-d inputs
     np.testing.assert_allclose(w, torch.softmax(torch.tensor([1.0, 2.0, 3.0]), -1).numpy(), rtol=1e-5)
+
+
+# ---- the weight rules (make_rule): reset / update / state_dict ----
+def random_skill(rng, n=10, obs_dim=4, act_dim=2):
+    obs = rng.normal(size=(n, obs_dim)).astype(np.float32)
+    act, step = rng.normal(size=(n, act_dim)), 0.1 * rng.normal(size=(n, obs_dim))
+    return obs, act.astype(np.float32), obs + step.astype(np.float32)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_the_papers_rules_keep_their_numbers(mode):
+    """reset: uniform; update: next_skill_weights, bit for bit (a trained-shape discriminator, random skills)."""
+    torch.manual_seed(0)
+    disc = nets.Discriminator(4, 2, 3, [16, 16])
+    rule = make_rule(mode, 3, discriminator=disc if mode != "uniform" else None)
+    rng = np.random.default_rng(1)
+    for episode in range(3):
+        obs, act, nxt = random_skill(rng)
+        w = rule.reset(obs[0])
+        assert w.dtype == np.float32 and np.array_equal(w, uniform_weights(3))
+        for skill in range(4):
+            obs, act, nxt = random_skill(rng, n=10 - skill)  # a skill may end early
+            expected = next_skill_weights(disc, obs, act, nxt, mode)
+            got = rule.update(obs, act, nxt)
+            assert got.dtype == np.float32 and np.array_equal(got, expected), (episode, skill)
+
+
+def test_make_rule_refuses_what_it_cannot_build():
+    disc = FixedLogits([[0.0, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="unknown weight rule"):
+        make_rule("softmax", 3, discriminator=disc)
+    with pytest.raises(ValueError, match="needs a discriminator"):
+        make_rule("bayes", 3, bayes_decay=0.9, bayes_floor=0.05)
+    with pytest.raises(ValueError, match="needs an oracle"):
+        make_rule("oracle", 3)
+    with pytest.raises(ValueError, match="tells 3 tasks apart"):
+        make_rule("adaptive", 2, discriminator=disc)
+    assert set(RULES) >= set(MODES)
+
+
+def hand_bayes(logit_rows, decay, floor):
+    """The filter written out with math's scalars, transition by transition (SPEC section 12)."""
+    m = len(logit_rows[0])
+    L = [0.0] * m
+    for row in logit_rows:
+        z = sum(math.exp(x) for x in row)
+        p = [math.exp(x) / z for x in row]
+        L = [decay * L[i] + math.log((1 - floor) * p[i] + floor / m) + math.log(m) for i in range(m)]
+    z = sum(math.exp(x) for x in L)
+    return [math.exp(x) / z for x in L]
+
+
+def test_bayes_filter_against_a_hand_computed_sequence():
+    skills = [[[0.3, 0.0, 0.0], [0.3, 0.0, 0.0], [0.0, 6.0, 0.0]],   # skill 1: one strong vote for task 1
+              [[2.0, 0.0, -1.0], [2.0, 0.0, -1.0]],                    # skill 2 (ended early): task 0
+              [[0.0, 0.0, 0.0]]]                                       # skill 3: no evidence, only decay
+    disc = FixedLogits(skills[0])
+    rule = make_rule("bayes", 3, discriminator=disc, bayes_decay=0.9, bayes_floor=0.05)
+    obs = np.zeros((3, 4), np.float32)
+    np.testing.assert_array_equal(rule.reset(obs[0]), uniform_weights(3))
+    seen = []
+    for logits in skills:
+        disc.logits = torch.tensor(logits)
+        n = len(logits)
+        seen += logits
+        w = rule.update(obs[:n], np.zeros((n, 2), np.float32), obs[:n])
+        assert w.dtype == np.float32
+        np.testing.assert_allclose(w, hand_bayes(seen, 0.9, 0.05), rtol=1e-6)  # carried across skills
+    first = hand_bayes(skills[0], 0.9, 0.05)
+    # reset: the evidence of the last episode is gone
+    np.testing.assert_array_equal(rule.reset(obs[0]), uniform_weights(3))
+    disc.logits = torch.tensor(skills[0])
+    np.testing.assert_allclose(rule.update(obs, np.zeros((3, 2), np.float32), obs), first, rtol=1e-6)
+
+
+def test_bayes_filter_with_no_floor_and_no_decay_is_the_product_of_the_softmaxes():
+    """eps -> 0 and lambda = 1: w is the normalised product of the per-transition softmaxes (Bayes, a flat prior)."""
+    logits = torch.tensor([[1.0, 0.0, -1.0], [0.0, 2.0, 0.5], [0.2, 0.1, 0.0]])
+    rule = make_rule("bayes", 3, discriminator=FixedLogits(logits), bayes_decay=1.0, bayes_floor=1e-6)
+    obs = np.zeros((3, 4), np.float32)
+    rule.reset(obs[0])
+    product = torch.softmax(logits, -1).prod(0)
+    np.testing.assert_allclose(rule.update(obs, np.zeros((3, 2), np.float32), obs), product / product.sum(),
+                               rtol=1e-4)
+
+
+def test_rule_state_round_trips_through_a_checkpoint(tmp_path):
+    """A rule restored from its state_dict (saved and loaded as stage 04 saves checkpoints) goes on identically."""
+    from infra import artifacts
+    disc = FixedLogits([[0.5, -0.2, 0.1]] * 3)
+    make = lambda: make_rule("bayes", 3, discriminator=disc, bayes_decay=0.9, bayes_floor=0.05)
+    rule, obs, act = make(), np.zeros((3, 4), np.float32), np.zeros((3, 2), np.float32)
+    rule.reset(obs[0])
+    rule.update(obs, act, obs)
+    artifacts.save_torch_checked(tmp_path / "ckpt.pt", {"rule": rule.state_dict()})
+    restored = make()
+    restored.load_state_dict(artifacts.load_torch_checked(tmp_path / "ckpt.pt")["rule"])
+    np.testing.assert_array_equal(restored.state_dict()["log_evidence"], rule.state_dict()["log_evidence"])
+    assert not np.allclose(restored.state_dict()["log_evidence"], 0)
+    np.testing.assert_array_equal(restored.update(obs, act, obs), rule.update(obs, act, obs))
+    for name, kw in [("adaptive", dict(discriminator=disc)), ("uniform", {}), ("oracle", dict(oracle=np.ones))]:
+        stateless = make_rule(name, 3, **kw)
+        stateless.load_state_dict(stateless.state_dict())  # nothing to carry, and that round-trips too
+
+
+def test_oracle_rule_reads_the_start_and_each_skills_last_state():
+    seen = []
+
+    def oracle(obs):
+        seen.append(obs.copy())
+        return np.eye(3)[int(obs[0])]
+    rule = make_rule("oracle", 3, oracle=oracle)
+    np.testing.assert_array_equal(rule.reset(np.array([2.0, 0.0])), [0, 0, 1])
+    obs = np.array([[2.0, 0.0], [1.0, 0.0]], np.float32)
+    nxt = np.array([[1.0, 0.0], [0.0, 5.0]], np.float32)
+    w = rule.update(obs, np.zeros((2, 2), np.float32), nxt)
+    assert w.dtype == np.float32 and w.tolist() == [1, 0, 0]
+    np.testing.assert_array_equal(seen[-1], nxt[-1])  # the state the next skill starts from

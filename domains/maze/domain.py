@@ -11,12 +11,13 @@ import numpy as np
 
 from domains.maze import check_family, layouts
 from domains.maze.env import ACT_DIM, OBS_DIM, MazeEnv, obs_scale  # noqa: F401 (the interface)
-from domains.maze.expert import MazeExpert
+from domains.maze.expert import MazeExpert, cell_of
 from domains.maze.schema import tasks  # noqa: F401
 from learners import rollout
 
 _HERE = Path(__file__).resolve().parent
-CODE = {"env": [_HERE / "layouts.py", _HERE / "env.py"], "expert": [_HERE / "expert.py"]}
+CODE = {"env": [_HERE / "layouts.py", _HERE / "env.py"], "expert": [_HERE / "expert.py"],
+        "oracle": [_HERE / "domain.py", _HERE / "expert.py"]}  # oracle_weights: region_prior and cell_of
 
 
 def make_env(task, env_cfg, starts="task", render_mode=None):
@@ -89,6 +90,26 @@ def region_switch(env_cfg, target, priors):
     return (west[0], east[0], env_cfg.wall_columns[0] + 1) if west and east else None
 
 
+def region_prior(env_cfg, target, priors):
+    """obs -> the prior the region switch picks at the ball's position (the west prior in cells west of the
+    switch column, the east one from it on), or None where region_switch has none: G4's rule, one definition."""
+    switch = region_switch(env_cfg, target, priors)
+    if switch is None:
+        return None
+    west, east, column = switch
+    return lambda obs: west if cell_of(obs[:2], env_cfg)[1] < column else east
+
+
+def oracle_weights(cfg, case):
+    """The privileged weights of mprrl_oracle_w: obs -> float32 one-hot [m] over cfg.cases[case] on the prior
+    region_prior picks there (the domain contract's optional hook); None if the case has no region switch."""
+    priors = list(cfg.cases[case])
+    choose = region_prior(cfg.env, case, priors)
+    if choose is None:
+        return None
+    return lambda obs: np.eye(len(priors), dtype=np.float32)[priors.index(choose(obs))]
+
+
 # ---- the maze's own gates (03b_check_gates.py) ----
 def gates(cfg, case, skill_model, reset_seeds):
     """G4, the region switch of the learned priors: the west prior's mean skill in the left room and the east
@@ -100,7 +121,7 @@ def gates(cfg, case, skill_model, reset_seeds):
                      value=float("nan"), threshold="-", holds=False)]
     west, east, column = switch
     env = MazeEnv(case, cfg.env)
-    choose = lambda obs: west if env.cell_of(obs[:2])[1] < column else east
+    choose = region_prior(cfg.env, case, cfg.cases[case])
     value = rollout.success_rate(env, rollout.prior_actor(skill_model, choose), reset_seeds)
     env.close()
     g = cfg.gates
