@@ -142,10 +142,12 @@ def method_inputs(cfg, case, method):
 def run_settings(cfg, case, method, k):
     """What a run's numbers depend on besides its input models: (settings, code files).
 
-    rl.seeds and rl.methods only choose runs, so they are left out; plots, skills etc. reach a run
-    only through the model files, whose bytes are hashed. What the method is (config.METHODS) and its
-    alpha bound are settings too: infra/config.py, where both are defined, is not hashed."""
-    rl = {key: v for key, v in cfg.rl.items() if key not in ("seeds", "methods")}
+    rl.seeds and rl.methods only choose runs, so they are left out, and so are the Bayes filter's settings
+    but for its method; plots, skills etc. reach a run only through the model files, whose bytes are hashed.
+    What the method is (config.METHODS) and its alpha bound are settings too: infra/config.py, where both are
+    defined, is not hashed."""
+    unread = ("seeds", "methods") + (() if METHODS[method]["weights"] == "bayes" else ("bayes_decay", "bayes_floor"))
+    rl = {key: v for key, v in cfg.rl.items() if key not in unread}
     settings = {"seed": cfg.seed, "case": case, "priors": cfg.cases[case], "method": method, "k": k,
                 "env": cfg.env.to_dict(), "rl": rl, "method_spec": METHODS[method],
                 "max_alpha": config.alpha_bound(cfg.rl, method)}

@@ -157,13 +157,17 @@ V2_NEW_KEYS = {"domain": "peg", "card_cases": {}, "skills.decoder": "open_loop",
                "demos.rim_height": None, "demos.search_radius": None, "demos.descend_yaw_tolerance": None,
                "demos.rim_yaw_tolerance": None, "rl.alpha_target": "divergence", "rl.multi_prior_max_alpha": None,
                "skills.fit_min_channel_sum": None, "env.observe_setpoint": False, "demos.probe": "spiral",
-               **{f"demos.probe_{k}": None for k in ("force", "sweep_amplitude", "sweep_rate", "yaw_stiffness")}}
+               **{f"demos.probe_{k}": None for k in ("force", "sweep_amplitude", "sweep_rate", "yaw_stiffness")},
+               "rl.bayes_decay": None, "rl.bayes_floor": None}  # mprrl_bayes_w's, a method of no v1/v2 grid
 V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "plots.prior_rollout_episodes": None,
                "rl.skill_time_limit_done": False, "rl.policy_min_log_std": -2.0, "rl.matmul_precision": "fp32",
                "rl.skill_alpha_lr": 3.0e-3, "plots.video_every": None, "plots.video_width": None, **V2_NEW_KEYS}
 
 
 WHERE = ("profile", "artifacts_dir", "results_dir")  # keys that say where a run writes, not what it computes
+# Keys that only one method reads (stage 04 leaves them out of every other run's fingerprint): new since a committed
+# grid without that method, they change none of its results.
+METHOD_ONLY_KEYS = {"rl.bayes_decay": "mprrl_bayes_w", "rl.bayes_floor": "mprrl_bayes_w"}
 
 
 def recorded_config(folder):
@@ -216,8 +220,10 @@ def test_committed_results_of_the_defaults_are_not_stale(domain, folder, overrid
     skip = WHERE
     if not (config.ROOT / folder / "results.md").exists():
         skip += ("rl.", "plots.")
+    unread = {k for k, method in METHOD_ONLY_KEYS.items() if k not in recorded
+              and method not in recorded.get("rl.methods", [])}
     differ = {k: (recorded.get(k), resolved.get(k)) for k in set(recorded) | set(resolved)
-              if not k.startswith(skip) and recorded.get(k) != resolved.get(k)}
+              if not k.startswith(skip) and k not in unread and recorded.get(k) != resolved.get(k)}
     assert not differ, f"{folder} was made with other settings (recorded, today): {differ}"
 
 

@@ -7,13 +7,14 @@ import re
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 import torch
 
-from infra import config
+from infra import cluster, config
 from conftest import ROOT, run_stage
 
 CASE = "hexagon"  # one case keeps the suite fast; --list-runs covers both
@@ -244,3 +245,17 @@ def test_resume_with_the_maze_oracle_weights_equals_uninterrupted_run(maze_smoke
                                                          domain_args=["domain=maze"])
     w = torch.load(run / "checkpoint.pt", weights_only=False)["buffer"]["data"]["next_w"].numpy()
     assert ((w == 0) | (w == 1)).all() and (w.sum(1) == 1).all()
+
+
+def test_fingerprints_cover_each_rules_settings_and_code():
+    """The Bayes filter's settings reach its method's fingerprint and no other's; the oracle's code (the maze's
+    domain.py: region_prior) is hashed for the oracle method only."""
+    stage = cluster.load_stage()
+    cfg, other = config.load("smoke", ["domain=maze"]), config.load("smoke", ["domain=maze", "rl.bayes_decay=0.8"])
+    stamp = lambda c, method: stage.settings_fingerprint(c, "T", method, 0)
+    assert stamp(cfg, "mprrl_bayes_w") != stamp(other, "mprrl_bayes_w")
+    assert stamp(cfg, "mprrl_adaptive") == stamp(other, "mprrl_adaptive")
+    assert stamp(cfg, "mprrl_oracle_w") != stamp(cfg, "mprrl_adaptive")
+    code = lambda method: {Path(f).name for f in stage.run_settings(cfg, "T", method, 0)[1]}
+    assert {"domain.py", "expert.py", "weights.py"} <= code("mprrl_oracle_w")
+    assert "domain.py" not in code("mprrl_adaptive") and "weights.py" in code("mprrl_adaptive")
