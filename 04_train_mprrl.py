@@ -146,8 +146,8 @@ def run_settings(cfg, case, method, k):
     but for its method; plots, skills etc. reach a run only through the model files, whose bytes are hashed.
     What the method is (config.METHODS) and its alpha bound are settings too: infra/config.py, where both are
     defined, is not hashed."""
-    unread = ("seeds", "methods") + (() if METHODS[method]["weights"] == "bayes" else ("bayes_decay", "bayes_floor"))
-    rl = {key: v for key, v in cfg.rl.items() if key not in unread}
+    bayes_only = () if METHODS[method]["weights"] == "bayes" else ("bayes_decay", "bayes_floor")
+    rl = {key: v for key, v in cfg.rl.items() if key not in ("seeds", "methods", *bayes_only)}
     settings = {"seed": cfg.seed, "case": case, "priors": cfg.cases[case], "method": method, "k": k,
                 "env": cfg.env.to_dict(), "rl": rl, "method_spec": METHODS[method],
                 "max_alpha": config.alpha_bound(cfg.rl, method)}
@@ -213,7 +213,8 @@ def load_method(cfg, case, method):
 
 def weight_rule(cfg, case, method, models):
     """The skill-space method's weight rule (learners/weights.py): its own, or uniform over its one prior. The
-    privileged oracle's function of the state comes from the domain (check_rules made sure it has one)."""
+    privileged oracle's function of the state comes from the domain (check_rules made sure it has one). The
+    evaluation episodes run the same rule: one that learned across episodes would learn from them too."""
     rule = METHODS[method]["weights"] or "uniform"
     oracle = domains.get(cfg.domain).oracle_weights(cfg, case) if rule == "oracle" else None
     return weights.make_rule(rule, len(models["priors"]), discriminator=models.get("discriminator"), oracle=oracle,
