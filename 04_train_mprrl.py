@@ -79,18 +79,14 @@ parser.add_argument("--address", default=None,
 
 def select_runs(cfg, args):
     """[(case, method, k)] chosen by --case/--method/--seed (each may be 'all')."""
-    cases = list(cfg.cases) if args.case == "all" else [args.case]
-    methods = list(cfg.rl.methods) if args.method == "all" else [args.method]
     if args.seed != "all" and not args.seed.isdigit():
         artifacts.fail(f"--seed {args.seed}: expected a seed index 0, 1, ... or all")
-    seeds = list(range(cfg.rl.seeds)) if args.seed == "all" else [int(args.seed)]
-    for c in cases:
-        if c not in cfg.cases:
-            artifacts.fail(f"--case {c}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")
-    for m in methods:
-        if m not in config.RL_METHODS:
-            artifacts.fail(f"--method {m}: unknown (methods: {', '.join(config.RL_METHODS)})")
-    return [(c, m, k) for c in cases for m in methods for k in seeds]
+    if args.case != "all" and args.case not in cfg.cases:
+        artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")
+    if args.method != "all" and args.method not in config.RL_METHODS:
+        artifacts.fail(f"--method {args.method}: unknown (methods: {', '.join(config.RL_METHODS)})")
+    pick = lambda choice, cast=str: None if choice == "all" else [cast(choice)]
+    return config.grid_runs(cfg, pick(args.case), pick(args.method), pick(args.seed, int))
 
 
 # ---- what each method loads (and only that: SPEC section 1's data-use table) ----

@@ -245,8 +245,8 @@ def find_run(cfg, case, method, seed, art_dir):
 
 def read_run(seed, tables_dir, run_dir=None, provenance=None):
     """A Run of the tables in tables_dir; run_dir is where its checkpoint.pt would be (default: tables_dir)."""
-    return Run(seed, Path(run_dir or tables_dir), pd.read_csv(tables_dir / "progress.csv").sort_values("episode"),
-               pd.read_csv(tables_dir / "eval.csv"), provenance)
+    progress, evals = (artifacts.read_csv(tables_dir / name) for name in ("progress.csv", "eval.csv"))  # digests
+    return Run(seed, Path(run_dir or tables_dir), progress.sort_values("episode"), evals, provenance)
 
 
 def peer_runs(cfg):

@@ -48,8 +48,9 @@ all: $(STAMP)
 smoke: $(STAMP)
 	$(MAKE) --no-print-directory all PROFILE=smoke RL_LAUNCH=case
 
+# The suite on JOBS workers (its tests are mostly single-threaded stage runs); `pytest tests` runs it in one.
 test: $(STAMP) $(CLUSTER)
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q -n $(JOBS) --dist worksteal tests
 
 # Each speed twice: under the pinned CPU numerics (the default) and the libraries' own (native) choice.
 bench: $(STAMP) $(VENV)/.bench-installed
@@ -78,16 +79,19 @@ $(VENV)/.bench-installed: bench/requirements-bench.txt $(STAMP)
 # ---- the pipeline (evaluated once .venv exists, so the paths come from params.yaml) -------------
 CFG_ARGS := $(if $(DOMAIN),domain=$(DOMAIN)) $(ARGS)
 ifneq ($(wildcard $(PY)),)
-# one call: the resolved domain, artifacts and results folders, and the domains the profile runs
-RESOLVED := $(shell $(PY) -c 'from infra.config import load, model_cases, profile_domains; \
+# One call (the config's imports only, ~0.3 s): the resolved domain, artifacts and results folders, the cases with
+# skill models, the RL runs as <case>/<method>/seed<k>, and the domains the profile runs.
+RESOLVED := $(shell $(PY) -c 'from infra.config import grid_runs, load, model_cases, profile_domains; \
               c = load("$(PROFILE)", "$(CFG_ARGS)".split()); \
               print(c.domain, c.artifacts_dir, c.results_dir, ",".join(model_cases(c)), \
+                    ",".join(f"{case}/{m}/seed{k}" for case, m, k in grid_runs(c)), \
                     *profile_domains("$(PROFILE)"))' 2>/dev/null)
 D       := $(word 1,$(RESOLVED))
 ART     := $(word 2,$(RESOLVED))
 RESULTS := $(word 3,$(RESOLVED))
 MODEL_CASES := $(subst $(comma), ,$(word 4,$(RESOLVED)))
-DOMAINS := $(wordlist 5,99,$(RESOLVED))
+RUNS    := $(subst $(comma), ,$(word 5,$(RESOLVED)))
+DOMAINS := $(wordlist 6,99,$(RESOLVED))
 # A config that does not resolve (DOMAIN=<unknown>, a bad override) stops every pipeline goal here with the
 # config error: with no artifacts folder its targets would be /gates.md, /skills/metrics.csv, ...
 ifeq ($(strip $(RESOLVED)),)
@@ -96,10 +100,6 @@ ifneq ($(filter all smoke pipeline demos skills discriminator gates rl plots pee
 $(error config error (PROFILE=$(PROFILE) $(strip $(CFG_ARGS))): $(shell $(PY) -c 'from infra.config import load; \
           load("$(PROFILE)", "$(CFG_ARGS)".split())' 2>&1 | tail -1 | sed 's/^infra.config.ConfigError: //'))
 endif
-endif
-# The run list costs a start of stage 04 (its imports, ~3-5 s): not read where the goals only start sub-makes.
-ifneq ($(filter-out all smoke pipeline venv test bench clean clean-smoke,$(or $(MAKECMDGOALS),all)),)
-RUNS    := $(shell $(PY) 04_train_mprrl.py --list-runs --profile $(PROFILE) $(CFG_ARGS) 2>/dev/null)
 endif
 ifneq ($(filter peer,$(MAKECMDGOALS)),)
 PEER_SEEDS := $(shell $(PY) -c 'from infra.config import load; \

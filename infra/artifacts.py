@@ -29,6 +29,7 @@ MADE_BY = {
     "skills": "02_train_vae_priors.py (make skills)",
     "discriminator": "03_train_discriminator.py (make discriminator)",
     "rl": "04_train_mprrl.py (make rl)",
+    "peer": "bench/peer_sb3.py (make peer)",
 }
 
 

@@ -434,6 +434,15 @@ def model_cases(cfg):
     return {**cfg.cases, **cfg.card_cases}
 
 
+def grid_runs(cfg, cases=None, methods=None, seeds=None):
+    """The RL runs [(case, method, k)]: every case x method x seed index, by default the grid's (`cases`,
+    rl.methods, 0..rl.seeds-1). Stage 04 runs them; the Makefile names one target per run from this list."""
+    cases = list(cfg.cases) if cases is None else cases
+    methods = list(cfg.rl.methods) if methods is None else methods
+    seeds = range(cfg.rl.seeds) if seeds is None else seeds
+    return [(c, m, k) for c in cases for m in methods for k in seeds]
+
+
 def profile_domains(profile="default", params_path=PARAMS_PATH):
     """The domains a profile runs: the one it names (`domain:`, e.g. v1 is the peg's), else every domain."""
     profiles = (yaml.safe_load(Path(params_path).read_text()) or {}).get("profiles") or {}

@@ -9,6 +9,7 @@ sys.path.insert(0, str(ROOT))
 import infra  # noqa: E402, F401  (first: pins the CPU numerics before numpy and torch load)
 import pytest
 import torch
+from filelock import FileLock
 
 
 STAGES = {1: "01_collect_demos.py", 2: "02_train_vae_priors.py", 3: "03_train_discriminator.py",
@@ -48,29 +49,40 @@ def run_stage(script, *args, check=True, timeout=900):
 
 class SmokeChain:
     """Stages run once per test session on the smoke profile of one domain into one temporary artifacts dir.
-    Stage 3.5 is the gates (03b), which the Makefile runs before any RL run."""
+    Stage 3.5 is the gates (03b), which the Makefile runs before any RL run. Under `pytest -n` (make test) the
+    workers share the folder: a file lock lets one worker run a stage while the other waits, and a marker
+    file per stage tells every worker what is already built."""
 
     def __init__(self, root, domain="peg"):
         self.dir, self.domain = Path(root), domain
-        self.done = set()
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.lock = FileLock(str(self.dir) + ".lock")
 
     def args(self):
         return ["--profile", "smoke", f"domain={self.domain}", f"artifacts_dir={self.dir}",
                 f"results_dir={self.dir / 'results'}"]
 
     def upto(self, last):
-        for n in sorted(STAGES):
-            if n <= last and n not in self.done:
-                run_stage(STAGES[n], *self.args())
-                self.done.add(n)
+        with self.lock:
+            for n in sorted(STAGES):
+                marker = self.dir / f".stage{n}.done"
+                if n <= last and not marker.exists():
+                    run_stage(STAGES[n], *self.args())
+                    marker.touch()
         return self.dir
+
+
+def shared_tmp(tmp_path_factory, name):
+    """A temporary folder for this test session, the same for every xdist worker of it."""
+    base = tmp_path_factory.getbasetemp()
+    return (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / name
 
 
 @pytest.fixture(scope="session")
 def smoke_chain(tmp_path_factory):
-    return SmokeChain(tmp_path_factory.mktemp("smoke_artifacts"))
+    return SmokeChain(shared_tmp(tmp_path_factory, "smoke_artifacts"))
 
 
 @pytest.fixture(scope="session")
 def maze_smoke_chain(tmp_path_factory):
-    return SmokeChain(tmp_path_factory.mktemp("maze_smoke_artifacts"), domain="maze")
+    return SmokeChain(shared_tmp(tmp_path_factory, "maze_smoke_artifacts"), domain="maze")

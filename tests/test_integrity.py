@@ -68,7 +68,7 @@ def test_results_follow_a_scratch_artifacts_dir(domain):
 def test_a_scratch_run_of_stages_03b_and_05_writes_under_its_artifacts_dir(smoke_chain, tmp_path, stage):
     src = smoke_chain.upto(stage - 1 if stage == 5 else 3)
     art = tmp_path / "art"
-    shutil.copytree(src, art, ignore=shutil.ignore_patterns("results"))
+    shutil.copytree(src, art, ignore=shutil.ignore_patterns("results", *(["rl"] if stage == 3.5 else [])))
     overrides = [f"artifacts_dir={art}"]  # no results_dir: the profile's is artifacts_smoke/peg/results
     assert config.load("smoke", overrides).results_dir == str(art / "results")  # checked before the stage writes
     guarded = [ROOT / "results", ROOT / config.load("smoke").results_dir]

@@ -135,12 +135,13 @@ def test_discriminator_metrics_and_confusion(smoke):
         assert (smoke / "discriminator" / model / "confusion.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_rerun_skips_up_to_date_models(smoke):
+def test_rerun_skips_up_to_date_models(smoke, smoke_chain):
     before = (smoke / "skills" / CASE / "skill_model.pt").stat().st_mtime_ns
-    out = run_stage("02_train_vae_priors.py", *stage_args(smoke)).stdout
-    assert out.count("up to date") == 2 * len(CFG.cases) + 2 * len(CFG.card_cases)  # the card's models too
-    assert (smoke / "skills" / CASE / "skill_model.pt").stat().st_mtime_ns == before
-    out = run_stage("03_train_discriminator.py", *stage_args(smoke)).stdout
+    with smoke_chain.lock:  # stages rerun in the shared folder: no other test worker builds in it meanwhile
+        out = run_stage("02_train_vae_priors.py", *stage_args(smoke)).stdout
+        assert out.count("up to date") == 2 * len(CFG.cases) + 2 * len(CFG.card_cases)  # the card's models too
+        assert (smoke / "skills" / CASE / "skill_model.pt").stat().st_mtime_ns == before
+        out = run_stage("03_train_discriminator.py", *stage_args(smoke)).stdout
     assert out.count("up to date") == 2 * len(CFG.cases)  # demo-trained and dynamics discriminators
 
 

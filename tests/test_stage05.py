@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from scipy.stats import trim_mean
 
-from infra import config
+from infra import artifacts, config
 from conftest import run_stage
 
 stage05_module = importlib.import_module("05_eval_plots")  # tests/conftest.py puts the repo root on sys.path
@@ -51,10 +51,11 @@ def write_run(run_dir, case, method, seed, complete=True):
     for key in ("critic_loss", "q", "actor_loss") + (("divergence", "floor") if skill else ("entropy",)):
         progress[key] = rng.uniform(0.0, 9.0, EPISODES)
     progress.loc[:2, "critic_loss"] = np.nan  # warm-up: no updates yet
-    progress.to_csv(run_dir / "progress.csv", index=False)
+    artifacts.save_csv(run_dir / "progress.csv", progress, checked=True)  # with its digest, as stage 04 writes it
     ev = np.arange(9, EPISODES, 10)
-    pd.DataFrame({"episode": ev, "env_steps": 150 * (ev + 1), "eval_success_rate": success[ev],
-                  "eval_return": -20.0}).to_csv(run_dir / "eval.csv", index=False)
+    artifacts.save_csv(run_dir / "eval.csv", pd.DataFrame({"episode": ev, "env_steps": 150 * (ev + 1),
+                                                           "eval_success_rate": success[ev], "eval_return": -20.0}),
+                       checked=True)
     if complete:
         (run_dir / "summary.json").write_text(json.dumps({"episodes": EPISODES}))
 
@@ -468,6 +469,19 @@ def test_diagnostics_recomputed_from_progress_csvs(stage05):
             expected = np.mean([p[f"w_{shape}"].mean() for p in progress]) if method.startswith("mprrl") else np.nan
             np.testing.assert_allclose(row[f"w_{shape}"], expected, rtol=1e-9)
     assert "| method | alpha | D | floor c | weighted KL | Q |" in (results / "results.md").read_text()
+
+
+def test_a_truncated_run_table_stops_the_stage_naming_it_and_its_maker(tmp_path):
+    for seed in range(N_SEEDS):
+        for case in CASES:
+            write_run(tmp_path / "rl" / case / "sac" / f"seed{seed}", case, "sac", seed)
+    progress = tmp_path / "rl" / "hexagon" / "sac" / "seed1" / "progress.csv"
+    progress.write_bytes(progress.read_bytes()[:200])
+    proc = run_stage("05_eval_plots.py", f"artifacts_dir={tmp_path}", f"results_dir={tmp_path / 'results'}",
+                     "rl.methods=[sac]", check=False)
+    assert proc.returncode != 0 and not (tmp_path / "results" / "results.md").exists()
+    line = proc.stderr.strip().splitlines()[-1]
+    assert f"corrupt input artifact: {progress}" in line and "04_train_mprrl.py" in line
 
 
 def test_peer_curve_drawn_beside_sac(tmp_path):
