@@ -48,9 +48,10 @@ all: $(STAMP)
 smoke: $(STAMP)
 	$(MAKE) --no-print-directory all PROFILE=smoke RL_LAUNCH=case
 
-# The suite on JOBS workers (its tests are mostly single-threaded stage runs); `pytest tests` runs it in one.
+# The suite on JOBS workers, a test file per worker at a time (its fixtures, e.g. a Ray cluster, made once);
+# its tests are mostly single-threaded stage runs. `pytest tests` runs it in one process.
 test: $(STAMP) $(CLUSTER)
-	$(PY) -m pytest -q -n $(JOBS) --dist worksteal tests
+	$(PY) -m pytest -q -n $(JOBS) --dist loadfile tests
 
 # Each speed twice: under the pinned CPU numerics (the default) and the libraries' own (native) choice.
 bench: $(STAMP) $(VENV)/.bench-installed
