@@ -6,8 +6,10 @@ with what each one is, in infra/config.py METHODS:
                   weights (adaptive softmax / hard-max one-hot of a discriminator, or uniform 1/m),
                   by the paper's weighted KL or (_pp) the KL to the weighted product prior; the
                   discriminator is the demo-trained one or (_dyn) the dynamics one; beyond the paper,
-                  a Bayes filter over the dynamics discriminator (_bayes_w) and the domain's privileged
-                  oracle weights (_oracle_w, a diagnostic)
+                  a Bayes filter over the dynamics discriminator (_bayes_w), the domain's privileged
+                  oracle weights (_oracle_w, a diagnostic), and weights w(s) of a net trained across
+                  episodes on the dynamics discriminator's evidence-to-go (_evidence_w) or local evidence
+                  (_learned_w); for these the weights of every SAC batch are recomputed from w(s), w(s')
   spirl           skill-space SAC, one prior: the case's pooled prior (m = 1)
   spirl_oracle    skill-space SAC with the target shape's own skill model and prior (m = 1)
   sac             flat SAC on the 8-d action from scratch (target entropy -8)
@@ -21,7 +23,9 @@ each skill's transitions for the next (the paper's: uniform at the start, then t
 
 Outputs per run in artifacts_dir/rl/<case>/<method>/seed<k>/: progress.csv (one row per training
 episode, with the learner's mean losses, Q, alpha, divergence and floor over its updates; _wps rows also
-kl_weighted_prior, the episode's mean KL(pi(.|s) || pi*(.|s)), 0 until the first update), eval.csv
+kl_weighted_prior, the episode's mean KL(pi(.|s) || pi*(.|s)), 0 until the first update; on a domain with
+oracle_weights, w_oracle_agreement: the episode's mean over its skills of sum_i w_i(s) oracle_i(s), for methods
+with one prior per task (NaN for the rest), a diagnostic only: the oracle never acts or trains), eval.csv
 (deterministic-policy evaluations on rl.eval_episodes fixed reset seeds), config.yaml, checkpoint.pt
 (every rl.checkpoint_period episodes: a killed run resumes from it and ends with the same numbers; its
 digest checkpoint.pt.sha256 is checked on load, and a corrupt or truncated one is reported and the run
@@ -147,14 +151,28 @@ def run_settings(cfg, case, method, k):
     What the method is (config.METHODS) and its alpha bound are settings too: infra/config.py, where both are
     defined, is not hashed."""
     bayes_only = () if METHODS[method]["weights"] == "bayes" else ("bayes_decay", "bayes_floor")
-    rl = {key: v for key, v in cfg.rl.items() if key not in ("seeds", "methods", *bayes_only)}
+    net_only = () if METHODS[method]["weights"] in weights.LEARNING_RULES else NET_KEYS
+    rl = {key: v for key, v in cfg.rl.items() if key not in ("seeds", "methods", *bayes_only, *net_only)}
     settings = {"seed": cfg.seed, "case": case, "priors": cfg.cases[case], "method": method, "k": k,
                 "env": cfg.env.to_dict(), "rl": rl, "method_spec": METHODS[method],
                 "max_alpha": config.alpha_bound(cfg.rl, method)}
     code = [__file__, sac.__file__, fastmlp.__file__, nets.__file__, weights.__file__]
-    domain = domains.get(cfg.domain)
-    oracle = domain.CODE["oracle"] if METHODS[method]["weights"] == "oracle" else []  # what oracle_weights runs
-    return settings, code + domain.CODE["env"] + oracle
+    domain, rule = domains.get(cfg.domain), METHODS[method]["weights"]
+    # what oracle_weights runs: the oracle method's weights, and every per-task method's w_oracle_agreement column
+    oracle = domain.CODE["oracle"] if rule == "oracle" or oracle_diagnostic(domain, method) else []
+    features = domain.CODE.get("features", []) if rule in weights.LEARNING_RULES else []  # weight_features
+    return settings, code + domain.CODE["env"] + list(dict.fromkeys(oracle + features))
+
+
+# The learned state weights' settings (weights.net_settings): in the fingerprints of those methods only.
+NET_KEYS = ("weight_net_hidden", "weight_net_lr", "weight_net_steps", "weight_net_batch_size", "evidence_llr_floor",
+            "evidence_discount", "local_evidence_window")
+
+
+def oracle_diagnostic(domain, method):
+    """progress.csv's w_oracle_agreement is logged for this method: one prior per task, on a domain with oracle_weights
+    (G7's measurement of the weights on the agent's own states; the oracle is read for it only)."""
+    return METHODS[method]["priors"] == "per_task" and hasattr(domain, "oracle_weights")
 
 
 def settings_fingerprint(cfg, case, method, k):
@@ -211,14 +229,18 @@ def load_method(cfg, case, method):
     return out
 
 
-def weight_rule(cfg, case, method, models):
+def weight_rule(cfg, case, method, k, models):
     """The skill-space method's weight rule (learners/weights.py): its own, or uniform over its one prior. The
-    privileged oracle's function of the state comes from the domain (check_rules made sure it has one). The
-    evaluation episodes run the same rule: one that learned across episodes would learn from them too."""
-    rule = METHODS[method]["weights"] or "uniform"
-    oracle = domains.get(cfg.domain).oracle_weights(cfg, case) if rule == "oracle" else None
+    privileged oracle's function of the state comes from the domain (check_rules made sure it has one); a learning
+    rule's net reads the domain's weight_features of the scaled observation, if it has them. The evaluation episodes
+    run the same rule, frozen (weights.frozen: a learning rule neither stores nor learns from them)."""
+    rule, domain = METHODS[method]["weights"] or "uniform", domains.get(cfg.domain)
+    oracle = domain.oracle_weights(cfg, case) if rule == "oracle" else None
+    net = weights.net_settings(cfg.rl, domain.obs_scale(cfg.env), getattr(domain, "weight_features", None),
+                               seed=artifacts.derive_seed(cfg.seed, k, "weight_net")) \
+        if rule in weights.LEARNING_RULES else None
     return weights.make_rule(rule, len(models["priors"]), discriminator=models.get("discriminator"), oracle=oracle,
-                             bayes_decay=cfg.rl.bayes_decay, bayes_floor=cfg.rl.bayes_floor)
+                             bayes_decay=cfg.rl.bayes_decay, bayes_floor=cfg.rl.bayes_floor, net=net)
 
 
 def make_agent(cfg, method, models):
@@ -284,11 +306,11 @@ def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=Fal
     time_limit_done: the last transition of a truncated episode is stored as done (SPiRL's sampler),
     so the critic does not bootstrap past the time limit. on_step() is called after each stored
     transition (the updates). Returns the episode's stats."""
-    rule = models["rule"]
+    rule, oracle = models["rule"], models.get("oracle_diagnostic")
     obs, info = env.reset(seed=reset_seed)
     w = rule.reset(obs)  # the paper's rules: uniform at an episode's start
     p_mean, p_log_std = prior_stats(models, obs)
-    ep_return, ep_steps, done, ws, kls, star_kls = 0.0, 0, False, [], [], []
+    ep_return, ep_steps, done, ws, kls, star_kls, agreements = 0.0, 0, False, [], [], [], []
     while not done:
         z, mean, log_std, star_kl = choose_skill(agent.policy, obs, p_mean, p_log_std, w)
         star_kls.append(star_kl)
@@ -297,6 +319,8 @@ def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=Fal
         kls.append(float(sac.weighted_kl(sac.prior_kls(mean, log_std, p_mean[None], p_log_std[None]),
                                          torch.as_tensor(w)[None])))
         ws.append(w)
+        if oracle is not None:  # the diagnostic: the weights' mass on the oracle's prior at the skill's start
+            agreements.append(float(np.dot(w, oracle(obs))))
         skill = nets.skill_policy(models["vae"], z)  # open loop, or closed loop at each step's observation
         skill_obs, actions, skill_next = [], [], []
         skill_return, next_obs = 0.0, obs
@@ -323,7 +347,8 @@ def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=Fal
         obs, w, p_mean, p_log_std = next_obs, next_w, next_p_mean, next_p_log_std
     return {"return": ep_return, "steps": ep_steps, "success": bool(info["success"]), **episode_info(env, info),
             "w": np.mean(ws, axis=0), "kl": float(np.mean(kls)),
-            "kl_weighted_prior": None if star_kls[0] is None else float(np.mean(star_kls))}
+            "kl_weighted_prior": None if star_kls[0] is None else float(np.mean(star_kls)),
+            "w_oracle_agreement": float(np.mean(agreements)) if agreements else math.nan}
 
 
 @torch.no_grad()
@@ -352,11 +377,12 @@ def flat_episode(env, agent, reset_seed, buffer=None, deterministic=False, rando
 def evaluate(cfg, env, agent, method, models):
     """Deterministic policy on the fixed evaluation seeds: (success rate, mean return)."""
     results = []
-    for reset_seed in artifacts.eval_reset_seeds(cfg.seed, cfg.rl.eval_episodes):
-        if METHODS[method]["learner"] == "flat":
-            results.append(flat_episode(env, agent, reset_seed, deterministic=True))
-        else:
-            results.append(skill_episode(env, agent, models, reset_seed, deterministic=True))
+    with weights.frozen(models.get("rule")):  # a learning rule acts but neither stores nor learns
+        for reset_seed in artifacts.eval_reset_seeds(cfg.seed, cfg.rl.eval_episodes):
+            if METHODS[method]["learner"] == "flat":
+                results.append(flat_episode(env, agent, reset_seed, deterministic=True))
+            else:
+                results.append(skill_episode(env, agent, models, reset_seed, deterministic=True))
     return float(np.mean([r["success"] for r in results])), float(np.mean([r["return"] for r in results]))
 
 
@@ -404,9 +430,11 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     # -- models, agent, replay (seeded: network init identical for a seed across reruns) --
     artifacts.seed_everything(artifacts.derive_seed(cfg.seed, k))
     models = load_method(cfg, case, method)
-    learner = METHODS[method]["learner"]
+    learner, domain = METHODS[method]["learner"], domains.get(cfg.domain)
     if learner == "skill":
-        models["rule"] = weight_rule(cfg, case, method, models)
+        models["rule"] = weight_rule(cfg, case, method, k, models)
+    if oracle_diagnostic(domain, method):  # G7's diagnostic only (None if the case has no oracle weights)
+        models["oracle_diagnostic"] = domain.oracle_weights(cfg, case)
     if summary_path.exists():  # forced, or made with other settings, models or code (or a file of it is corrupt):
         # start afresh, only now that every input has loaded (summary first, so no stale target)
         summary_path.unlink()
@@ -414,7 +442,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     artifacts.save_config(cfg, run_dir)
     agent, fields = make_agent(cfg, method, models)
     buffer = sac.ReplayBuffer(r.buffer_size, fields)
-    env = domains.get(cfg.domain).make_env(case, cfg.env)
+    env = domain.make_env(case, cfg.env)
     prior_shapes = list(cfg.cases[case])
     state = {"episode": 0, "env_steps": 0, "updates": 0, "progress": [], "evals": [], "wall_time": 0.0}
     if ckpt_path.exists():  # an incomplete run (killed or stopped) continues where it left off
@@ -431,12 +459,21 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
 
     updates_per = r.skill_updates_per_step if learner == "skill" else r.flat_updates_per_step
     episode_logs = []  # what the learner's updates return during the current episode (0-d tensors)
+    rule = models.get("rule")
+    fresh_weights = METHODS[method]["weights"] in weights.LEARNING_RULES  # w(s) moves as its net learns
+
+    def batch():
+        """A replay batch; with a learning rule its w and next_w are today's w(s), w(s'), not those of collection."""
+        b = buffer.sample(r.batch_size)
+        if fresh_weights:
+            b["w"], b["next_w"] = rule.weights_at(b["obs"]), rule.weights_at(b["next_obs"])
+        return b
 
     def on_step(n):  # after each stored transition: updates once warm-up is over
         if state["episode"] >= r.warmup_episodes:
             with torch.enable_grad():  # the episode itself runs under no_grad
                 for _ in range(updates_per * n):
-                    episode_logs.append(agent.update(buffer.sample(r.batch_size)))
+                    episode_logs.append(agent.update(batch()))
             state["updates"] += updates_per * n
 
     # -- the training loop: one episode at a time, checkpoints at episode boundaries --
@@ -459,6 +496,8 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
                **{key: ep[key] for key in env.EPISODE_INFO}}
         for i, s in enumerate(prior_shapes):  # mean weight of each prior shape over the episode's skills
             row[f"w_{s}"] = float(ep["w"][i]) if method.startswith("mprrl") else math.nan
+        if hasattr(domain, "oracle_weights"):  # G7: the weights' mass on the oracle's prior (NaN but per-task)
+            row["w_oracle_agreement"] = ep.get("w_oracle_agreement", math.nan)
         row["alpha"], row["kl"] = float(agent.log_alpha.detach().exp()), ep["kl"]
         if METHODS[method]["start"] == "weighted_prior":  # how far pi has moved from its start, pi*
             row["kl_weighted_prior"] = ep["kl_weighted_prior"]

@@ -54,6 +54,13 @@ rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and fla
   alpha_target: above_floor    # alpha tunes D - c towards delta: no policy gets the weighted KL below its floor c (maze: 8-12 nats > delta, alpha 1 -> 65 in 90 episodes); v1, v2: divergence
   bayes_decay: 0.9          # mprrl_bayes_w: lambda, the log-evidence kept per transition (SPEC 12's prototype): evidence halves in ~7 steps, under one skill (H = 10), so a wall left behind stops deciding
   bayes_floor: 0.05         # mprrl_bayes_w: epsilon, D's softmax mixed with this much uniform (SPEC 12): one confident wrong transition moves a log-odds by at most log((1 - eps + eps/m) / (eps/m)) = 4.1 nats at m = 3
+  weight_net_hidden: [64, 64]  # mprrl_evidence_w, mprrl_learned_w: g's MLP of the state features (open, not in SPEC 12: a small net for a smooth map of the maze's 2-d position; fixed before any run, not tuned)
+  weight_net_lr: 1.0e-3      # Adam learning rate of g (open: the kit's supervised rate, skills.lr and discriminator.lr)
+  weight_net_steps: 2        # Adam steps of g per skill transition, also in the warm-up (SPEC 12's prototypes: 2)
+  weight_net_batch_size: 256  # env-step transitions per step of g (open: rl.batch_size's value)
+  evidence_llr_floor: 0.05   # epsilon of each transition's LLR, log((1 - eps) softmax D + eps/m) + log m: rl.bayes_floor's value (SPEC 12), so one confident wrong transition costs at most log(m/eps) = 4.1 nats at m = 3 and no step dominates a 50-step sum
+  evidence_discount: 0.98    # gamma_e of evidence-to-go E <- LLR + gamma_e E(s'), per env step (SPEC 12's prototype): a horizon of 1/(1 - 0.98) = 50 steps, about one room crossing in the maze (H = 10 steps span a cell)
+  local_evidence_window: 10  # mprrl_learned_w: transitions of LLR summed ahead of s (SPEC 12's prototype: the next 10, one skill)
   skill_time_limit_done: true  # skill-space methods store the episode's last transition as done at the time limit, as SPiRL's sampler does (v1: false, bootstrap); flat SAC always bootstraps there (SB3)
   policy_min_log_std: -10.0  # floor of pi(z|s)'s log std, SPiRL's clamp [-10, 2] (v1: -2, the prior's floor, copied with its weights)
   target_entropy: -8.0       # flat SAC target entropy (-|A|)
@@ -237,7 +244,7 @@ profiles:
     gates: {episodes: 2}       # the gates' code paths, not their values
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                    mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, mprrl_bayes_w, spirl, spirl_oracle, sac, bc_sac,
-                   mprrl_uniform_wps, mprrl_adaptive_wps],  # every method the peg has (no oracle_weights)
+                   mprrl_uniform_wps, mprrl_adaptive_wps, mprrl_evidence_w, mprrl_learned_w, mprrl_evidence_w_wps],  # every method the peg has (no oracle_weights)
          seeds: 1, episodes: 3, warmup_episodes: 1, skill_updates_per_step: 2, batch_size: 32, eval_period: 2, eval_episodes: 1, checkpoint_period: 1, critic_hidden: [32, 32],
          residual_hidden: [32, 32]}  # every method in seconds
     maze:
@@ -247,7 +254,8 @@ profiles:
       gates: {scripted_episodes: 2}
       rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                      mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, mprrl_bayes_w, mprrl_oracle_w, spirl, spirl_oracle, sac,
-                     bc_sac, mprrl_uniform_wps, mprrl_adaptive_wps, mprrl_oracle_w_wps]}  # every method: the shared list and the maze's privileged oracle weights
+                     bc_sac, mprrl_uniform_wps, mprrl_adaptive_wps, mprrl_oracle_w_wps, mprrl_evidence_w,
+                     mprrl_learned_w, mprrl_evidence_w_wps]}  # every method: the shared list and the maze's privileged oracle weights
     peg:
       artifacts_dir: artifacts_smoke/peg
       results_dir: artifacts_smoke/peg/results

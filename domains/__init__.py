@@ -24,6 +24,11 @@ package and its section, not editing stages 02-04. Its module domain.py provides
   oracle_weights(cfg, case)   optional: privileged task weights, a function obs -> float32 [m] over cfg.cases[case]
                         (None if the case has none), for the diagnostic method mprrl_oracle_w; a domain without
                         it cannot run that method (stage 04: a config error). The maze: G4's region switch
+                        Where it exists, stage 04 also logs w_oracle_agreement of every per-task method (a
+                        diagnostic, never used to act or train)
+  weight_features(x)    optional: the features of the scaled observation x = obs / obs_scale [..., obs_dim] that the
+                        learned state weights (weights.LEARNING_RULES) read; without it, all of x. With it CODE has
+                        "features": [files]. The maze: the position (x, y)
   gates(cfg, case, skill_model, reset_seeds)   optional: rows of the domain's own gates (stage 03b)
   gates_figures(cfg, results_dir)     optional: markdown lines of the domain's figures of stage 03b
   results(cfg, runs, results_dir)     optional: {case: [markdown lines]} of the domain's own figures and

@@ -202,7 +202,8 @@ DISCRIMINATOR_SCHEMA = {
 #   learner   skill (SAC over skills z, regularised towards skill priors) | flat (SAC on the 8-d action)
 #   priors    per_task (one per prior task, task weights) | pooled | oracle (the target's own) | none
 #   weights   the weight rule (learners/weights.py RULES): adaptive | hardmax | uniform (the paper's), bayes |
-#             oracle (privileged: the domain's oracle_weights); None for one prior or flat
+#             oracle (privileged: the domain's oracle_weights) | evidence | learned (w(s), a net trained across
+#             episodes: LEARNING_RULES); None for one prior or flat
 #   regularizer  weighted_kl (the paper's Gamma) | product_prior (KL to the weighted product of priors)
 #   discriminator  demos (trained on the experts' demos) | dynamics (on one shared probe policy's transitions)
 #   start     how pi(z|s) starts: prior_copy (a copy of one prior's network, rl.policy_init: the pooled prior for
@@ -243,6 +244,12 @@ METHODS = {
     "mprrl_oracle_w": _skill("per_task", "oracle",
                              what="privileged diagnostic beyond the paper: weighted KL, the domain's oracle weights "
                                   "(maze: G4's room rule), pooled start as the other mprrl rows"),
+    "mprrl_evidence_w": _skill("per_task", "evidence", discriminator="dynamics",
+                               what="beyond the paper: weighted KL, w(s) = softmax g(s), a net regressing the dynamics "
+                                    "discriminator's discounted evidence-to-go along the agent's own episodes (SPEC 12)"),
+    "mprrl_learned_w": _skill("per_task", "learned", discriminator="dynamics",
+                              what="beyond the paper: weighted KL, w(s) = softmax g(s) fitted to softmax of the dynamics "
+                                   "discriminator's evidence over the next transitions (SPEC 12's local reference)"),
     "spirl": _skill("pooled", what="SPiRL: one prior on the pooled prior-shape demos"),
     "spirl_oracle": _skill("oracle", what="SPiRL with the target shape's own skill model and prior"),
     "sac": dict(learner="flat", priors="none", weights=None, regularizer=None, discriminator=None,
@@ -254,6 +261,7 @@ METHODS = {
 METHODS["mprrl_uniform_wps"] = _wps("mprrl_uniform")
 METHODS["mprrl_adaptive_wps"] = _wps("mprrl_adaptive")
 METHODS["mprrl_oracle_w_wps"] = _wps("mprrl_oracle_w")  # gate G6: the learner with the right weights (privileged)
+METHODS["mprrl_evidence_w_wps"] = _wps("mprrl_evidence_w")  # gate G7's candidate: non-privileged weights of s
 RL_METHODS = tuple(METHODS)
 
 
@@ -290,6 +298,13 @@ RL_SCHEMA = {
     "alpha_target": Choice("divergence", "above_floor"),
     "bayes_decay": Float(0.0, 1.0),
     "bayes_floor": Float(1e-6, 1.0),
+    "weight_net_hidden": List(Int(1, 4096), 1, 8),
+    "weight_net_lr": Float(1e-7, 1.0),
+    "weight_net_steps": Int(0, 1000),
+    "weight_net_batch_size": Int(1, 65536),
+    "evidence_llr_floor": Float(1e-6, 1.0),
+    "evidence_discount": Float(0.0, 1.0),
+    "local_evidence_window": Int(1, 10000),
     "skill_time_limit_done": Bool(),
     "policy_min_log_std": Float(-20.0, 1.0),
     "target_entropy": Float(-1e3, 1e3),

@@ -6,7 +6,7 @@ pi(z|s) every H actions and run skill z through the case's skill decoder (nets.s
 or closed loop at each step's observation; a skill ends early if the episode does). The task weights do
 not change the mean z of a policy that starts as a prior's copy, so no discriminator is needed for those; a
 policy with the weighted-prior start (the _wps methods) reads the weights and the priors at s, so its actor
-tracks the weights as stage 04 does (`weighting`: the discriminator on the last skill's transitions, or 1/m).
+tracks the weights as stage 04 does (`weighting`: the method's weight rule, with the state its checkpoint holds).
 
 An actor is act(obs, k) -> the action at step k of the current decision (k = 0 chooses), with
 act.horizon its decision length: H for skill-space actors, 1 for flat ones.
@@ -69,29 +69,35 @@ def skill_actor(vae, choose):
 
 
 def weighting(cfg, case, method):
-    """(the case's prior shapes, weight rule) for a method with the weighted-prior start, else None. The rule maps
-    the last skill's (obs, actions, next_obs) to the weights of the next one (stage 04's: the discriminator's
-    weights.next_skill_weights, or 1/m); the discriminator is loaded only when the method has one."""
+    """(the case's prior shapes, weight rule) for a method with the weighted-prior start, else None. The rule is
+    stage 04's (its weight_rule, built the same way; deterministic_actor loads its state from the checkpoint):
+    reset(obs) gives the first skill's weights, update(the last skill's obs, actions, next_obs) the next one's. The
+    discriminator is loaded only when the method has one."""
+    import domains  # the domain's oracle_weights and weight_features, as stage 04 reads them
     spec = METHODS[method]
     if spec["start"] != "weighted_prior":
         return None
-    shapes = list(cfg.cases[case])
-    if not spec["discriminator"]:
-        return shapes, lambda obs, act, next_obs: weights.uniform_weights(len(shapes))
-    folder = case if spec["discriminator"] == "demos" else f"{case}_dynamics"  # stage 04's discriminator_path
-    disc, _ = nets.load_discriminator(artifacts.require(Path(cfg.artifacts_dir) / "discriminator" / folder /
-                                                        "discriminator.pt"))
-    return shapes, lambda obs, act, next_obs: weights.next_skill_weights(disc, obs, act, next_obs, spec["weights"])
+    shapes, rule, domain, disc = list(cfg.cases[case]), spec["weights"] or "uniform", domains.get(cfg.domain), None
+    if spec["discriminator"]:
+        folder = case if spec["discriminator"] == "demos" else f"{case}_dynamics"  # stage 04's discriminator_path
+        disc, _ = nets.load_discriminator(artifacts.require(Path(cfg.artifacts_dir) / "discriminator" / folder /
+                                                            "discriminator.pt"))
+    oracle = domain.oracle_weights(cfg, case) if rule == "oracle" else None
+    net = weights.net_settings(cfg.rl, domain.obs_scale(cfg.env), getattr(domain, "weight_features", None)) \
+        if rule in weights.LEARNING_RULES else None
+    return shapes, weights.make_rule(rule, len(shapes), discriminator=disc, oracle=oracle,
+                                     bayes_decay=cfg.rl.bayes_decay, bayes_floor=cfg.rl.bayes_floor, net=net)
 
 
 def weighted_prior_actor(vae, policy, priors, rule):
     """The actor of a weighted-prior-start policy (nets.WeightedPriorPolicy): at each decision, the mean z of pi at
-    the priors' Gaussians and the weights there; the weights are 1/m at an episode's start (act.reset(), which
-    `episode` calls) and then rule(the last skill's transitions), as in stage 04's episodes."""
+    the priors' Gaussians and the weights there; the weights are rule.reset(obs) at an episode's start (act.reset(),
+    which `episode` calls, starts afresh) and then rule.update(the last skill's transitions), as in stage 04's
+    evaluation episodes (the rule frozen: a learning one stores and learns nothing)."""
     track = {}
 
     def reset():
-        track.update(w=weights.uniform_weights(len(priors)), obs=[], actions=[])
+        track.update(w=None, obs=[], actions=[])
 
     def choose(obs):
         x = as_batch(obs)
@@ -100,9 +106,13 @@ def weighted_prior_actor(vae, policy, priors, rule):
     skill = skill_actor(vae, choose)
 
     def act(obs, k):
-        if k == 0 and track["actions"]:  # a new skill: its weights from the last one's transitions
-            track["w"] = rule(np.array(track["obs"]), np.array(track["actions"]), np.array(track["obs"][1:] + [obs]))
-            track["obs"], track["actions"] = [], []
+        with weights.frozen(rule):
+            if track["w"] is None:  # the episode's first skill
+                track["w"] = rule.reset(obs)
+            elif k == 0:  # a new skill: its weights from the last one's transitions
+                track["w"] = rule.update(np.array(track["obs"]), np.array(track["actions"]),
+                                         np.array(track["obs"][1:] + [obs]))
+                track["obs"], track["actions"] = [], []
         track["obs"].append(obs)
         track["actions"].append(skill(obs, k))
         return track["actions"][-1]
@@ -125,6 +135,7 @@ def deterministic_actor(checkpoint, method, skill_model=None, weights_at=None):
                                           [w.shape[0] for w in weights_[:-1]])
         policy.load_state_dict(state)
         shapes, rule = weights_at
+        rule.load_state_dict(checkpoint["rule"])  # what it learned across episodes (nothing, for most rules)
         return weighted_prior_actor(skill_model["vae"], policy.eval(), [skill_model["priors"][s] for s in shapes], rule)
     policy = policy_from_state(checkpoint["agent"]["policy"], flat)
     if not flat:

@@ -20,12 +20,31 @@ Beyond the paper (SPEC section 12):
           decay forgets old evidence (the ball leaves the wall that told the mazes apart).
   oracle  privileged: w = weights_of(s) at the episode's start and at each skill's last state, from a function
           of the state the caller passes (a domain's oracle_weights: the learners know no domain).
+Weights that are functions of the state, learned across episodes (LEARNING_RULES; StateWeightNet): w(s) = softmax g(x),
+x the features of s / in_scale (all of it, or a domain's weight_features), g an MLP whose last layer starts at zero
+(so w starts uniform), trained online, a few Adam steps after every skill, also in the warm-up, on the transitions of
+the agent's own finished training episodes. Each transition's evidence is the floored log-likelihood ratio of D,
+  LLR_t,i = log((1 - floor) softmax D_i(s_t, a_t, s_t+1) + floor / m) + log m   (as the Bayes filter's),
+the floor bounding what one confident, wrong transition can say (at most log(m / floor) against a prior), so that
+no single step dominates a sum over many. The targets:
+  evidence  evidence-to-go E_t = sum_{k >= t} discount^(k - t) LLR_k, cut at the episode's end (E <- LLR + discount E(s')
+            as Monte-Carlo targets); g regresses E (MSE) and w = softmax g: which prior the evidence AHEAD of s favours
+  learned   the local evidence L_t = sum of LLR_k over the next `window` transitions (k = t .. t + window - 1); g by
+            soft-label cross-entropy towards softmax L_t (SPEC 12's measured reference)
+Monte-Carlo rather than TD: the targets are fixed numbers of stored data, so g chases no target of its own (no
+bootstrap, no target net) and one regression learns it; the price is waiting for an episode's end, at most T steps.
+Evaluation episodes run a learning rule under `frozen`: it acts, but stores and learns nothing.
 """
+import contextlib
+
 import numpy as np
 import torch
 
+from learners import nets
+
 MODES = ("adaptive", "hardmax", "uniform")  # the paper's rules (task_weights)
-RULES = MODES + ("bayes", "oracle")
+LEARNING_RULES = ("evidence", "learned")  # w(s) a net trained across episodes: weights stored at collection go stale
+RULES = MODES + ("bayes", "oracle") + LEARNING_RULES
 
 
 def task_weights(logits, mode):
@@ -154,10 +173,158 @@ class OracleRule:
         pass
 
 
-def make_rule(name, m, discriminator=None, oracle=None, bayes_decay=None, bayes_floor=None):
-    """The weight rule `name` (RULES) over m prior tasks. adaptive, hardmax and bayes read `discriminator`;
-    oracle calls `oracle(obs) -> w [m]`; bayes takes its decay and floor (params.yaml rl.bayes_*)."""
-    needs = {"adaptive": discriminator, "hardmax": discriminator, "bayes": discriminator, "oracle": oracle}
+# ---- weights that are functions of the state, learned across episodes (module docstring) ----
+def transition_llr(discriminator, obs, act, next_obs, floor):
+    """LLR_t,i = log((1 - floor) softmax D_i + floor / m) + log m per transition: float64 numpy [n, m]."""
+    p = transition_probs(discriminator, obs, act, next_obs).double().numpy()
+    m = p.shape[-1]
+    return np.log((1 - floor) * p + floor / m) + np.log(m)
+
+
+def evidence_to_go(llr, discount):
+    """E_t = LLR_t + discount E_t+1, E = 0 past the episode's last transition: llr [n, m] -> [n, m]."""
+    out, ahead = np.empty_like(llr), np.zeros(llr.shape[-1])
+    for t in range(len(llr) - 1, -1, -1):
+        ahead = llr[t] + discount * ahead
+        out[t] = ahead
+    return out
+
+
+def local_evidence(llr, window):
+    """L_t = sum of LLR_k for k = t .. t + window - 1 (fewer at the episode's end): llr [n, m] -> [n, m]."""
+    cumulative = np.concatenate([np.zeros((1, llr.shape[-1])), np.cumsum(llr, 0)])
+    ends = np.minimum(np.arange(len(llr)) + window, len(llr))
+    return cumulative[ends] - cumulative[:len(llr)]
+
+
+def net_settings(rl, in_scale, features=None, seed=0):
+    """StateWeightNet's settings from params.yaml's rl section (their one reading), the observation's scale, the
+    domain's weight_features (None: all of the scaled observation) and the seed of g's init and batches."""
+    return dict(in_scale=in_scale, features=features, hidden=rl.weight_net_hidden, lr=rl.weight_net_lr,
+                steps=rl.weight_net_steps, batch_size=rl.weight_net_batch_size, floor=rl.evidence_llr_floor,
+                discount=rl.evidence_discount, window=rl.local_evidence_window, seed=seed)
+
+
+class StateWeightNet:
+    """w(s) = softmax g(features(s / in_scale)), trained towards evidence-to-go or local evidence (module docstring).
+
+    Its state across episodes (state_dict): g, its Adam, its own RNG (batches; g's init too, drawn under a forked
+    global RNG, so the agent's networks get the numbers they get under any other rule), the finished episodes'
+    inputs and targets, and the running episode's inputs and LLRs, which become targets at the next reset.
+    """
+
+    def __init__(self, discriminator, kind, in_scale, features, hidden, lr, steps, batch_size, floor, discount,
+                 window, seed):
+        assert kind in LEARNING_RULES, kind
+        self.discriminator, self.kind, self.m = discriminator, kind, discriminator.num_tasks
+        self.in_scale = torch.as_tensor(np.asarray(in_scale, dtype=np.float32))
+        self.features = features if features is not None else (lambda x: x)
+        self.steps, self.batch_size, self.floor, self.discount, self.window = steps, batch_size, floor, discount, window
+        in_dim = self.features(torch.zeros(1, len(self.in_scale))).shape[-1]
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            self.net = nets.mlp(in_dim, self.m, hidden)
+        torch.nn.init.zeros_(self.net[-1].weight)  # g = 0: w starts uniform
+        torch.nn.init.zeros_(self.net[-1].bias)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=lr)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.inputs, self.targets = torch.zeros(0, in_dim), torch.zeros(0, self.m)
+        self.episode_inputs, self.episode_llr = [], []
+        self.learning = True  # False under `frozen` (evaluation episodes)
+
+    def net_inputs(self, obs):
+        return self.features(torch.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(-1, len(self.in_scale))
+                             / self.in_scale)
+
+    @torch.no_grad()
+    def weights_at(self, obs):
+        """w(s) for a batch of observations [B, obs_dim] (numpy or torch) -> torch float32 [B, m]."""
+        return torch.softmax(self.net(self.net_inputs(obs)), -1)
+
+    def weights(self, obs):
+        return self.weights_at(obs)[0].numpy()
+
+    def reset(self, obs):
+        self.finish_episode()
+        return self.weights(obs)
+
+    def update(self, obs, act, next_obs):
+        """Store the skill's transitions, train g (steps Adam steps), and return w at the next skill's start."""
+        if self.learning:
+            self.episode_inputs.append(self.net_inputs(obs))
+            self.episode_llr.append(transition_llr(self.discriminator, obs, act, next_obs, self.floor))
+            for _ in range(self.steps):
+                self.train_step()
+        return self.weights(np.asarray(next_obs)[-1])
+
+    def episode_targets(self, llr):
+        """The targets of one finished episode's transitions from their LLRs [n, m]."""
+        if self.kind == "evidence":
+            return evidence_to_go(llr, self.discount)
+        return local_evidence(llr, self.window)
+
+    def finish_episode(self):
+        """The running episode's transitions, with their targets, join the training data (at the next reset)."""
+        if not self.episode_llr:
+            return
+        targets = torch.as_tensor(self.episode_targets(np.concatenate(self.episode_llr)), dtype=torch.float32)
+        self.inputs = torch.cat([self.inputs, *self.episode_inputs])
+        self.targets = torch.cat([self.targets, targets])
+        self.episode_inputs, self.episode_llr = [], []
+
+    def loss(self, inputs, targets):
+        """MSE to the evidence-to-go, or soft-label cross-entropy to softmax of the local evidence."""
+        g = self.net(inputs)
+        if self.kind == "evidence":
+            return ((g - targets) ** 2).mean()
+        return -(torch.softmax(targets, -1) * torch.log_softmax(g, -1)).sum(-1).mean()
+
+    def train_step(self):
+        """One Adam step on a batch of the finished episodes' transitions (none before the first episode ends)."""
+        if not len(self.inputs):
+            return None
+        idx = torch.randint(0, len(self.inputs), (self.batch_size,), generator=self.generator)
+        with torch.enable_grad():  # stage 04's episodes run under no_grad
+            loss = self.loss(self.inputs[idx], self.targets[idx])
+            self.optimizer.zero_grad()
+            loss.backward()
+        self.optimizer.step()
+        return float(loss.detach())
+
+    def state_dict(self):
+        return {"net": self.net.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "generator": self.generator.get_state(), "inputs": self.inputs.clone(), "targets": self.targets.clone(),
+                "episode_inputs": [x.clone() for x in self.episode_inputs],
+                "episode_llr": [x.copy() for x in self.episode_llr]}
+
+    def load_state_dict(self, state):
+        self.net.load_state_dict(state["net"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+        self.inputs, self.targets = state["inputs"].clone(), state["targets"].clone()
+        self.episode_inputs = [x.clone() for x in state["episode_inputs"]]
+        self.episode_llr = [np.array(x, dtype=np.float64) for x in state["episode_llr"]]
+
+
+@contextlib.contextmanager
+def frozen(rule):
+    """Evaluation episodes: a learning rule acts with its w(s) but neither stores nor learns (others: unchanged)."""
+    if not isinstance(rule, StateWeightNet):
+        yield rule
+        return
+    rule.learning = False
+    try:
+        yield rule
+    finally:
+        rule.learning = True
+
+
+def make_rule(name, m, discriminator=None, oracle=None, bayes_decay=None, bayes_floor=None, net=None):
+    """The weight rule `name` (RULES) over m prior tasks. adaptive, hardmax, bayes and the learning rules read
+    `discriminator`; oracle calls `oracle(obs) -> w [m]`; bayes takes its decay and floor (params.yaml rl.bayes_*);
+    the learning rules their net's settings (net_settings)."""
+    needs = {"adaptive": discriminator, "hardmax": discriminator, "bayes": discriminator, "oracle": oracle,
+             **{r: discriminator for r in LEARNING_RULES}}
     if name not in RULES:
         raise ValueError(f"unknown weight rule {name!r}; expected one of {RULES}")
     if name in needs and needs[name] is None:
@@ -171,4 +338,6 @@ def make_rule(name, m, discriminator=None, oracle=None, bayes_decay=None, bayes_
         raise ValueError(f"the discriminator tells {discriminator.num_tasks} tasks apart, the rule weighs {m}")
     if name == "bayes":
         return BayesFilter(discriminator, bayes_decay, bayes_floor)
+    if name in LEARNING_RULES:
+        return StateWeightNet(discriminator, name, **net)
     return DiscriminatorRule(discriminator, name)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from learners import nets
+from learners import nets, weights
 from learners.weights import MODES, RULES, make_rule, next_skill_weights, task_weights, uniform_weights
 
 
@@ -195,3 +195,101 @@ def test_oracle_rule_reads_the_start_and_each_skills_last_state():
     w = rule.update(obs, np.zeros((2, 2), np.float32), nxt)
     assert w.dtype == np.float32 and w.tolist() == [1, 0, 0]
     np.testing.assert_array_equal(seen[-1], nxt[-1])  # the state the next skill starts from
+
+
+# ---- weights that are functions of the state, learned across episodes (LEARNING_RULES) ----
+def net_rule(kind, disc, in_dim=4, **kw):
+    settings = dict(in_scale=np.full(in_dim, 2.0, np.float32), features=None, hidden=[16, 16], lr=1e-2, steps=2,
+                    batch_size=8, floor=0.05, discount=0.98, window=10, seed=3)
+    return make_rule(kind, disc.num_tasks, discriminator=disc, net={**settings, **kw})
+
+
+def hand_llr(row, floor):
+    z = sum(math.exp(x) for x in row)
+    return [math.log((1 - floor) * math.exp(x) / z + floor / len(row)) + math.log(len(row)) for x in row]
+
+
+def test_evidence_to_go_and_local_evidence_against_a_hand_computation():
+    """Four transitions of three tasks: E_t = sum_{k >= t} 0.5^(k - t) LLR_k cut at the end; L_t over the next 2."""
+    llr = np.array([[1.0, 0.0, -1.0], [0.0, 2.0, 0.0], [0.5, 0.5, -3.0], [-1.0, 0.0, 4.0]])
+    by_hand = [[1 + 0.5 * 0 + 0.25 * 0.5 + 0.125 * -1, 0 + 0.5 * 2 + 0.25 * 0.5 + 0, -1 + 0 + 0.25 * -3 + 0.125 * 4],
+               [0 + 0.5 * 0.5 + 0.25 * -1, 2 + 0.5 * 0.5 + 0, 0 + 0.5 * -3 + 0.25 * 4],
+               [0.5 + 0.5 * -1, 0.5 + 0, -3 + 0.5 * 4],
+               [-1.0, 0.0, 4.0]]
+    np.testing.assert_allclose(weights.evidence_to_go(llr, 0.5), by_hand, rtol=1e-12)
+    np.testing.assert_allclose(weights.local_evidence(llr, 2), [llr[0] + llr[1], llr[1] + llr[2], llr[2] + llr[3],
+                                                                 llr[3]], rtol=1e-12)
+    np.testing.assert_allclose(weights.local_evidence(llr, 10), np.cumsum(llr[::-1], 0)[::-1], rtol=1e-12)
+
+
+def test_transition_llr_is_the_floored_log_ratio():
+    logits = [[2.0, 0.0, -9.0], [0.0, 0.0, 0.0]]
+    got = weights.transition_llr(FixedLogits(logits), np.zeros((2, 4)), np.zeros((2, 2)), np.zeros((2, 4)), 0.05)
+    np.testing.assert_allclose(got, [hand_llr(r, 0.05) for r in logits], rtol=1e-6, atol=1e-6)  # D's float32 softmax
+    assert got.min() > math.log(0.05) - 1e-9 and np.allclose(got[1], 0, atol=1e-6)  # bounded below; flat D: nothing
+
+
+@pytest.mark.parametrize("kind", weights.LEARNING_RULES)
+def test_a_learning_rule_starts_uniform_and_learns_its_targets_from_finished_episodes(kind):
+    """g's last layer is zero (w = 1/m everywhere) and nothing is learned before an episode ends; the finished
+    episode's transitions with their targets (by hand, from the LLRs) become the data, and training lowers the loss."""
+    logits = np.array([[3.0, 0.0, 0.0]] * 5 + [[0.0, 0.0, 0.0]] * 5, np.float32)  # evidence for task 0, then none
+    disc, rng = FixedLogits(logits), np.random.default_rng(0)
+    rule = net_rule(kind, disc)
+    obs, act, nxt = random_skill(rng, n=10)
+    np.testing.assert_allclose(rule.reset(obs[0]), uniform_weights(3), atol=0)
+    w = rule.update(obs, act, nxt)  # the episode's data are not targets yet: no step
+    np.testing.assert_allclose(w, uniform_weights(3), atol=0)
+    assert len(rule.inputs) == 0
+    rule.reset(obs[0])  # the episode is over: its 10 transitions join the data
+    llr = np.array([hand_llr(r, 0.05) for r in logits])
+    target = weights.evidence_to_go(llr, 0.98) if kind == "evidence" else weights.local_evidence(llr, 10)
+    np.testing.assert_allclose(rule.targets.numpy(), target, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(rule.inputs.numpy(), obs / 2.0, rtol=1e-6)  # obs / in_scale
+    x, y = rule.inputs, rule.targets
+    # cross-entropy's least value is the targets' entropy: what the training can remove lies above it
+    least = 0.0 if kind == "evidence" else float(-(torch.softmax(y, -1) * torch.log_softmax(y, -1)).sum(-1).mean())
+    loss = lambda: float(rule.loss(x, y).detach()) - least
+    before = loss()
+    with weights.frozen(rule):  # evaluation: acts, stores and learns nothing
+        rule.update(obs, act, nxt)
+    assert loss() == before and not rule.episode_llr
+    for _ in range(100):
+        rule.train_step()
+    assert loss() < 0.5 * before
+    # the first states (whose evidence ahead favours task 0 with either target) now weigh task 0 most
+    assert rule.weights_at(obs[:3]).argmax(-1).tolist() == [0, 0, 0]
+
+
+def test_a_learning_rule_reads_the_domains_features_and_leaves_the_global_rng_alone():
+    torch.manual_seed(5)
+    expected = torch.rand(3)
+    torch.manual_seed(5)
+    rule = net_rule("evidence", FixedLogits([[0.0, 1.0, 0.0]] * 4), features=lambda x: x[..., :2])
+    assert torch.equal(torch.rand(3), expected)  # g's init drew from its own seed
+    assert rule.net[0].in_features == 2 and rule.net_inputs(np.ones((4, 4))).shape == (4, 2)
+
+
+@pytest.mark.parametrize("kind", weights.LEARNING_RULES)
+def test_a_learning_rules_state_round_trips_through_a_checkpoint(tmp_path, kind):
+    """Net, Adam, its RNG, the data and the running episode: a restored rule goes on with the same numbers."""
+    from infra import artifacts
+    disc, rng = FixedLogits(np.random.default_rng(1).normal(size=(10, 3))), np.random.default_rng(0)
+    rule = net_rule(kind, disc)
+    skills = [random_skill(rng) for _ in range(4)]
+    rule.reset(skills[0][0][0])
+    for s in skills[:2]:
+        rule.update(*s)
+    rule.reset(skills[0][0][0])
+    rule.update(*skills[2])  # a running episode's transitions are in the state too
+    artifacts.save_torch_checked(tmp_path / "ckpt.pt", {"rule": rule.state_dict()})
+    restored = net_rule(kind, disc, seed=99)
+    restored.load_state_dict(artifacts.load_torch_checked(tmp_path / "ckpt.pt")["rule"])
+    for r in (rule, restored):
+        r.update(*skills[3])
+        r.reset(skills[0][0][0])
+        r.update(*skills[1])
+    np.testing.assert_array_equal(restored.state_dict()["targets"], rule.state_dict()["targets"])
+    for a, b in zip(rule.net.parameters(), restored.net.parameters()):
+        assert torch.equal(a, b)
+    assert not torch.equal(rule.net[-1].weight, torch.zeros_like(rule.net[-1].weight))

@@ -17,7 +17,8 @@ from learners import rollout
 
 _HERE = Path(__file__).resolve().parent
 CODE = {"env": [_HERE / "layouts.py", _HERE / "env.py"], "expert": [_HERE / "expert.py"],
-        "oracle": [_HERE / "domain.py", _HERE / "expert.py"]}  # oracle_weights: region_prior and cell_of
+        "oracle": [_HERE / "domain.py", _HERE / "expert.py"],  # oracle_weights: region_prior and cell_of
+        "features": [_HERE / "domain.py"]}  # weight_features
 
 
 def make_env(task, env_cfg, starts="task", render_mode=None):
@@ -108,6 +109,14 @@ def oracle_weights(cfg, case):
     if choose is None:
         return None
     return lambda obs: np.eye(len(priors), dtype=np.float32)[priors.index(choose(obs))]
+
+
+def weight_features(x):
+    """The features of the scaled observation x = obs / obs_scale [..., 4] that the learned state weights read
+    (mprrl_evidence_w, mprrl_learned_w): the ball's position (x, y) only, as SPEC 12's prototypes. Which prior leads
+    on is a question of where the ball is; its velocity would let w(s) learn the local signature of the gate just
+    passed (which made the local-evidence rule pick A at T's (2, 5), SPEC 12) instead of a map of the rooms."""
+    return x[..., :2]
 
 
 # ---- the maze's own gates (03b_check_gates.py) ----
