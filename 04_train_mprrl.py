@@ -386,6 +386,15 @@ def evaluate(cfg, env, agent, method, models):
     return float(np.mean([r["success"] for r in results])), float(np.mean([r["return"] for r in results]))
 
 
+def replay_batch(buffer, batch_size, fresh_rule=None):
+    """A replay batch; with fresh_rule (a learning rule, weights.LEARNING_RULES: its w(s) moves as its net learns)
+    its w and next_w are today's w(s) and w(s'), not those stored at collection. The paper's rules pass None."""
+    b = buffer.sample(batch_size)
+    if fresh_rule is not None:
+        b["w"], b["next_w"] = fresh_rule.weights_at(b["obs"]), fresh_rule.weights_at(b["next_obs"])
+    return b
+
+
 # ---- checkpoints: everything a resumed run needs to continue exactly ----
 def save_checkpoint(path, agent, buffer, rule, state, stamp):
     """rule: the skill-space method's weight rule (its state across episodes), None for flat SAC."""
@@ -459,21 +468,13 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
 
     updates_per = r.skill_updates_per_step if learner == "skill" else r.flat_updates_per_step
     episode_logs = []  # what the learner's updates return during the current episode (0-d tensors)
-    rule = models.get("rule")
-    fresh_weights = METHODS[method]["weights"] in weights.LEARNING_RULES  # w(s) moves as its net learns
-
-    def batch():
-        """A replay batch; with a learning rule its w and next_w are today's w(s), w(s'), not those of collection."""
-        b = buffer.sample(r.batch_size)
-        if fresh_weights:
-            b["w"], b["next_w"] = rule.weights_at(b["obs"]), rule.weights_at(b["next_obs"])
-        return b
+    fresh_rule = models["rule"] if METHODS[method]["weights"] in weights.LEARNING_RULES else None
 
     def on_step(n):  # after each stored transition: updates once warm-up is over
         if state["episode"] >= r.warmup_episodes:
             with torch.enable_grad():  # the episode itself runs under no_grad
                 for _ in range(updates_per * n):
-                    episode_logs.append(agent.update(batch()))
+                    episode_logs.append(agent.update(replay_batch(buffer, r.batch_size, fresh_rule)))
             state["updates"] += updates_per * n
 
     # -- the training loop: one episode at a time, checkpoints at episode boundaries --

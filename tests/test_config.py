@@ -158,7 +158,10 @@ V2_NEW_KEYS = {"domain": "peg", "card_cases": {}, "skills.decoder": "open_loop",
                "demos.rim_yaw_tolerance": None, "rl.alpha_target": "divergence", "rl.multi_prior_max_alpha": None,
                "skills.fit_min_channel_sum": None, "env.observe_setpoint": False, "demos.probe": "spiral",
                **{f"demos.probe_{k}": None for k in ("force", "sweep_amplitude", "sweep_rate", "yaw_stiffness")},
-               "rl.residual_hidden": None, "rl.bayes_decay": None, "rl.bayes_floor": None}  # of methods no v1/v2 grid has
+               "rl.residual_hidden": None, "rl.bayes_decay": None, "rl.bayes_floor": None,  # of methods no v1/v2 grid has
+               **{f"rl.{k}": None for k in ("weight_net_hidden", "weight_net_lr", "weight_net_steps",
+                                            "weight_net_batch_size", "evidence_llr_floor", "evidence_discount",
+                                            "local_evidence_window")}}
 V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "plots.prior_rollout_episodes": None,
                "rl.skill_time_limit_done": False, "rl.policy_min_log_std": -2.0, "rl.matmul_precision": "fp32",
                "rl.skill_alpha_lr": 3.0e-3, "plots.video_every": None, "plots.video_width": None, **V2_NEW_KEYS}
@@ -169,7 +172,10 @@ WHERE = ("profile", "artifacts_dir", "results_dir")  # keys that say where a run
 # grid without that method, they change none of its results.
 # Settings only some methods read: {key: those methods}. A grid without them may predate the key.
 METHOD_ONLY_KEYS = {"rl.bayes_decay": {"mprrl_bayes_w"}, "rl.bayes_floor": {"mprrl_bayes_w"},
-                    "rl.residual_hidden": {m for m, spec in config.METHODS.items() if spec["start"] == "weighted_prior"}}
+                    "rl.residual_hidden": {m for m, spec in config.METHODS.items() if spec["start"] == "weighted_prior"},
+                    **{f"rl.{k}": {m for m, spec in config.METHODS.items() if spec["weights"] in ("evidence", "learned")}
+                       for k in ("weight_net_hidden", "weight_net_lr", "weight_net_steps", "weight_net_batch_size",
+                                 "evidence_llr_floor", "evidence_discount", "local_evidence_window")}}
 
 
 def recorded_config(folder):

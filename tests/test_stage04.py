@@ -45,6 +45,9 @@ ALLOWED = {
     "bc_sac": [BC],
     "mprrl_uniform_wps": [SKILLS],
     "mprrl_adaptive_wps": [SKILLS, DISCRIMINATOR["demos"]],
+    "mprrl_evidence_w": [SKILLS, DISCRIMINATOR["dynamics"]],
+    "mprrl_learned_w": [SKILLS, DISCRIMINATOR["dynamics"]],
+    "mprrl_evidence_w_wps": [SKILLS, DISCRIMINATOR["dynamics"]],
 }
 WPS = [m for m in METHODS if config.METHODS[m]["start"] == "weighted_prior"]  # log kl_weighted_prior too
 PROGRESS_COLUMNS = ["episode", "env_steps", "return", "success", "insertion_depth"] + \
@@ -250,7 +253,8 @@ def stop_and_resume_equals_uninterrupted(chain, tmp_path, method, case=CASE, dom
     return art, args, overrides, run, full
 
 
-@pytest.mark.parametrize("method", ["mprrl_adaptive", "mprrl_bayes_w", "sac", "mprrl_adaptive_wps"])
+@pytest.mark.parametrize("method", ["mprrl_adaptive", "mprrl_bayes_w", "sac", "mprrl_adaptive_wps", "mprrl_learned_w",
+                                    "mprrl_evidence_w_wps"])
 def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, method):
     art, args, overrides, run, full = stop_and_resume_equals_uninterrupted(smoke_chain, tmp_path, method,
                                                                            force=method == "mprrl_adaptive")
@@ -287,17 +291,51 @@ def test_the_peg_smoke_chain_runs_a_closed_loop_decoder(smoke_chain):
     assert vae["kwargs"]["obs_dim"] == 19 and "obs_scale" in vae["state_dict"]
 
 
-def test_resume_with_the_maze_oracle_weights_equals_uninterrupted_run(maze_smoke_chain, tmp_path):
-    """The privileged rule's run (its weights one-hot, from the ball's room) resumes to the same numbers too."""
-    *_, run, full = stop_and_resume_equals_uninterrupted(maze_smoke_chain, tmp_path, "mprrl_oracle_w", case="T",
+@pytest.mark.parametrize("method", ["mprrl_oracle_w", "mprrl_evidence_w"])
+def test_resume_with_the_maze_oracle_weights_equals_uninterrupted_run(maze_smoke_chain, tmp_path, method):
+    """The privileged rule's run (its weights one-hot, from the ball's room) resumes to the same numbers too, and so
+    does evidence-to-go's (its net reads the maze's weight_features, the position); both log w_oracle_agreement."""
+    *_, run, full = stop_and_resume_equals_uninterrupted(maze_smoke_chain, tmp_path, method, case="T",
                                                          domain_args=["domain=maze"])
-    w = torch.load(run / "checkpoint.pt", weights_only=False)["buffer"]["data"]["next_w"].numpy()
-    assert ((w == 0) | (w == 1)).all() and (w.sum(1) == 1).all()
+    ckpt = torch.load(run / "checkpoint.pt", weights_only=False)
+    w = ckpt["buffer"]["data"]["next_w"].numpy()
+    agreement = pd.read_csv(run / "progress.csv")["w_oracle_agreement"]
+    if method == "mprrl_oracle_w":
+        assert ((w == 0) | (w == 1)).all() and (w.sum(1) == 1).all()
+        assert (agreement == 1.0).all()  # the oracle agrees with itself
+    else:
+        assert ckpt["rule"]["net"]["0.weight"].shape[1] == 2 and len(ckpt["rule"]["inputs"]) > 0
+        assert agreement.between(0, 1).all() and agreement.iloc[0] == pytest.approx(1 / 3)  # uniform at first
+
+
+def test_a_learning_rules_batches_get_todays_weights_and_the_papers_keep_theirs():
+    """stage 04's replay_batch: with a learning rule a batch's w and next_w are the rule's w(s), w(s') now; without
+    one the stored weights; the same rows either way (one draw of torch's RNG)."""
+    from learners import sac, weights
+    stage = cluster.load_stage()
+    disc = nets.Discriminator(4, 2, 3, [8])
+    rule = weights.make_rule("evidence", 3, discriminator=disc, net=weights.net_settings(
+        config.load("smoke", ["domain=maze"]).rl, np.ones(4, np.float32), seed=1))
+    with torch.no_grad():
+        rule.net[-1].bias.copy_(torch.tensor([1.0, 0.0, -1.0]))  # a trained net's w(s), away from uniform
+        rule.net[-1].weight.normal_()
+    buffer = sac.ReplayBuffer(50, {"obs": (4,), "next_obs": (4,), "w": (3,), "next_w": (3,)})
+    for i in range(50):
+        buffer.add(obs=torch.randn(4), next_obs=torch.randn(4), w=torch.full((3,), 1 / 3), next_w=torch.eye(3)[i % 3])
+    torch.manual_seed(0)
+    fresh = stage.replay_batch(buffer, 16, rule)
+    torch.manual_seed(0)
+    stored = stage.replay_batch(buffer, 16)
+    assert torch.equal(fresh["obs"], stored["obs"])
+    torch.testing.assert_close(fresh["w"], rule.weights_at(fresh["obs"]))
+    torch.testing.assert_close(fresh["next_w"], rule.weights_at(fresh["next_obs"]))
+    assert not torch.allclose(fresh["w"], stored["w"]) and torch.equal(stored["w"], torch.full((16, 3), 1 / 3))
 
 
 def test_fingerprints_cover_each_rules_settings_and_code():
-    """The Bayes filter's settings reach its method's fingerprint and no other's; the oracle's code (the maze's
-    domain.py: region_prior) is hashed for the oracle method only."""
+    """The Bayes filter's settings reach its method's fingerprint and no other's, the learned state weights' theirs;
+    the oracle's code (the maze's domain.py: region_prior) is hashed for the per-task methods (the oracle's weights,
+    and every per-task method's w_oracle_agreement) and not for the others."""
     stage = cluster.load_stage()
     cfg, other = config.load("smoke", ["domain=maze"]), config.load("smoke", ["domain=maze", "rl.bayes_decay=0.8"])
     stamp = lambda c, method: stage.settings_fingerprint(c, "T", method, 0)
@@ -306,4 +344,40 @@ def test_fingerprints_cover_each_rules_settings_and_code():
     assert stamp(cfg, "mprrl_oracle_w") != stamp(cfg, "mprrl_adaptive")
     code = lambda method: {Path(f).name for f in stage.run_settings(cfg, "T", method, 0)[1]}
     assert {"domain.py", "expert.py", "weights.py"} <= code("mprrl_oracle_w")
-    assert "domain.py" not in code("mprrl_adaptive") and "weights.py" in code("mprrl_adaptive")
+    assert {"domain.py", "expert.py", "weights.py"} <= code("mprrl_adaptive") and "domain.py" in code("mprrl_evidence_w")
+    assert "domain.py" not in code("spirl") and "weights.py" in code("spirl")
+    net = config.load("smoke", ["domain=maze", "rl.evidence_discount=0.9"])
+    assert stamp(cfg, "mprrl_evidence_w") != stamp(net, "mprrl_evidence_w")
+    assert stamp(cfg, "mprrl_adaptive") == stamp(net, "mprrl_adaptive") == stamp(other, "mprrl_adaptive")
+
+
+# Digests of the maze's smoke runs (case T, seed 0) on the code before w_oracle_agreement was added (integ at
+# 0ce3c68, measured on a `git archive` copy of it on the same smoke chain, this machine's CPU, the pinned numerics).
+MAZE_DIGESTS = {"mprrl_adaptive": {"progress.csv": "861c6f878e076e2ee57a0da2b4db5805ef38ea8d75b3586fbf66d350eab80bed",
+                                   "eval.csv": "3acc749da03eb93f13127fb7a6e9f848941af70399061f8f50376c865f26bd25"},
+                "mprrl_oracle_w_wps": {"progress.csv": "50462a666c10a17405bde82b1f78f5338eed3b479726c298eaf0600031046076",
+                                       "eval.csv": "3acc749da03eb93f13127fb7a6e9f848941af70399061f8f50376c865f26bd25"}}
+
+
+def without_column(csv_text, name):
+    """The CSV's text with one column cut out, every other field's characters untouched."""
+    rows = [line.split(",") for line in csv_text.splitlines()]
+    i = rows[0].index(name)
+    return "".join(",".join(r[:i] + r[i + 1:]) + "\n" for r in rows)
+
+
+@pytest.mark.parametrize("method", list(MAZE_DIGESTS))
+def test_the_maze_rows_gain_the_oracle_agreement_column_and_keep_every_other_byte(maze_smoke_chain, tmp_path, method):
+    """On the maze (it has oracle_weights) a per-task row's progress.csv has w_oracle_agreement, the weights' mass on
+    the oracle's prior at the skills' starts; cut out, the table is the one of the code before it, byte for
+    byte, and so is eval.csv: the oracle is only read (G7's diagnostic), never acted or trained on."""
+    inputs = ALLOWED[method.removesuffix("_wps")]  # mprrl_oracle_w_wps reads what mprrl_oracle_w does
+    art = isolated_artifacts(maze_smoke_chain.upto(3), tmp_path, [f.replace(CASE, "T") for f in inputs])
+    stage04(art, "--case", "T", "--method", method, "--seed", "0", overrides=["domain=maze"])
+    run = art / "rl" / "T" / method / "seed0"
+    progress = (run / "progress.csv").read_text()
+    digest = lambda text: hashlib.sha256(text.encode()).hexdigest()
+    assert digest(without_column(progress, "w_oracle_agreement")) == MAZE_DIGESTS[method]["progress.csv"]
+    assert digest((run / "eval.csv").read_text()) == MAZE_DIGESTS[method]["eval.csv"]
+    agreement = pd.read_csv(run / "progress.csv")["w_oracle_agreement"]
+    assert agreement.between(0, 1).all() and (agreement == 1.0).all() == (method == "mprrl_oracle_w_wps")
