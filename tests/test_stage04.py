@@ -23,7 +23,7 @@ from conftest import ROOT, run_stage
 CASE = "hexagon"  # one case keeps the suite fast; --list-runs covers both
 PRIORS = ["circle", "square", "triangle"]
 METHODS = list(config.load("smoke").rl.methods)  # the peg's smoke grid: every method the peg has
-PRIVILEGED = ["mprrl_oracle_w"]  # the domain's oracle_weights: the maze has them, the peg not
+PRIVILEGED = ["mprrl_oracle_w", "mprrl_oracle_w_wps"]  # the domain's oracle_weights: the maze has them, the peg not
 SKILLS, ORACLE, BC = f"skills/{CASE}/skill_model.pt", f"skills/oracle_{CASE}/skill_model.pt", f"skills/{CASE}/bc_policy.pt"
 DISCRIMINATOR = {"demos": f"discriminator/{CASE}/discriminator.pt",
                  "dynamics": f"discriminator/{CASE}_dynamics/discriminator.pt"}
@@ -39,6 +39,7 @@ ALLOWED = {
     "mprrl_adaptive_dyn_pp": [SKILLS, DISCRIMINATOR["dynamics"]],
     "mprrl_bayes_w": [SKILLS, DISCRIMINATOR["dynamics"]],
     "mprrl_oracle_w": [SKILLS],  # and the domain's geometry (code, no artifact)
+    "mprrl_oracle_w_wps": [SKILLS],
     "spirl": [SKILLS],
     "spirl_oracle": [ORACLE],
     "sac": [],
@@ -371,8 +372,7 @@ def test_the_maze_rows_gain_the_oracle_agreement_column_and_keep_every_other_byt
     """On the maze (it has oracle_weights) a per-task row's progress.csv has w_oracle_agreement, the weights' mass on
     the oracle's prior at the skills' starts; cut out, the table is the one of the code before it, byte for
     byte, and so is eval.csv: the oracle is only read (G7's diagnostic), never acted or trained on."""
-    inputs = ALLOWED[method.removesuffix("_wps")]  # mprrl_oracle_w_wps reads what mprrl_oracle_w does
-    art = isolated_artifacts(maze_smoke_chain.upto(3), tmp_path, [f.replace(CASE, "T") for f in inputs])
+    art = isolated_artifacts(maze_smoke_chain.upto(3), tmp_path, [f.replace(CASE, "T") for f in ALLOWED[method]])
     stage04(art, "--case", "T", "--method", method, "--seed", "0", overrides=["domain=maze"])
     run = art / "rl" / "T" / method / "seed0"
     progress = (run / "progress.csv").read_text()
