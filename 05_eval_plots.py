@@ -245,7 +245,10 @@ def find_run(cfg, case, method, seed, art_dir):
 
 def read_run(seed, tables_dir, run_dir=None, provenance=None):
     """A Run of the tables in tables_dir; run_dir is where its checkpoint.pt would be (default: tables_dir)."""
-    progress, evals = (artifacts.read_csv(tables_dir / name) for name in ("progress.csv", "eval.csv"))  # digests
+    # a stored run's files were checked against its provenance's digests (run_store.stored); an artifacts run's
+    # against the .sha256 beside each
+    read = pd.read_csv if provenance is not None else artifacts.read_csv
+    progress, evals = (read(tables_dir / name) for name in ("progress.csv", "eval.csv"))
     return Run(seed, Path(run_dir or tables_dir), progress.sort_values("episode"), evals, provenance)
 
 

@@ -55,6 +55,8 @@ def stage_dir(cfg, *parts):
 def remake_command(stage):
     """`python <the stage's script> --profile .. key=value ..`: the maker with this process's profile and overrides
     (the stage that reads an artifact runs with the settings that made it)."""
+    if not stage.endswith(")"):  # not a MADE_BY stage ("script (make target)"): no command to name
+        return f"the stage that made it ({stage})"
     argv, kept = sys.argv[1:], []
     for i, arg in enumerate(argv):
         if arg in ("--profile", "--params") and i + 1 < len(argv):

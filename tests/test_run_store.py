@@ -159,7 +159,8 @@ def test_stage05_rebuilds_the_tables_from_the_store_alone(smoke_chain, tmp_path)
         assert (store_only / "results" / name).read_bytes() == committed[name], name
     markdown = (store_only / "results/results.md").read_text()
     assert "## Where the runs were made" in markdown and "not in the run store" not in markdown
-    assert "| 24 | hexagon 12, square 12 | `" in markdown  # one group: every smoke run, one commit and CPU
+    n = len(config.load("smoke").rl.methods)  # one group: every smoke run (1 seed), one commit and CPU
+    assert f"| {2 * n} | hexagon {n}, square {n} | `" in markdown
     assert "Where a non-target prior alone" in markdown  # the kept prior rollouts still tabled
     assert "not in the run store" in (art_only / "results/results.md").read_text()
 
