@@ -267,8 +267,9 @@ RL_METHODS = tuple(METHODS)
 
 def alpha_bound(rl, method):
     """The bound on a skill-space method's alpha: rl.max_alpha for every one, and rl.multi_prior_max_alpha as
-    well for the methods with one prior per task: pi(z|s) does not see the weights, so where the priors that the
-    weights pick disagree, no policy holds the divergence at delta and alpha grows for ever (README "Peg v3")."""
+    well for the methods with one prior per task: the pooled-start pi(z|s) does not see the weights, so where the
+    priors that the weights pick disagree, no policy holds the divergence at delta and alpha grows for ever
+    (results/peg/README.md); the _wps rows, whose pi reads the weights, keep the same bound (as measured in G6)."""
     bounds = [rl.max_alpha]
     if METHODS[method]["priors"] == "per_task":
         bounds.append(rl.multi_prior_max_alpha)
