@@ -127,11 +127,6 @@ def config_error(message):
 
 
 # ---- what each method loads (and only that: SPEC section 1's data-use table) ----
-def discriminator_path(cfg, case, kind):
-    """The demo-trained (kind "demos") or the dynamics discriminator of a case (stage 03)."""
-    return Path(cfg.artifacts_dir) / "discriminator" / (case if kind == "demos" else f"{case}_dynamics") / "discriminator.pt"
-
-
 def method_inputs(cfg, case, method):
     """The artifact files a method reads."""
     spec, skills = METHODS[method], Path(cfg.artifacts_dir) / "skills"
@@ -139,7 +134,7 @@ def method_inputs(cfg, case, method):
         return [skills / case / "bc_policy.pt"] if method == "bc_sac" else []
     if spec["priors"] == "oracle":
         return [skills / f"oracle_{case}" / "skill_model.pt"]
-    disc = [discriminator_path(cfg, case, spec["discriminator"])] if spec["discriminator"] else []
+    disc = [artifacts.discriminator_path(cfg, case, spec["discriminator"])] if spec["discriminator"] else []
     return [skills / case / "skill_model.pt"] + disc
 
 
@@ -156,7 +151,8 @@ def run_settings(cfg, case, method, k):
     settings = {"seed": cfg.seed, "case": case, "priors": cfg.cases[case], "method": method, "k": k,
                 "env": cfg.env.to_dict(), "rl": rl, "method_spec": METHODS[method],
                 "max_alpha": config.alpha_bound(cfg.rl, method)}
-    code = [__file__, sac.__file__, fastmlp.__file__, nets.__file__, weights.__file__]
+    code = [__file__, sac.__file__, fastmlp.__file__, nets.__file__, weights.__file__,
+            domains.__file__]  # domains.weight_rule builds the run's weight rule
     domain, rule = domains.get(cfg.domain), METHODS[method]["weights"]
     # what oracle_weights runs: the oracle method's weights, and every per-task method's w_oracle_agreement column
     oracle = domain.CODE["oracle"] if rule == "oracle" or oracle_diagnostic(domain, method) else []
@@ -220,27 +216,13 @@ def load_method(cfg, case, method):
         return out
     out["priors"] = [model["priors"][s] for s in cfg.cases[case]]
     if spec["discriminator"]:
-        path = discriminator_path(cfg, case, spec["discriminator"])
+        path = artifacts.discriminator_path(cfg, case, spec["discriminator"])
         disc, disc_shapes = nets.load_discriminator(artifacts.require(path))
         if list(disc_shapes) != list(cfg.cases[case]):
             artifacts.fail(f"{path} has prior shapes {disc_shapes}, params.yaml cases.{case} = "
                            f"{cfg.cases[case]}: rerun stage 03")
         out["discriminator"] = disc
     return out
-
-
-def weight_rule(cfg, case, method, k, models):
-    """The skill-space method's weight rule (learners/weights.py): its own, or uniform over its one prior. The
-    privileged oracle's function of the state comes from the domain (check_rules made sure it has one); a learning
-    rule's net reads the domain's weight_features of the scaled observation, if it has them. The evaluation episodes
-    run the same rule, frozen (weights.frozen: a learning rule neither stores nor learns from them)."""
-    rule, domain = METHODS[method]["weights"] or "uniform", domains.get(cfg.domain)
-    oracle = domain.oracle_weights(cfg, case) if rule == "oracle" else None
-    net = weights.net_settings(cfg.rl, domain.obs_scale(cfg.env), getattr(domain, "weight_features", None),
-                               seed=artifacts.derive_seed(cfg.seed, k, "weight_net")) \
-        if rule in weights.LEARNING_RULES else None
-    return weights.make_rule(rule, len(models["priors"]), discriminator=models.get("discriminator"), oracle=oracle,
-                             bayes_decay=cfg.rl.bayes_decay, bayes_floor=cfg.rl.bayes_floor, net=net)
 
 
 def make_agent(cfg, method, models):
@@ -441,7 +423,10 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     models = load_method(cfg, case, method)
     learner, domain = METHODS[method]["learner"], domains.get(cfg.domain)
     if learner == "skill":
-        models["rule"] = weight_rule(cfg, case, method, k, models)
+        # the evaluation episodes run the same rule, frozen (weights.frozen: a learning rule neither stores nor
+        # learns from them)
+        models["rule"] = domains.weight_rule(cfg, case, method, len(models["priors"]), models.get("discriminator"),
+                                             seed=artifacts.derive_seed(cfg.seed, k, "weight_net"))
     if oracle_diagnostic(domain, method):  # G7's diagnostic only (None if the case has no oracle weights)
         models["oracle_diagnostic"] = domain.oracle_weights(cfg, case)
     if summary_path.exists():  # forced, or made with other settings, models or code (or a file of it is corrupt):

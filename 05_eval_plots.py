@@ -729,7 +729,7 @@ def rollout_panel(cfg, env, case, method, run, skill_model):
     every, width = cfg.plots.video_every, cfg.plots.video_width
     height, reset_seed = width * 3 // 4, artifacts.eval_reset_seeds(cfg.seed, 1)[0]
     act = rollout.deterministic_actor(rollout.load_checkpoint(run.dir / "checkpoint.pt"), method, skill_model,
-                                      rollout.weighting(cfg, case, method))
+                                      domains.weighted_prior_rule(cfg, case, method))
     shots = []
 
     def grab(t, info):

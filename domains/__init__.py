@@ -64,3 +64,35 @@ def domain_check(cfg):
     schema = importlib.import_module(f"domains.{cfg['domain']}.schema")
     if hasattr(schema, "check"):
         schema.check(cfg)
+
+
+def weight_rule(cfg, case, method, m, discriminator=None, seed=0):
+    """A skill-space method's weight rule (learners/weights.py) over its m priors, as stage 04 runs it and stage 05
+    replays it: the method's rule, or uniform over its one prior; the privileged oracle's function of the state
+    from the domain's oracle_weights; a learning rule's net on the domain's weight_features of the scaled
+    observation, if it has them, its init and batches drawn from `seed`."""
+    from infra.config import METHODS  # imported here: the config reads this module before any stage runs
+    from learners import weights
+    rule, domain = METHODS[method]["weights"] or "uniform", get(cfg.domain)
+    oracle = domain.oracle_weights(cfg, case) if rule == "oracle" else None
+    net = weights.net_settings(cfg.rl, domain.obs_scale(cfg.env), getattr(domain, "weight_features", None),
+                               seed=seed) if rule in weights.LEARNING_RULES else None
+    return weights.make_rule(rule, m, discriminator=discriminator, oracle=oracle, bayes_decay=cfg.rl.bayes_decay,
+                             bayes_floor=cfg.rl.bayes_floor, net=net)
+
+
+def weighted_prior_rule(cfg, case, method):
+    """(the case's prior shapes, weight rule) of a method with the weighted-prior start, else None: what stage 05
+    replays its policy with (rollout.deterministic_actor loads the rule's state from the run's checkpoint). The
+    discriminator is loaded only when the method has one."""
+    from infra import artifacts
+    from infra.config import METHODS
+    from learners import nets
+    spec = METHODS[method]
+    if spec["start"] != "weighted_prior":
+        return None
+    shapes, disc = list(cfg.cases[case]), None
+    if spec["discriminator"]:
+        disc, _ = nets.load_discriminator(artifacts.require(artifacts.discriminator_path(cfg, case,
+                                                                                      spec["discriminator"])))
+    return shapes, weight_rule(cfg, case, method, len(shapes), disc)

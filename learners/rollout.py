@@ -6,7 +6,7 @@ pi(z|s) every H actions and run skill z through the case's skill decoder (nets.s
 or closed loop at each step's observation; a skill ends early if the episode does). The task weights do
 not change the mean z of a policy that starts as a prior's copy, so no discriminator is needed for those; a
 policy with the weighted-prior start (the _wps methods) reads the weights and the priors at s, so its actor
-tracks the weights as stage 04 does (`weighting`: the method's weight rule, with the state its checkpoint holds).
+tracks the weights as stage 04 does (domains.weighted_prior_rule: the method's weight rule, with the state its checkpoint holds).
 
 An actor is act(obs, k) -> the action at step k of the current decision (k = 0 chooses), with
 act.horizon its decision length: H for skill-space actors, 1 for flat ones.
@@ -68,27 +68,6 @@ def skill_actor(vae, choose):
     return act
 
 
-def weighting(cfg, case, method):
-    """(the case's prior shapes, weight rule) for a method with the weighted-prior start, else None. The rule is
-    stage 04's (its weight_rule, built the same way; deterministic_actor loads its state from the checkpoint):
-    reset(obs) gives the first skill's weights, update(the last skill's obs, actions, next_obs) the next one's. The
-    discriminator is loaded only when the method has one."""
-    import domains  # the domain's oracle_weights and weight_features, as stage 04 reads them
-    spec = METHODS[method]
-    if spec["start"] != "weighted_prior":
-        return None
-    shapes, rule, domain, disc = list(cfg.cases[case]), spec["weights"] or "uniform", domains.get(cfg.domain), None
-    if spec["discriminator"]:
-        folder = case if spec["discriminator"] == "demos" else f"{case}_dynamics"  # stage 04's discriminator_path
-        disc, _ = nets.load_discriminator(artifacts.require(Path(cfg.artifacts_dir) / "discriminator" / folder /
-                                                            "discriminator.pt"))
-    oracle = domain.oracle_weights(cfg, case) if rule == "oracle" else None
-    net = weights.net_settings(cfg.rl, domain.obs_scale(cfg.env), getattr(domain, "weight_features", None)) \
-        if rule in weights.LEARNING_RULES else None
-    return shapes, weights.make_rule(rule, len(shapes), discriminator=disc, oracle=oracle,
-                                     bayes_decay=cfg.rl.bayes_decay, bayes_floor=cfg.rl.bayes_floor, net=net)
-
-
 def weighted_prior_actor(vae, policy, priors, rule):
     """The actor of a weighted-prior-start policy (nets.WeightedPriorPolicy): at each decision, the mean z of pi at
     the priors' Gaussians and the weights there; the weights are rule.reset(obs) at an episode's start (act.reset(),
@@ -125,8 +104,8 @@ def deterministic_actor(checkpoint, method, skill_model=None, weights_at=None):
     """The run's deterministic actor: tanh(mean) every step (flat) or the skill of the mean z every H steps.
 
     checkpoint: a stage-04 checkpoint.pt as loaded (ckpt["agent"]["policy"] is the policy's state_dict
-    for both kinds); skill_model: nets.load_skill_model's dict, for skill-space methods; weights_at: `weighting`'s
-    (prior shapes, rule), for the weighted-prior start."""
+    for both kinds); skill_model: nets.load_skill_model's dict, for skill-space methods; weights_at: (prior shapes, rule)
+    of domains.weighted_prior_rule, for the weighted-prior start."""
     flat = METHODS[method]["learner"] == "flat"
     if METHODS[method]["start"] == "weighted_prior":
         state = checkpoint["agent"]["policy"]

@@ -159,12 +159,12 @@ def test_stage05s_actor_of_the_weighted_prior_start_is_stage04s_evaluation(metho
     cfg = config.load("smoke", [f"artifacts_dir={run.parents[3]}"])
     skill_model = nets.load_skill_model(run.parents[3] / SKILLS)
     act = rollout.deterministic_actor(rollout.load_checkpoint(run / "checkpoint.pt"), method, skill_model,
-                                      rollout.weighting(cfg, CASE, method))
+                                      domains.weighted_prior_rule(cfg, CASE, method))
     env = domains.get(cfg.domain).make_env(CASE, cfg.env)
     ep = rollout.episode(env, act, artifacts.eval_reset_seeds(cfg.seed, 1)[0])
     last = pd.read_csv(run / "eval.csv").iloc[-1]
     assert ep["return"] == pytest.approx(last["eval_return"], abs=1e-9) and ep["success"] == last["eval_success_rate"]
-    assert rollout.weighting(cfg, CASE, "mprrl_adaptive") is None  # a prior-copy start needs no weights
+    assert domains.weighted_prior_rule(cfg, CASE, "mprrl_adaptive") is None  # a prior-copy start needs no weights
 
 
 @pytest.mark.parametrize("method", [m for m in METHODS if config.METHODS[m]["weights"]])

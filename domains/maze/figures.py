@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Circle, Patch, Rectangle
 
+import domains
 from domains.maze import domain as maze, expert as ex, layouts
 from domains.maze.env import SUCCESS_RADIUS, MazeEnv
 from infra import artifacts
@@ -217,7 +218,7 @@ def method_actor(cfg, case, method, run, skill_models):
             skill_models[path] = nets.load_skill_model(path)
         skill_model = skill_models[path]
     return rollout.deterministic_actor(rollout.load_checkpoint(checkpoint), method, skill_model,
-                                       rollout.weighting(cfg, case, method))
+                                       domains.weighted_prior_rule(cfg, case, method))
 
 
 def method_paths(cfg, case, runs, env, reset_seed):
@@ -285,12 +286,6 @@ def trajectory_markdown(case, found):
 
 
 # ---- the task weights along one trajectory ----
-def discriminator_path(cfg, case):
-    """The discriminator WEIGHTS_METHOD reads (stage 04's discriminator_path of its kind)."""
-    folder = case if METHODS[WEIGHTS_METHOD]["discriminator"] == "demos" else f"{case}_dynamics"
-    return Path(cfg.artifacts_dir) / "discriminator" / folder / "discriminator.pt"
-
-
 def weighted_episode(env, act, discriminator, m, reset_seed):
     """Stage 04's deterministic skill episode with the weights it computes: uniform for the first skill, then
     weights.next_skill_weights on each skill's transitions for the next. The weights do not change the mean z,
@@ -322,7 +317,7 @@ def weighted_trajectory(cfg, case, runs, reset_seed):
     run = best_run(runs.get((case, WEIGHTS_METHOD), []))
     if run is None:
         return f"no complete, evaluated {WEIGHTS_METHOD} run of {case}"
-    disc_path = discriminator_path(cfg, case)
+    disc_path = artifacts.discriminator_path(cfg, case, METHODS[WEIGHTS_METHOD]["discriminator"])
     if not disc_path.exists():
         return f"no discriminator {disc_path} (made by {artifacts.MADE_BY['discriminator']})"
     act = method_actor(cfg, case, WEIGHTS_METHOD, run, {})
