@@ -217,9 +217,12 @@ def _skill(priors, weights=None, regularizer="weighted_kl", discriminator=None, 
 
 def _wps(base):
     """The method `base` with the weighted-prior start (beyond the paper): pi(z|s) = pi*(w(s), priors at s) + a
-    residual MLP, so it follows the weights from the first episode and the regulariser acts on the residual only."""
-    return {**METHODS[base], "start": "weighted_prior", "what": f"as {base}, the policy starts at the weighted prior "
-            "(pi* of the weights and priors at s + a residual MLP; beyond the paper)"}
+    residual MLP, so it follows the weights from the first episode, and the regulariser, KL(pi || pi*), acts on the
+    residual only. The product-prior form: the weighted KL's floor c(s) would enter the critic's value and pay the
+    agent for states where the weights are sure (c = 0), a shut gate among them (docs/method.md, issue 28's fix)."""
+    return {**METHODS[base], "start": "weighted_prior", "regularizer": "product_prior",
+            "what": f"as {base}, the policy starts at the weighted prior (pi* of the weights and priors at s + a residual "
+                    "MLP; regularised by KL(pi || pi*); beyond the paper)"}
 
 
 METHODS = {
