@@ -141,28 +141,27 @@ def method_inputs(cfg, case, method):
 def run_settings(cfg, case, method, k):
     """What a run's numbers depend on besides its input models: (settings, code files).
 
-    rl.seeds and rl.methods only choose runs, so they are left out, and so are the Bayes filter's settings
-    but for its method; plots, skills etc. reach a run only through the model files, whose bytes are hashed.
+    rl.seeds and rl.methods only choose runs, so they are left out, and so are a weight rule's own settings
+    (weights.RULE_KEYS) but for the methods with that rule; plots, skills etc. reach a run only through the model
+    files, whose bytes are hashed.
     What the method is (config.METHODS) and its alpha bound are settings too: infra/config.py, where both are
     defined, is not hashed."""
-    bayes_only = () if METHODS[method]["weights"] == "bayes" else ("bayes_decay", "bayes_floor")
-    net_only = () if METHODS[method]["weights"] in weights.LEARNING_RULES else NET_KEYS
-    rl = {key: v for key, v in cfg.rl.items() if key not in ("seeds", "methods", *bayes_only, *net_only)}
+    rule = METHODS[method]["weights"]
+    own = weights.RULE_KEYS.get(rule, ())
+    others = [key for keys in weights.RULE_KEYS.values() for key in keys if key not in own]  # other rules' settings
+    rl = {key: v for key, v in cfg.rl.items() if key not in ("seeds", "methods", *others)}
     settings = {"seed": cfg.seed, "case": case, "priors": cfg.cases[case], "method": method, "k": k,
                 "env": cfg.env.to_dict(), "rl": rl, "method_spec": METHODS[method],
                 "max_alpha": config.alpha_bound(cfg.rl, method)}
     code = [__file__, sac.__file__, fastmlp.__file__, nets.__file__, weights.__file__,
             domains.__file__]  # domains.weight_rule builds the run's weight rule
-    domain, rule = domains.get(cfg.domain), METHODS[method]["weights"]
+    domain = domains.get(cfg.domain)
     # what oracle_weights runs: the oracle method's weights, and every per-task method's w_oracle_agreement column
     oracle = domain.CODE["oracle"] if rule == "oracle" or oracle_diagnostic(domain, method) else []
     features = domain.CODE.get("features", []) if rule in weights.LEARNING_RULES else []  # weight_features
     return settings, code + domain.CODE["env"] + list(dict.fromkeys(oracle + features))
 
 
-# The learned state weights' settings (weights.net_settings): in the fingerprints of those methods only.
-NET_KEYS = ("weight_net_hidden", "weight_net_lr", "weight_net_steps", "weight_net_batch_size", "evidence_llr_floor",
-            "evidence_discount", "local_evidence_window")
 
 
 def oracle_diagnostic(domain, method):
@@ -369,11 +368,11 @@ def evaluate(cfg, env, agent, method, models):
 
 
 def replay_batch(buffer, batch_size, fresh_rule=None):
-    """A replay batch; with fresh_rule (a learning rule, weights.LEARNING_RULES: its w(s) moves as its net learns)
+    """A replay batch; with fresh_rule (weights.FRESH_RULES: its w(s) moves as its net or the critic learns)
     its w and next_w are today's w(s) and w(s'), not those stored at collection. The paper's rules pass None."""
     b = buffer.sample(batch_size)
     if fresh_rule is not None:
-        b["w"], b["next_w"] = fresh_rule.weights_at(b["obs"]), fresh_rule.weights_at(b["next_obs"])
+        b["w"], b["next_w"] = fresh_rule.batch_weights(b)
     return b
 
 
@@ -435,6 +434,8 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
         artifacts.remove_checked(ckpt_path)
     artifacts.save_config(cfg, run_dir)
     agent, fields = make_agent(cfg, method, models)
+    if METHODS[method]["weights"] in weights.CRITIC_RULES:  # the rule reads the agent's critic
+        models["rule"].attach(agent.critic, lambda obs: prior_stats(models, obs)[0])
     buffer = sac.ReplayBuffer(r.buffer_size, fields)
     env = domain.make_env(case, cfg.env)
     prior_shapes = list(cfg.cases[case])
@@ -453,13 +454,17 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
 
     updates_per = r.skill_updates_per_step if learner == "skill" else r.flat_updates_per_step
     episode_logs = []  # what the learner's updates return during the current episode (0-d tensors)
-    fresh_rule = models["rule"] if METHODS[method]["weights"] in weights.LEARNING_RULES else None
+    fresh_rule = models["rule"] if METHODS[method]["weights"] in weights.FRESH_RULES else None
+    rule_learns = hasattr(models.get("rule"), "learn")  # ASPiRe's weight module: a step after each SAC update
 
     def on_step(n):  # after each stored transition: updates once warm-up is over
         if state["episode"] >= r.warmup_episodes:
             with torch.enable_grad():  # the episode itself runs under no_grad
                 for _ in range(updates_per * n):
-                    episode_logs.append(agent.update(replay_batch(buffer, r.batch_size, fresh_rule)))
+                    batch = replay_batch(buffer, r.batch_size, fresh_rule)
+                    episode_logs.append(agent.update(batch))
+                    if rule_learns:
+                        models["rule"].learn(batch)
             state["updates"] += updates_per * n
 
     # -- the training loop: one episode at a time, checkpoints at episode boundaries --
@@ -481,7 +486,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
         row = {"episode": e, "env_steps": state["env_steps"], "return": ep["return"], "success": int(ep["success"]),
                **{key: ep[key] for key in env.EPISODE_INFO}}
         for i, s in enumerate(prior_shapes):  # mean weight of each prior shape over the episode's skills
-            row[f"w_{s}"] = float(ep["w"][i]) if method.startswith("mprrl") else math.nan
+            row[f"w_{s}"] = float(ep["w"][i]) if METHODS[method]["priors"] == "per_task" else math.nan
         if hasattr(domain, "oracle_weights"):  # G7: the weights' mass on the oracle's prior (NaN but per-task)
             row["w_oracle_agreement"] = ep.get("w_oracle_agreement", math.nan)
         row["alpha"], row["kl"] = float(agent.log_alpha.detach().exp()), ep["kl"]

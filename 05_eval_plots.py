@@ -323,10 +323,10 @@ def style_of(methods):
     solid, `_pp` dash-dot with a hollow marker, anything else dashed)."""
     styles, unknown = {}, [m for m in methods if m not in STYLE]
     for k, method in enumerate(unknown):
-        product = "_pp" in method
+        product, multi_prior = "_pp" in method, config.METHODS[method]["priors"] == "per_task"
         styles[method] = dict(color=EXTRA_COLOURS[k % len(EXTRA_COLOURS)],
                               marker=next((mk for w, mk in WEIGHTING_MARKERS.items() if w in method), "h"),
-                              linestyle="-." if product else "-" if method.startswith("mprrl") else "--",
+                              linestyle="-." if product else "-" if multi_prior else "--",
                               **({"markerfacecolor": "white"} if product else {}))
     return {m: STYLE.get(m) or styles[m] for m in methods}
 

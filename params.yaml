@@ -61,6 +61,14 @@ rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and fla
   evidence_llr_floor: 0.05   # epsilon of each transition's LLR, log((1 - eps) softmax D + eps/m) + log m: rl.bayes_floor's value (SPEC 12), so one confident wrong transition costs at most log(m/eps) = 4.1 nats at m = 3 and no step dominates a 50-step sum
   evidence_discount: 0.98    # gamma_e of evidence-to-go E <- LLR + gamma_e E(s'), per env step (SPEC 12's prototype): a horizon of 1/(1 - 0.98) = 50 steps, about one room crossing in the maze (H = 10 steps span a cell)
   local_evidence_window: 10  # mprrl_learned_w: transitions of LLR summed ahead of s (SPEC 12's prototype: the next 10, one skill)
+  critic_w_temperature: 1.0  # mprrl_critic_w: tau in units of the batch's spread of V across priors (SPEC 12's prototype), not tuned
+  aspire_hidden: [128, 128, 128]  # aspire: its weight actor's MLP; ASPiRe's without BatchNorm (its published run: [128]*7 with BatchNorm; docs/method.md)
+  aspire_lr: 3.0e-4          # aspire: Adam rate of the weight actor (ASPiRe's weight_lr)
+  aspire_temperature: 0.1    # aspire: w = softmax(f(s) / T) (ASPiRe's --temperature)
+  aspire_samples: 20         # aspire: composite-prior samples per state in its loss (ASPiRe's n_samples)
+  aspire_lambda: 1.0         # aspire: weight of mean_i (w_i - 1/m)^2 in its loss (ASPiRe's lamda)
+  aspire_lambda_min: 1.0e-3  # aspire: lambda's annealed floor, as a fraction of lambda (ASPiRe's min_coef)
+  aspire_anneal_updates: 10000  # aspire: updates over which lambda falls linearly to its floor (ASPiRe's maze max_updates)
   skill_time_limit_done: true  # skill-space methods store the episode's last transition as done at the time limit, as SPiRL's sampler does (v1: false, bootstrap); flat SAC always bootstraps there (SB3)
   policy_min_log_std: -10.0  # floor of pi(z|s)'s log std, SPiRL's clamp [-10, 2] (v1: -2, the prior's floor, copied with its weights)
   target_entropy: -8.0       # flat SAC target entropy (-|A|)
@@ -244,7 +252,8 @@ profiles:
     gates: {episodes: 2}       # the gates' code paths, not their values
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                    mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, mprrl_bayes_w, spirl, spirl_oracle, sac, bc_sac,
-                   mprrl_uniform_wps, mprrl_adaptive_wps, mprrl_evidence_w, mprrl_learned_w, mprrl_evidence_w_wps],  # every method the peg has (no oracle_weights)
+                   mprrl_uniform_wps, mprrl_adaptive_wps, mprrl_evidence_w, mprrl_learned_w, mprrl_evidence_w_wps,
+                   mprrl_critic_w, aspire, mprrl_bayes_w_wps, mprrl_learned_w_wps, mprrl_critic_w_wps, aspire_wps],  # every method the peg has (no oracle_weights)
          seeds: 1, episodes: 3, warmup_episodes: 1, skill_updates_per_step: 2, batch_size: 32, eval_period: 2, eval_episodes: 1, checkpoint_period: 1, critic_hidden: [32, 32],
          residual_hidden: [32, 32]}  # every method in seconds
     maze:
@@ -255,7 +264,8 @@ profiles:
       rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                      mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, mprrl_bayes_w, mprrl_oracle_w, spirl, spirl_oracle, sac,
                      bc_sac, mprrl_uniform_wps, mprrl_adaptive_wps, mprrl_oracle_w_wps, mprrl_evidence_w,
-                     mprrl_learned_w, mprrl_evidence_w_wps]}  # every method: the shared list and the maze's privileged oracle weights
+                     mprrl_learned_w, mprrl_evidence_w_wps, mprrl_critic_w, aspire, mprrl_bayes_w_wps,
+                     mprrl_learned_w_wps, mprrl_critic_w_wps, aspire_wps]}  # every method: the shared list and the maze's privileged oracle weights
     peg:
       artifacts_dir: artifacts_smoke/peg
       results_dir: artifacts_smoke/peg/results

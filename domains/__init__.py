@@ -70,15 +70,18 @@ def weight_rule(cfg, case, method, m, discriminator=None, seed=0):
     """A skill-space method's weight rule (learners/weights.py) over its m priors, as stage 04 runs it and stage 05
     replays it: the method's rule, or uniform over its one prior; the privileged oracle's function of the state
     from the domain's oracle_weights; a learning rule's net on the domain's weight_features of the scaled
-    observation, if it has them, its init and batches drawn from `seed`."""
+    observation, if it has them, its init and batches drawn from `seed` (ASPiRe's weight net too: all of the scaled
+    observation, as its code's). The critic rules (weights.CRITIC_RULES) get the agent's critic later (attach)."""
     from infra.config import METHODS  # imported here: the config reads this module before any stage runs
     from learners import weights
     rule, domain = METHODS[method]["weights"] or "uniform", get(cfg.domain)
     oracle = domain.oracle_weights(cfg, case) if rule == "oracle" else None
     net = weights.net_settings(cfg.rl, domain.obs_scale(cfg.env), getattr(domain, "weight_features", None),
                                seed=seed) if rule in weights.LEARNING_RULES else None
+    aspire = weights.aspire_settings(cfg.rl, domain.obs_scale(cfg.env), seed=seed) if rule == "aspire" else None
     return weights.make_rule(rule, m, discriminator=discriminator, oracle=oracle, bayes_decay=cfg.rl.bayes_decay,
-                             bayes_floor=cfg.rl.bayes_floor, net=net)
+                             bayes_floor=cfg.rl.bayes_floor, net=net, critic_temperature=cfg.rl.critic_w_temperature,
+                             aspire=aspire)
 
 
 def weighted_prior_rule(cfg, case, method):

@@ -203,7 +203,8 @@ DISCRIMINATOR_SCHEMA = {
 #   priors    per_task (one per prior task, task weights) | pooled | oracle (the target's own) | none
 #   weights   the weight rule (learners/weights.py RULES): adaptive | hardmax | uniform (the paper's), bayes |
 #             oracle (privileged: the domain's oracle_weights) | evidence | learned (w(s), a net trained across
-#             episodes: LEARNING_RULES); None for one prior or flat
+#             episodes: LEARNING_RULES) | critic | aspire (w(s) from the agent's critic: CRITIC_RULES); None for one
+#             prior or flat
 #   regularizer  weighted_kl (the paper's Gamma) | product_prior (KL to the weighted product of priors)
 #   discriminator  demos (trained on the experts' demos) | dynamics (on one shared probe policy's transitions)
 #   start     how pi(z|s) starts: prior_copy (a copy of one prior's network, rl.policy_init: the pooled prior for
@@ -221,8 +222,8 @@ def _wps(base):
     residual only. The product-prior form: the weighted KL's floor c(s) would enter the critic's value and pay the
     agent for states where the weights are sure (c = 0), a shut gate among them (docs/method.md, issue 28's fix)."""
     return {**METHODS[base], "start": "weighted_prior", "regularizer": "product_prior",
-            "what": f"as {base}, the policy starts at the weighted prior (pi* of the weights and priors at s + a residual "
-                    "MLP; regularised by KL(pi || pi*); beyond the paper)"}
+            "what": f"as {base}, the policy starts at the weighted prior (pi* of the weights and priors at s + a "
+                    "residual MLP; regularised by KL(pi || pi*); beyond the paper)"}
 
 
 METHODS = {
@@ -253,6 +254,12 @@ METHODS = {
     "mprrl_learned_w": _skill("per_task", "learned", discriminator="dynamics",
                               what="beyond the paper: weighted KL, w(s) = softmax g(s) fitted to softmax of the dynamics "
                                    "discriminator's evidence over the next transitions (SPEC 12's local reference)"),
+    "mprrl_critic_w": _skill("per_task", "critic",
+                             what="beyond the paper: weighted KL, w(s) = softmax over priors of the critic's value of "
+                                  "each prior's mean skill at s (in the spirit of CUP; SPEC 12)"),
+    "aspire": _skill("per_task", "aspire",
+                     what="peer (ASPiRe, Xu et al. 2022): weighted KL (its raw_kl form), w(s) its adaptive weight "
+                          "module, trained on the critic's value of the composite prior; the kit's learner around it"),
     "spirl": _skill("pooled", what="SPiRL: one prior on the pooled prior-shape demos"),
     "spirl_oracle": _skill("oracle", what="SPiRL with the target shape's own skill model and prior"),
     "sac": dict(learner="flat", priors="none", weights=None, regularizer=None, discriminator=None,
@@ -265,6 +272,8 @@ METHODS["mprrl_uniform_wps"] = _wps("mprrl_uniform")
 METHODS["mprrl_adaptive_wps"] = _wps("mprrl_adaptive")
 METHODS["mprrl_oracle_w_wps"] = _wps("mprrl_oracle_w")  # gate G6: the learner with the right weights (privileged)
 METHODS["mprrl_evidence_w_wps"] = _wps("mprrl_evidence_w")  # gate G7's candidate: non-privileged weights of s
+for _base in ("mprrl_bayes_w", "mprrl_learned_w", "mprrl_critic_w", "aspire"):
+    METHODS[f"{_base}_wps"] = _wps(_base)
 RL_METHODS = tuple(METHODS)
 
 
@@ -308,6 +317,14 @@ RL_SCHEMA = {
     "weight_net_batch_size": Int(1, 65536),
     "evidence_llr_floor": Float(1e-6, 1.0),
     "evidence_discount": Float(0.0, 1.0),
+    "critic_w_temperature": Float(1e-6, 1e6),
+    "aspire_hidden": List(Int(1, 4096), 1, 16),
+    "aspire_lr": Float(1e-7, 1.0),
+    "aspire_temperature": Float(1e-6, 1e6),
+    "aspire_samples": Int(1, 10000),
+    "aspire_lambda": Float(0.0, 1e6),
+    "aspire_lambda_min": Float(0.0, 1.0),
+    "aspire_anneal_updates": Int(1, 10**9),
     "local_evidence_window": Int(1, 10000),
     "skill_time_limit_done": Bool(),
     "policy_min_log_std": Float(-20.0, 1.0),

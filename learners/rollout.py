@@ -96,7 +96,7 @@ def weighted_prior_actor(vae, policy, priors, rule):
         track["actions"].append(skill(obs, k))
         return track["actions"][-1]
     reset()
-    act.horizon, act.reset = vae.horizon, reset
+    act.horizon, act.reset, act.track = vae.horizon, reset, track  # track["w"]: the weights it acts with now
     return act
 
 
@@ -115,7 +115,11 @@ def deterministic_actor(checkpoint, method, skill_model=None, weights_at=None):
         policy.load_state_dict(state)
         shapes, rule = weights_at
         rule.load_state_dict(checkpoint["rule"])  # what it learned across episodes (nothing, for most rules)
-        return weighted_prior_actor(skill_model["vae"], policy.eval(), [skill_model["priors"][s] for s in shapes], rule)
+        priors = [skill_model["priors"][s] for s in shapes]
+        if hasattr(rule, "attach"):  # a rule that reads the run's critic (weights.CRITIC_RULES)
+            rule.attach(sac.twin_q_from_state(checkpoint["agent"]["critic"]),
+                        lambda obs: torch.cat([p(as_batch(obs))[0] for p in priors]))
+        return weighted_prior_actor(skill_model["vae"], policy.eval(), priors, rule)
     policy = policy_from_state(checkpoint["agent"]["policy"], flat)
     if not flat:
         return skill_actor(skill_model["vae"], lambda obs: policy(as_batch(obs))[0])

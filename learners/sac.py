@@ -139,6 +139,15 @@ class TwinQ(nn.Module):
         return self
 
 
+def twin_q_from_state(state):
+    """A TwinQ with the layer sizes of its state_dict, loaded (stage 05 rebuilds a run's critic from its checkpoint)."""
+    ws = [state[f"weights.{l}"] for l in range(sum(k.startswith("weights.") for k in state))]
+    obs_dim = len(state["in_scale"])
+    critic = TwinQ(obs_dim, ws[0].shape[2] - obs_dim, [w.shape[1] for w in ws[:-1]], n_q=ws[0].shape[0])
+    critic.load_state_dict(state)
+    return critic
+
+
 def mlp_layers(seq):
     """[(W, b)] of a `nets.mlp` (Linear, ReLU, ..., Linear): the form learners/fastmlp.py computes."""
     mods = list(seq)

@@ -33,6 +33,17 @@ no single step dominates a sum over many. The targets:
             soft-label cross-entropy towards softmax L_t (SPEC 12's measured reference)
 Monte-Carlo rather than TD: the targets are fixed numbers of stored data, so g chases no target of its own (no
 bootstrap, no target net) and one regression learns it; the price is waiting for an episode's end, at most T steps.
+Weights that read the agent's critic Q (CRITIC_RULES; stage 04 attaches the critic once the agent exists):
+  critic  (in the spirit of CUP, Zhang et al. 2022) w(s) = softmax_i V_i(s) / tau, V_i(s) = min_j Q_j(s, mu_i(s)) the
+          critic's value of prior i's mean skill at s; tau = temperature x the spread of V across the priors (their
+          std, averaged over the latest SAC batch's states), so w does not depend on Q's scale; uniform until then
+  aspire  ASPiRe's adaptive weight module (Xu et al., NeurIPS 2022; real-stanford/ASPiRe, rl/component/weight_policy.py
+          and rl/agents/composite_ac.py): w(s) = softmax(f(s) / T), an MLP of the scaled observation trained after every
+          SAC update by one Adam step on  -E_eps[min_j Q_j(s, z)] + lambda_t mean_i (w_i - 1/m)^2,  z = mu* + sigma* eps
+          a sample of the composite prior pi*(w(s)) (ASPiRe learns a decoder for the minimiser of sum_i w_i KL(q || p_i);
+          for Gaussians it is the product prior, used here exactly), lambda_t annealed linearly from lambda to lambda_min
+          over a number of its updates. ASPiRe's settings are in params.yaml (rl.aspire_*) with what was changed
+Their weights move as training goes, as the learning rules' do (FRESH_RULES): every SAC batch's w, w' are recomputed.
 Evaluation episodes run a learning rule under `frozen`: it acts, but stores and learns nothing.
 """
 import contextlib
@@ -43,8 +54,10 @@ import torch
 from learners import nets
 
 MODES = ("adaptive", "hardmax", "uniform")  # the paper's rules (task_weights)
-LEARNING_RULES = ("evidence", "learned")  # w(s) a net trained across episodes: weights stored at collection go stale
-RULES = MODES + ("bayes", "oracle") + LEARNING_RULES
+LEARNING_RULES = ("evidence", "learned")  # w(s) a net trained across episodes on the discriminator's evidence
+CRITIC_RULES = ("critic", "aspire")  # w(s) read from the agent's critic (attach)
+FRESH_RULES = LEARNING_RULES + CRITIC_RULES  # w moves during training: weights stored at collection go stale
+RULES = MODES + ("bayes", "oracle") + LEARNING_RULES + CRITIC_RULES
 
 
 def task_weights(logits, mode):
@@ -197,6 +210,16 @@ def local_evidence(llr, window):
     return cumulative[ends] - cumulative[:len(llr)]
 
 
+# Each rule's own settings of params.yaml's rl section (net_settings, aspire_settings, make_rule's arguments): stage 04
+# hashes them into the fingerprints of that rule's methods only.
+_NET_KEYS = ("weight_net_hidden", "weight_net_lr", "weight_net_steps", "weight_net_batch_size", "evidence_llr_floor",
+             "evidence_discount", "local_evidence_window")
+RULE_KEYS = {"bayes": ("bayes_decay", "bayes_floor"), "evidence": _NET_KEYS, "learned": _NET_KEYS,
+             "critic": ("critic_w_temperature",),
+             "aspire": ("aspire_hidden", "aspire_lr", "aspire_temperature", "aspire_samples", "aspire_lambda",
+                        "aspire_lambda_min", "aspire_anneal_updates")}
+
+
 def net_settings(rl, in_scale, features=None, seed=0):
     """StateWeightNet's settings from params.yaml's rl section (their one reading), the observation's scale, the
     domain's weight_features (None: all of the scaled observation) and the seed of g's init and batches."""
@@ -243,6 +266,10 @@ class StateWeightNet:
 
     def weights(self, obs):
         return self.weights_at(obs)[0].numpy()
+
+    def batch_weights(self, b):
+        """Today's (w(s), w(s')) of a replay batch's states."""
+        return self.weights_at(b["obs"]), self.weights_at(b["next_obs"])
 
     def reset(self, obs):
         self.finish_episode()
@@ -306,6 +333,144 @@ class StateWeightNet:
         self.episode_llr = [np.array(x, dtype=np.float64) for x in state["episode_llr"]]
 
 
+# ---- weights read from the agent's critic (module docstring) ----
+def _uniform_rows(n, m):
+    return torch.full((n, m), 1.0 / m)
+
+
+class CriticRule:
+    """Critic-guided: w(s) = softmax_i V_i(s) / (temperature x spread), V_i(s) = min_j Q_j(s, mu_i(s)).
+
+    attach(critic, prior_means): the agent's twin critic (sac.TwinQ) and a function obs -> the priors' means at s
+    [m, nz] (for acting; a replay batch stores them). Its state across episodes is the spread of the latest batch."""
+
+    def __init__(self, m, temperature):
+        self.m, self.temperature, self.spread = m, temperature, None
+        self.critic = self.prior_means = None
+
+    def attach(self, critic, prior_means):
+        self.critic, self.prior_means = critic, prior_means
+
+    @torch.no_grad()
+    def values(self, obs, prior_mean):
+        """V_i(s) = min_j Q_j(s, mu_i(s)): obs [B, obs_dim], prior_mean [B, m, nz] -> [B, m]."""
+        n, m, nz = prior_mean.shape
+        q = self.critic(obs.repeat_interleave(m, 0), prior_mean.reshape(n * m, nz))
+        return q.min(0).values.view(n, m)
+
+    def weights_from(self, v):
+        if self.spread is None:  # no SAC batch yet: the critic has said nothing
+            return _uniform_rows(len(v), self.m)
+        return torch.softmax(v / (self.temperature * self.spread), -1)
+
+    def batch_weights(self, b):
+        """(w(s), w(s')) of a replay batch under today's critic; the batch sets the spread."""
+        v, next_v = self.values(b["obs"], b["prior_mean"]), self.values(b["next_obs"], b["next_prior_mean"])
+        self.spread = max(float(v.std(-1, correction=0).mean()), 1e-6)
+        return self.weights_from(v), self.weights_from(next_v)
+
+    def weights(self, obs):
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32))[None]
+        return self.weights_from(self.values(x, self.prior_means(obs)[None]))[0].numpy()
+
+    def reset(self, obs):
+        return self.weights(obs)
+
+    def update(self, obs, act, next_obs):
+        return self.weights(np.asarray(next_obs)[-1])
+
+    def state_dict(self):
+        return {"spread": self.spread}
+
+    def load_state_dict(self, state):
+        self.spread = state["spread"]
+
+
+def aspire_settings(rl, in_scale, seed=0):
+    """AspireWeights' settings from params.yaml's rl section (their one reading)."""
+    return dict(in_scale=in_scale, hidden=rl.aspire_hidden, lr=rl.aspire_lr, temperature=rl.aspire_temperature,
+                samples=rl.aspire_samples, lam=rl.aspire_lambda, lam_min=rl.aspire_lambda_min,
+                anneal_updates=rl.aspire_anneal_updates, seed=seed)
+
+
+class AspireWeights:
+    """ASPiRe's adaptive weight module: w(s) = softmax(f(s / in_scale) / temperature), f trained after each SAC update
+    (learn) towards the critic's value of the composite prior's samples (module docstring).
+
+    Its state across episodes: f, its Adam, its own RNG (the samples eps; f's init drawn under a forked global RNG, so
+    the agent's networks get the numbers they get under any other rule) and its update count (lambda's schedule)."""
+
+    def __init__(self, m, in_scale, hidden, lr, temperature, samples, lam, lam_min, anneal_updates, seed):
+        self.m, self.temperature, self.samples = m, temperature, samples
+        self.lam, self.lam_min, self.anneal_updates = lam, lam_min, anneal_updates
+        self.in_scale = torch.as_tensor(np.asarray(in_scale, dtype=np.float32))
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            self.net = nets.mlp(len(self.in_scale), m, hidden)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=lr)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.updates, self.critic = 0, None
+
+    def attach(self, critic, prior_means=None):
+        self.critic = critic
+
+    def soft_weights(self, obs):
+        """softmax(f(s) / T) [B, m], with f's graph (obs [B, obs_dim] torch)."""
+        return torch.softmax(self.net(torch.as_tensor(obs, dtype=torch.float32) / self.in_scale) / self.temperature, -1)
+
+    @torch.no_grad()
+    def weights_at(self, obs):
+        return self.soft_weights(torch.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(-1, len(self.in_scale)))
+
+    def batch_weights(self, b):
+        return self.weights_at(b["obs"]), self.weights_at(b["next_obs"])
+
+    def penalty_scale(self):
+        """lambda_t: lambda_min + (1 - lambda_min) max(M - t, 0) / M of lambda (ASPiRe's linear anneal)."""
+        left = max(self.anneal_updates - self.updates, 0) / self.anneal_updates
+        return self.lam * (self.lam_min + (1 - self.lam_min) * left)
+
+    def loss(self, b):
+        """-E_eps[min_j Q_j(s, mu* + sigma* eps)] + lambda_t mean_i (w_i - 1/m)^2 over the batch's states."""
+        w = self.soft_weights(b["obs"])
+        star_mean, star_log_std = nets.product_prior(b["prior_mean"], b["prior_log_std"], w)
+        eps = torch.randn((self.samples, *star_mean.shape), generator=self.generator)
+        z = (star_mean + star_log_std.exp() * eps).flatten(0, 1)  # [samples x B, nz]
+        q = self.critic(b["obs"].repeat(self.samples, 1), z).min(0).values
+        return -q.mean() + self.penalty_scale() * ((w - 1.0 / self.m) ** 2).mean(-1).mean()
+
+    def learn(self, b):
+        """One Adam step of f on a replay batch (after the SAC update, on its critic), gradients to f only."""
+        params = list(self.net.parameters())
+        with torch.enable_grad():
+            loss = self.loss(b)
+            grads = torch.autograd.grad(loss, params)
+        for p, g in zip(params, grads):
+            p.grad = g
+        self.optimizer.step()
+        self.updates += 1
+        return loss.detach()
+
+    def weights(self, obs):
+        return self.weights_at(obs)[0].numpy()
+
+    def reset(self, obs):
+        return self.weights(obs)
+
+    def update(self, obs, act, next_obs):
+        return self.weights(np.asarray(next_obs)[-1])
+
+    def state_dict(self):
+        return {"net": self.net.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "generator": self.generator.get_state(), "updates": self.updates}
+
+    def load_state_dict(self, state):
+        self.net.load_state_dict(state["net"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+        self.updates = state["updates"]
+
+
 @contextlib.contextmanager
 def frozen(rule):
     """Evaluation episodes: a learning rule acts with its w(s) but neither stores nor learns (others: unchanged)."""
@@ -319,10 +484,12 @@ def frozen(rule):
         rule.learning = True
 
 
-def make_rule(name, m, discriminator=None, oracle=None, bayes_decay=None, bayes_floor=None, net=None):
+def make_rule(name, m, discriminator=None, oracle=None, bayes_decay=None, bayes_floor=None, net=None,
+              critic_temperature=None, aspire=None):
     """The weight rule `name` (RULES) over m prior tasks. adaptive, hardmax, bayes and the learning rules read
     `discriminator`; oracle calls `oracle(obs) -> w [m]`; bayes takes its decay and floor (params.yaml rl.bayes_*);
-    the learning rules their net's settings (net_settings)."""
+    the learning rules their net's settings (net_settings); critic its temperature, aspire its settings
+    (aspire_settings): those two read the agent's critic, attached when the agent exists."""
     needs = {"adaptive": discriminator, "hardmax": discriminator, "bayes": discriminator, "oracle": oracle,
              **{r: discriminator for r in LEARNING_RULES}}
     if name not in RULES:
@@ -334,6 +501,10 @@ def make_rule(name, m, discriminator=None, oracle=None, bayes_decay=None, bayes_
         return UniformRule(m)
     if name == "oracle":
         return OracleRule(oracle)
+    if name == "critic":
+        return CriticRule(m, critic_temperature)
+    if name == "aspire":
+        return AspireWeights(m, **aspire)
     if discriminator.num_tasks != m:
         raise ValueError(f"the discriminator tells {discriminator.num_tasks} tasks apart, the rule weighs {m}")
     if name == "bayes":

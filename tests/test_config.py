@@ -8,6 +8,7 @@ import yaml
 
 from domains import DOMAINS
 from infra import artifacts, cluster, config, run_store
+from learners import weights
 from conftest import ROOT, STAGES, run_stage
 
 
@@ -158,10 +159,8 @@ V2_NEW_KEYS = {"domain": "peg", "card_cases": {}, "skills.decoder": "open_loop",
                "demos.rim_yaw_tolerance": None, "rl.alpha_target": "divergence", "rl.multi_prior_max_alpha": None,
                "skills.fit_min_channel_sum": None, "env.observe_setpoint": False, "demos.probe": "spiral",
                **{f"demos.probe_{k}": None for k in ("force", "sweep_amplitude", "sweep_rate", "yaw_stiffness")},
-               "rl.residual_hidden": None, "rl.bayes_decay": None, "rl.bayes_floor": None,  # of methods no v1/v2 grid has
-               **{f"rl.{k}": None for k in ("weight_net_hidden", "weight_net_lr", "weight_net_steps",
-                                            "weight_net_batch_size", "evidence_llr_floor", "evidence_discount",
-                                            "local_evidence_window")}}
+               "rl.residual_hidden": None,  # of methods no v1/v2 grid has
+               **{f"rl.{k}": None for keys in weights.RULE_KEYS.values() for k in keys}}
 V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "plots.prior_rollout_episodes": None,
                "rl.skill_time_limit_done": False, "rl.policy_min_log_std": -2.0, "rl.matmul_precision": "fp32",
                "rl.skill_alpha_lr": 3.0e-3, "plots.video_every": None, "plots.video_width": None, **V2_NEW_KEYS}
@@ -171,11 +170,11 @@ WHERE = ("profile", "artifacts_dir", "results_dir")  # keys that say where a run
 # Keys that only one method reads (stage 04 leaves them out of every other run's fingerprint): new since a committed
 # grid without that method, they change none of its results.
 # Settings only some methods read: {key: those methods}. A grid without them may predate the key.
-METHOD_ONLY_KEYS = {"rl.bayes_decay": {"mprrl_bayes_w"}, "rl.bayes_floor": {"mprrl_bayes_w"},
-                    "rl.residual_hidden": {m for m, spec in config.METHODS.items() if spec["start"] == "weighted_prior"},
-                    **{f"rl.{k}": {m for m, spec in config.METHODS.items() if spec["weights"] in ("evidence", "learned")}
-                       for k in ("weight_net_hidden", "weight_net_lr", "weight_net_steps", "weight_net_batch_size",
-                                 "evidence_llr_floor", "evidence_discount", "local_evidence_window")}}
+_WPS = {m for m, spec in config.METHODS.items() if spec["start"] == "weighted_prior"}
+METHOD_ONLY_KEYS = {"rl.residual_hidden": _WPS,
+                    **{f"rl.{k}": {m for m, spec in config.METHODS.items()
+                                   if k in weights.RULE_KEYS.get(spec["weights"], ())}
+                       for keys in weights.RULE_KEYS.values() for k in keys}}
 
 
 def recorded_config(folder):
@@ -253,7 +252,7 @@ def test_the_alpha_bound_binds_the_multi_prior_methods_only():
     assert rl.max_alpha is None and rl.multi_prior_max_alpha == 1.0
     bounded = {m for m in config.RL_METHODS if config.METHODS[m]["learner"] == "skill"
                and config.alpha_bound(rl, m) < math.inf}
-    assert bounded == {m for m in config.RL_METHODS if m.startswith("mprrl_")}
+    assert bounded == {m for m in config.RL_METHODS if config.METHODS[m]["priors"] == "per_task"}
     assert config.alpha_bound(rl, "mprrl_hardmax_pp") == 1.0 and config.alpha_bound(rl, "spirl") == math.inf
     v1 = config.load("v1").rl
     assert {config.alpha_bound(v1, m) for m in v1.methods if config.METHODS[m]["learner"] == "skill"} == {10.0}

@@ -49,6 +49,12 @@ ALLOWED = {
     "mprrl_evidence_w": [SKILLS, DISCRIMINATOR["dynamics"]],
     "mprrl_learned_w": [SKILLS, DISCRIMINATOR["dynamics"]],
     "mprrl_evidence_w_wps": [SKILLS, DISCRIMINATOR["dynamics"]],
+    "mprrl_critic_w": [SKILLS],  # the critic is the run's own
+    "aspire": [SKILLS],
+    "mprrl_bayes_w_wps": [SKILLS, DISCRIMINATOR["dynamics"]],
+    "mprrl_learned_w_wps": [SKILLS, DISCRIMINATOR["dynamics"]],
+    "mprrl_critic_w_wps": [SKILLS],
+    "aspire_wps": [SKILLS],
 }
 WPS = [m for m in METHODS if config.METHODS[m]["start"] == "weighted_prior"]  # log kl_weighted_prior too
 PROGRESS_COLUMNS = ["episode", "env_steps", "return", "success", "insertion_depth"] + \
@@ -117,7 +123,7 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
     assert len(evals) >= 1 and evals["eval_success_rate"].between(0, 1).all()
     assert summary["final_eval_success_rate"] == evals["eval_success_rate"].iloc[-1]
     w = progress[[f"w_{s}" for s in PRIORS]]
-    if method.startswith("mprrl"):
+    if config.METHODS[method]["priors"] == "per_task":
         np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-5)
         assert progress["kl"].notna().all()
     else:
@@ -255,7 +261,7 @@ def stop_and_resume_equals_uninterrupted(chain, tmp_path, method, case=CASE, dom
 
 
 @pytest.mark.parametrize("method", ["mprrl_adaptive", "mprrl_bayes_w", "sac", "mprrl_adaptive_wps", "mprrl_learned_w",
-                                    "mprrl_evidence_w_wps"])
+                                    "mprrl_evidence_w_wps", "mprrl_critic_w_wps", "aspire_wps"])
 def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, method):
     art, args, overrides, run, full = stop_and_resume_equals_uninterrupted(smoke_chain, tmp_path, method,
                                                                            force=method == "mprrl_adaptive")

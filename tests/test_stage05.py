@@ -44,7 +44,7 @@ def write_run(run_dir, case, method, seed, complete=True):
                              "success": success.astype(bool), "insertion_depth": 0.025 * success})
     weights = rng.dirichlet(np.ones(len(CASES[case])), EPISODES)  # varying, so a mean is checked
     for i, shape in enumerate(CASES[case]):
-        progress[f"w_{shape}"] = weights[:, i] if method.startswith("mprrl") else np.nan
+        progress[f"w_{shape}"] = weights[:, i] if config.METHODS[method]["priors"] == "per_task" else np.nan
     progress["alpha"] = rng.uniform(0.05, 10.0, EPISODES)
     skill = config.METHODS[method]["learner"] == "skill"
     progress["kl"] = rng.uniform(0.0, 20.0, EPISODES) if skill else np.nan
@@ -466,7 +466,7 @@ def test_diagnostics_recomputed_from_progress_csvs(stage05):
         critic = [np.nanmean(p.critic_loss.to_numpy()[-FINAL:]) for p in progress]
         assert row.final_critic_loss_mean == pytest.approx(np.mean(critic))
         for shape in CASES[case]:
-            expected = np.mean([p[f"w_{shape}"].mean() for p in progress]) if method.startswith("mprrl") else np.nan
+            expected = np.mean([p[f"w_{shape}"].mean() for p in progress]) if config.METHODS[method]["priors"] == "per_task" else np.nan
             np.testing.assert_allclose(row[f"w_{shape}"], expected, rtol=1e-9)
     assert "| method | alpha | D | floor c | weighted KL | Q |" in (results / "results.md").read_text()
 

@@ -293,3 +293,112 @@ def test_a_learning_rules_state_round_trips_through_a_checkpoint(tmp_path, kind)
     for a, b in zip(rule.net.parameters(), restored.net.parameters()):
         assert torch.equal(a, b)
     assert not torch.equal(rule.net[-1].weight, torch.zeros_like(rule.net[-1].weight))
+
+
+# ---- weights read from the agent's critic (CRITIC_RULES) ----
+def tiny_critic(obs_dim=4, nz=2, seed=0):
+    from learners import sac
+    torch.manual_seed(seed)
+    return sac.TwinQ(obs_dim, nz, [8], in_scale=torch.full((obs_dim,), 2.0))
+
+
+def critic_batch(rng, n=6, m=3, obs_dim=4, nz=2):
+    f = lambda *shape: torch.as_tensor(rng.normal(size=shape), dtype=torch.float32)
+    return {"obs": f(n, obs_dim), "next_obs": f(n, obs_dim), "prior_mean": f(n, m, nz), "next_prior_mean": f(n, m, nz),
+            "prior_log_std": 0.3 * f(n, m, nz), "next_prior_log_std": 0.3 * f(n, m, nz)}
+
+
+def test_the_critic_rule_is_the_softmax_of_each_priors_value_over_its_spread():
+    """V_i(s) = min_j Q_j(s, mu_i(s)) by a loop over states and priors; tau = temperature x the batch's mean std of V
+    across priors (population std); w = softmax(V / tau); uniform before any batch."""
+    rng, critic = np.random.default_rng(0), tiny_critic()
+    rule = make_rule("critic", 3, critic_temperature=0.5)
+    rule.attach(critic, lambda obs: torch.zeros(3, 2))
+    np.testing.assert_allclose(rule.reset(np.zeros(4, np.float32)), uniform_weights(3), atol=0)
+    b = critic_batch(rng)
+    w, next_w = rule.batch_weights(b)
+    v = lambda obs, mu: torch.tensor([[float(critic(obs[k:k + 1], mu[k, i:i + 1]).min().detach()) for i in range(3)]
+                                      for k in range(len(obs))])
+    v_s, v_next = v(b["obs"], b["prior_mean"]), v(b["next_obs"], b["next_prior_mean"])
+    spread = float(np.mean(np.std(v_s.numpy(), axis=1)))
+    torch.testing.assert_close(w, torch.softmax(v_s / (0.5 * spread), -1))
+    torch.testing.assert_close(next_w, torch.softmax(v_next / (0.5 * spread), -1))
+    assert rule.state_dict() == {"spread": pytest.approx(spread)}
+    # acting: the priors' means at the state the next skill starts from
+    rule.attach(critic, lambda obs: b["prior_mean"][0])
+    got = rule.update(np.zeros((2, 4)), np.zeros((2, 2)), np.stack([np.zeros(4), b["obs"][0].numpy()]))
+    np.testing.assert_allclose(got, w[0].numpy(), rtol=1e-5)
+
+
+def aspire_rule(seed=0, **kw):
+    settings = dict(in_scale=np.full(4, 2.0, np.float32), hidden=[16], lr=1e-2, temperature=0.5, samples=4, lam=1.0,
+                    lam_min=1e-3, anneal_updates=10, seed=seed)
+    return make_rule("aspire", 3, aspire={**settings, **kw})
+
+
+def test_aspire_anneals_lambda_linearly_and_its_loss_is_the_published_one():
+    rule = aspire_rule(lam=2.0)
+    for t, expected in [(0, 2.0), (5, 2.0 * (1e-3 + (1 - 1e-3) * 0.5)), (10, 2e-3), (50, 2e-3)]:
+        rule.updates = t
+        assert rule.penalty_scale() == pytest.approx(expected)
+    # the loss by hand: w = softmax(f(s / 2) / 0.5); z = mu* + sigma* eps with eps the rule's own draws
+    rng, critic = np.random.default_rng(1), tiny_critic()
+    rule = aspire_rule()
+    rule.attach(critic)
+    b = critic_batch(rng)
+    state = rule.generator.get_state()
+    got = rule.loss(b)
+    w = torch.softmax(rule.net(b["obs"] / 2.0) / 0.5, -1)
+    mu, log_std = nets.product_prior(b["prior_mean"], b["prior_log_std"], w)
+    eps = torch.randn((4, *mu.shape), generator=torch.Generator().set_state(state))
+    q = torch.stack([critic(b["obs"], mu + log_std.exp() * e).min(0).values for e in eps])
+    torch.testing.assert_close(got, -q.mean() + 1.0 * ((w - 1 / 3) ** 2).mean())
+
+
+def test_aspire_moves_its_weights_towards_the_prior_the_critic_values_and_leaves_the_critic_alone():
+    """A critic that pays for skills near prior 0's mean: the weight module learns to weigh prior 0 at every state,
+    its gradients reach f only, and it starts from its own seed without drawing from the global RNG."""
+    rng = np.random.default_rng(2)
+    b = critic_batch(rng, n=64)
+    b["prior_mean"] = torch.tensor([[3.0, 3.0], [-3.0, 0.0], [0.0, -3.0]]).expand(64, 3, 2).clone()
+
+    class NearPriorZero(torch.nn.Module):
+        def forward(self, obs, z):  # [n_q, B]: 0 at prior 0's mean, falling off around it
+            return -((z - 3.0) ** 2).sum(-1).expand(2, -1)
+    torch.manual_seed(5)
+    expected = torch.rand(3)
+    torch.manual_seed(5)
+    rule = aspire_rule()
+    assert torch.equal(torch.rand(3), expected)
+    critic = tiny_critic()
+    before = [p.clone() for p in critic.parameters()]
+    rule.attach(critic)
+    rule.loss(b)  # the real critic builds a graph without touching its parameters' grads
+    rule.attach(NearPriorZero())
+    w0 = rule.batch_weights(b)[0][:, 0].mean()
+    for _ in range(60):
+        rule.learn(b)
+    assert rule.updates == 60 and rule.batch_weights(b)[0][:, 0].mean() > max(0.9, w0 + 0.3)
+    assert all(torch.equal(p, q) and p.grad is None for p, q in zip(critic.parameters(), before))
+
+
+@pytest.mark.parametrize("kind", weights.CRITIC_RULES)
+def test_a_critic_rules_state_round_trips_through_a_checkpoint(tmp_path, kind):
+    from infra import artifacts
+    rng, critic = np.random.default_rng(3), tiny_critic()
+    rule = aspire_rule() if kind == "aspire" else make_rule("critic", 3, critic_temperature=1.0)
+    rule.attach(critic, lambda obs: torch.zeros(3, 2))
+    batches = [critic_batch(rng) for _ in range(3)]
+    for b in batches[:2]:
+        rule.batch_weights(b)
+        if kind == "aspire":
+            rule.learn(b)
+    artifacts.save_torch_checked(tmp_path / "ckpt.pt", {"rule": rule.state_dict()})
+    restored = aspire_rule(seed=9) if kind == "aspire" else make_rule("critic", 3, critic_temperature=1.0)
+    restored.load_state_dict(artifacts.load_torch_checked(tmp_path / "ckpt.pt")["rule"])
+    restored.attach(critic, lambda obs: torch.zeros(3, 2))
+    for r in (rule, restored):
+        if kind == "aspire":
+            r.learn(batches[2])
+    for a, b in zip(rule.batch_weights(batches[2]), restored.batch_weights(batches[2])):
+        assert torch.equal(a, b)
