@@ -533,13 +533,16 @@ def decided_cell(verdict, other):
 def diagnostics_table(cfg, runs):
     """Per case and method, the learner over the last plots.final_episodes training episodes: alpha,
     the regularised divergence (the updates' batch mean), the floor c of the weighted KL, the weighted
-    KL at the visited states, critic loss and Q; and the mean weight on each prior over all episodes."""
+    KL at the visited states, critic loss and Q, and on a domain that logs it the weights' agreement with the
+    oracle's (w_oracle_agreement, gate G7's measurement on the training states); and the mean weight on each
+    prior over all episodes."""
     rows = []
+    agreement = any("w_oracle_agreement" in r.progress for seed_runs in runs.values() for r in seed_runs)
     for (case, method), seed_runs in runs.items():
         if not seed_runs:
             continue
         row = dict(case=case, method=method, n_seeds=len(seed_runs))
-        for key in ("alpha", "divergence", "floor", "kl", "critic_loss", "q"):
+        for key in ("alpha", "divergence", "floor", "kl", "critic_loss", "q") + (("w_oracle_agreement",) * agreement):
             tail = [nanmean_or_nan(r.progress[key].to_numpy(float)[-cfg.plots.final_episodes:])
                     if key in r.progress else np.nan for r in seed_runs]
             row.update(zip((f"final_{key}_mean", f"final_{key}_std"), mean_std(tail)))
@@ -905,18 +908,23 @@ def improvement_section(improvement, case):
 
 
 def diagnostics_section(cfg, diagnostics, case):
-    priors = list(cfg.cases[case])
+    priors, agreement = list(cfg.cases[case]), "final_w_oracle_agreement_mean" in diagnostics
+    weights_note = (" The weights' agreement with the privileged oracle's, sum_i w_i oracle_i at each skill's start "
+                    "(gate G7's measurement; the oracle never acts): for the methods with one prior per task."
+                    if agreement else "")
     lines = [f"Learner, last {cfg.plots.final_episodes} training episodes: alpha (skill-space: weight of the "
              f"divergence, tuned towards delta = {cfg.rl.target_divergence:g}; flat SAC: entropy weight), the "
              f"regularised divergence D (weighted KL or KL to the product prior, batch mean), the floor c = "
              f"sum_i w_i KL(pi*||p_i) of the weighted KL (0 for one prior), the weighted KL at the visited "
-             f"states, Q; mean weight on each prior over all training episodes.", "",
-             "| method | alpha | D | floor c | weighted KL | Q | " + " | ".join(f"w {p}" for p in priors) + " |",
-             "|---|---|---|---|---|---|" + "---|" * len(priors)]
+             f"states, Q; mean weight on each prior over all training episodes.{weights_note}", "",
+             "| method | alpha | D | floor c | weighted KL | Q | " + " | ".join(f"w {p}" for p in priors) + " |"
+             + (" oracle agreement |" if agreement else ""),
+             "|---|---|---|---|---|---|" + "---|" * (len(priors) + agreement)]
     for r in diagnostics[diagnostics.case == case].to_dict("records"):
         cell = lambda key, d=2: fmt(r[f"final_{key}_mean"], r[f"final_{key}_std"], d)
         lines.append(f"| {r['method']} | {cell('alpha')} | {cell('divergence', 1)} | {cell('floor', 1)} | "
-                     f"{cell('kl', 1)} | {cell('q', 1)} | " + " | ".join(fmt(r[f"w_{p}"]) for p in priors) + " |")
+                     f"{cell('kl', 1)} | {cell('q', 1)} | " + " | ".join(fmt(r[f"w_{p}"]) for p in priors) + " |"
+                     + (f" {cell('w_oracle_agreement')} |" if agreement else ""))
     return lines + [""]
 
 

@@ -242,6 +242,7 @@ maze:
     non_target_max_ratio: null   # the absolute bound of G3 decides
     switch_min: 0.7              # G4: the region switch of the learned non-target priors
     discriminator_min: 0.8       # G5: D's held-out accuracy where s' differs between the prior mazes, up to mazes alike there
+    weight_agreement_min: 0.5    # G7 admits a rule's _wps row to the v4 grid: mean sum_i w_i oracle_i >= this on replay and eval states, both cases: a majority on the right prior
 
 profiles:
   # CI smoke test: the whole chain in a few minutes on 2 cores. Numbers shrink, code paths do not.

@@ -21,7 +21,7 @@ import yaml
 
 from infra import numerics
 
-from domains import DOMAINS, domain_check, domain_schema, domain_tasks
+from domains import DOMAINS, domain_check, domain_has_oracle_weights, domain_schema, domain_tasks
 
 ROOT = Path(__file__).resolve().parent.parent
 PARAMS_PATH = ROOT / "params.yaml"
@@ -477,6 +477,11 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
         raise ConfigError(f"card_cases: {sorted(set(cfg.cases) & set(cfg.card_cases))} already a case (the card "
                           "reads every case; card_cases adds targets that have no RL grid)")
     domain_check(cfg)  # the domain's constraints across keys (the maze's geometry)
+    privileged = [m for m in cfg.rl.methods if METHODS[m]["weights"] == "oracle"]
+    if privileged and not domain_has_oracle_weights(cfg.domain):
+        raise ConfigError(f"rl.methods: {', '.join(privileged)} need privileged oracle weights, which domain "
+                          f"{cfg.domain!r} does not define (domains/{cfg.domain}/domain.py oracle_weights); leave "
+                          "them out of rl.methods there")
     cfg["profile"] = profile
     return cfg
 

@@ -257,3 +257,14 @@ def test_the_alpha_bound_binds_the_multi_prior_methods_only():
     v1 = config.load("v1").rl
     assert {config.alpha_bound(v1, m) for m in v1.methods if config.METHODS[m]["learner"] == "skill"} == {10.0}
     assert config.alpha_bound(config.load(overrides=["rl.max_alpha=0.5"]).rl, "mprrl_adaptive") == 0.5
+
+
+def test_a_privileged_method_in_a_domain_without_oracle_weights_is_a_config_error():
+    """Caught where the config resolves (so the Makefile's guard stops before any stage), and each domain's schema
+    says truly whether its domain.py has the hook."""
+    import domains
+    with pytest.raises(config.ConfigError, match="oracle weights"):
+        config.load("default", ["domain=peg", "rl.methods=[mprrl_adaptive, mprrl_oracle_w_wps]"])
+    assert "mprrl_oracle_w" in config.load("smoke", ["domain=maze"]).rl.methods
+    for name in DOMAINS:
+        assert domains.domain_has_oracle_weights(name) == hasattr(domains.get(name), "oracle_weights"), name

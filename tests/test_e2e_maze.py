@@ -1,13 +1,15 @@
 """End to end on the maze: the chain 01 -> 05 on the smoke profile (as `make smoke DOMAIN=maze`), its gate table,
 the maze's own figures, and the leak test: the target maze's demos and probes reach only its oracle."""
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pandas as pd
 import pytest
 import torch
 
-from conftest import identical, run_stage
+from conftest import ROOT, identical, run_stage
 from infra import config
 from infra.artifacts import load_npz, save_npz
 
@@ -141,3 +143,24 @@ def test_target_demos_reach_only_its_oracle(maze, tmp_path):
         assert identical(maze / rel, folder / rel), rel
     proc = run_stage("02_train_vae_priors.py", *args, check=False)
     assert proc.returncode != 0 and f"{CASE}.npz" in proc.stderr + proc.stdout  # only the oracle needs it
+
+
+# ---- the development tool: learner health and gate G7 (domains/maze/health.py) ----
+def test_health_scores_the_oracle_at_one_and_every_rule_between_zero_and_one(maze, tmp_path):
+    """On the smoke chain's _wps runs: the privileged oracle agrees with itself on every replay and evaluation state
+    (exactly 1), each rule's agreement is a weight in [0, 1], the G7 table admits by gates.weight_agreement_min, and
+    the figures are drawn."""
+    out = tmp_path / "health.csv"
+    subprocess.run([sys.executable, "-m", "domains.maze.health", "--profile", "smoke", f"artifacts_dir={maze}",
+                    "--out", str(out), "--figures", str(tmp_path)], cwd=ROOT, check=True, timeout=900)
+    table, gate = pd.read_csv(out), pd.read_csv(tmp_path / "g7.csv")
+    wps = {m for m in CFG.rl.methods if config.METHODS[m]["start"] == "weighted_prior"}
+    assert set(table["method"]) == wps and set(table["case"]) == set(CFG.cases)
+    oracle = table[table.method == "mprrl_oracle_w_wps"]
+    np.testing.assert_allclose(oracle[["agreement_replay", "agreement_eval"]], 1.0, atol=1e-6)
+    assert table[["agreement_replay", "agreement_eval", "success", "success_pi_star"]].stack().between(0, 1).all()
+    scores = gate.drop(columns=["method", "seeds", "admitted"])
+    assert (gate["admitted"] == (scores >= CFG.gates.weight_agreement_min).all(axis=1)).all()
+    for case in CFG.cases:
+        assert_image(tmp_path / f"weights_along_{case}.png")
+        assert_image(tmp_path / f"weight_map_{case}.png")

@@ -14,9 +14,12 @@ For every run under DIR/rl/<case>/<method>/seed<k> with its final checkpoint.pt,
                      carries c pays for being where the weights are sure (the goal pays 1, once)
   kl_residual        KL(pi || pi*), the mean of progress.csv's last 20 episodes
   agreement_early, agreement_late   progress.csv's w_oracle_agreement over the 20 episodes after warm-up and the last 20
-The oracle never acts here: it is read to score the weights, as in stage 04's w_oracle_agreement.
+The oracle never acts here: it is read to score the weights, as in stage 04's w_oracle_agreement. With --figures DIR:
+  weights_along_<case>.png   per method (seed 0), its first evaluation episode's path, each skill's start coloured by
+                             the weight on the oracle's prior there (the oracle's own row: 1 throughout)
+  weight_map_<case>.png      per rule whose weights are a function of the state, that weight over the maze (the ball
+                             at rest at each point), from the run's final state
 """
-import argparse
 import copy
 from collections import Counter
 from pathlib import Path
@@ -32,6 +35,8 @@ from domains.maze.expert import cell_of
 from infra import artifacts, config
 from infra.config import METHODS
 from learners import nets, rollout, sac, weights
+
+MAP_POINTS = 4  # weight_map: points per cell side
 
 
 def zero_residual(checkpoint):
@@ -58,15 +63,25 @@ def recording(act):
 
 
 def evaluate(cfg, case, method, checkpoint, skill_model, env):
-    """(success rate, [(obs, w)] at skill starts, [end cell of each failed episode]) on the fixed eval seeds."""
+    """(success rate, [(obs, w)] at skill starts, [end cell of each failed episode], the first episode's
+    (path [n, 2], skill starts, success)) on the fixed evaluation seeds."""
     act = recording(rollout.deterministic_actor(checkpoint, method, skill_model,
                                                 domains.weighted_prior_rule(cfg, case, method)))
-    successes, ends = [], []
+    successes, ends, first = [], [], None
     for reset_seed in artifacts.eval_reset_seeds(cfg.seed, cfg.rl.eval_episodes):
         successes.append(rollout.episode(env, act, reset_seed)["success"])
         if not successes[-1]:
-            ends.append(env.last)
-    return float(np.mean(successes)), act.starts, ends
+            ends.append(cell_of(env.points[-1], cfg.env))
+        if first is None:  # the first episode's path and skill starts (weights_along)
+            first = (np.array(env.points), list(act.starts), successes[-1])
+    return float(np.mean(successes)), act.starts, ends, first
+
+
+def state_weights(rule, obs, prior_mean):
+    """w(s) [n, m] of a rule of weights.FRESH_RULES at states obs [n, d] (the critic rule: at its last batch's spread)."""
+    if isinstance(rule, weights.CriticRule):
+        return rule.weights_from(rule.values(obs, prior_mean))
+    return rule.weights_at(obs)
 
 
 def replay_weights(method, checkpoint, rule):
@@ -75,16 +90,16 @@ def replay_weights(method, checkpoint, rule):
     data = checkpoint["buffer"]["data"]
     w = data["w"]
     if METHODS[method]["weights"] in weights.FRESH_RULES:
-        w = rule.batch_weights(data)[0]
+        w = state_weights(rule, data["obs"], data["prior_mean"])
     return data["obs"], w, data["prior_mean"], data["prior_log_std"]
 
 
 def run_health(cfg, case, method, run_dir, skill_model):
     checkpoint = rollout.load_checkpoint(run_dir / "checkpoint.pt")
     oracle = maze.oracle_weights(cfg, case)
-    env = EndCell(domains.get("maze").make_env(case, cfg.env), cfg.env)
-    success, starts, ends = evaluate(cfg, case, method, checkpoint, skill_model, env)
-    success_star, _, _ = evaluate(cfg, case, method, zero_residual(checkpoint), skill_model, env)
+    env = Tracked(domains.get("maze").make_env(case, cfg.env))
+    success, starts, ends, first = evaluate(cfg, case, method, checkpoint, skill_model, env)
+    success_star = evaluate(cfg, case, method, zero_residual(checkpoint), skill_model, env)[0]
     _, rule = domains.weighted_prior_rule(cfg, case, method)
     rule.load_state_dict(checkpoint["rule"])
     if hasattr(rule, "attach"):
@@ -97,7 +112,7 @@ def run_health(cfg, case, method, run_dir, skill_model):
     in_stall = np.array([cell_of(o[:2].numpy(), cfg.env) == stall for o in obs])
     progress = pd.read_csv(run_dir / "progress.csv")
     warm = cfg.rl.warmup_episodes
-    return {"case": case, "method": method, "seed": int(run_dir.name.removeprefix("seed")),
+    return rule, first, {"case": case, "method": method, "seed": int(run_dir.name.removeprefix("seed")),
             "agreement_replay": agreement(obs.numpy(), w.numpy() if torch.is_tensor(w) else w),
             "agreement_eval": agreement(*zip(*starts)) if starts else np.nan,
             "success": success, "success_pi_star": success_star,
@@ -109,29 +124,87 @@ def run_health(cfg, case, method, run_dir, skill_model):
             "agreement_late": float(progress["w_oracle_agreement"].tail(20).mean())}
 
 
-class EndCell:
-    """The maze env that remembers the cell of its last step (`last`); rollout.episode logs no extra info."""
+class Tracked:
+    """The maze env that keeps the ball's x, y since its last reset (`points`)."""
 
-    def __init__(self, env, env_cfg):
-        self.env, self.env_cfg, self.EPISODE_INFO = env, env_cfg, ()
+    def __init__(self, env):
+        self.env, self.points, self.EPISODE_INFO = env, [], env.EPISODE_INFO
 
     def reset(self, **kw):
-        return self.env.reset(**kw)
+        obs, info = self.env.reset(**kw)
+        self.points = [obs[:2].copy()]
+        return obs, info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self.last = cell_of(obs[:2], self.env_cfg)
+        self.points.append(obs[:2].copy())
         return obs, reward, terminated, truncated, info
+
+
+# ---- figures ----
+def weights_along(cfg, case, panels, out_dir):
+    """weights_along_<case>.png: panels [(method, points [n, 2], skill starts [(obs, w)], success)]."""
+    import matplotlib.pyplot as plt
+    from domains.maze.figures import PANEL, draw_maze, draw_path
+    from domains.maze.env import MazeEnv
+    env, oracle = MazeEnv(case, cfg.env), maze.oracle_weights(cfg, case)
+    cols = min(len(panels), 3)
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(PANEL * cols, 0.75 * PANEL * rows), layout="constrained",
+                             squeeze=False)
+    for ax, (method, points, starts, success) in zip(axes.flat, panels):
+        on_oracle = np.array([np.dot(w, oracle(o)) for o, w in starts])
+        draw_maze(ax, env, f"{method}: {'success' if success else 'no success'}, mean {on_oracle.mean():.2f}")
+        draw_path(ax, points, success, color="0.4", linewidth=0.8)
+        dots = ax.scatter(*np.array([o[:2] for o, _ in starts]).T, c=on_oracle, cmap="viridis", vmin=0, vmax=1,
+                          s=16, zorder=6, edgecolors="black", linewidths=0.3)
+    for ax in axes.flat[len(panels):]:
+        ax.axis("off")
+    fig.colorbar(dots, ax=axes, fraction=0.02, pad=0.01, label="weight on the oracle's prior at the skill's start")
+    fig.suptitle(f"{case}: each method's deterministic policy (seed 0, final checkpoint) on the first evaluation "
+                 f"episode; a dot is a skill's start", fontsize=8)
+    artifacts.save_figure(Path(out_dir) / f"weights_along_{case}.png", fig, dpi=cfg.plots.dpi)
+    plt.close(fig)
+    env.close()
+
+
+def weight_map(cfg, case, rules, skill_model, out_dir):
+    """weight_map_<case>.png: rules [(method, rule)] whose w is a function of s, the weight on the oracle's prior
+    at rest at MAP_POINTS^2 points per cell."""
+    import matplotlib.pyplot as plt
+    from domains.maze.figures import PANEL, draw_maze
+    from domains.maze.env import MazeEnv
+    env, oracle, (n_rows, n_cols) = MazeEnv(case, cfg.env), maze.oracle_weights(cfg, case), cfg.env.grid_shape
+    xs = np.linspace(-n_cols / 2, n_cols / 2, n_cols * MAP_POINTS, endpoint=False) + 0.5 / MAP_POINTS
+    ys = np.linspace(n_rows / 2, -n_rows / 2, n_rows * MAP_POINTS, endpoint=False) - 0.5 / MAP_POINTS
+    grid = np.array([[x, y, 0.0, 0.0] for y in ys for x in xs], dtype=np.float32)
+    free = np.array([env.grid[r][c] == 0 for r, c in (cell_of(p[:2], cfg.env) for p in grid)])
+    priors = [skill_model["priors"][p] for p in cfg.cases[case]]
+    prior_mean = torch.stack([p(torch.as_tensor(grid))[0] for p in priors], 1)
+    fig, axes = plt.subplots(1, len(rules), figsize=(PANEL * len(rules), 0.75 * PANEL), layout="constrained",
+                             squeeze=False)
+    for ax, (method, rule) in zip(axes.flat, rules):
+        w = state_weights(rule, torch.as_tensor(grid), prior_mean).numpy()
+        on_oracle = np.where(free, [np.dot(wi, oracle(o)) for wi, o in zip(w, grid)], np.nan)
+        draw_maze(ax, env, method)
+        image = ax.imshow(on_oracle.reshape(len(ys), len(xs)), extent=(-n_cols / 2, n_cols / 2, -n_rows / 2,
+                          n_rows / 2), origin="upper", cmap="viridis", vmin=0, vmax=1, alpha=0.85, zorder=3)
+    fig.colorbar(image, ax=axes, fraction=0.02, pad=0.01, label="w on the oracle's prior (ball at rest)")
+    fig.suptitle(f"{case}: the learned w(s) at the end of each run (seed 0)", fontsize=8)
+    artifacts.save_figure(Path(out_dir) / f"weight_map_{case}.png", fig, dpi=cfg.plots.dpi)
+    plt.close(fig)
+    env.close()
 
 
 def main():
     parser = config.make_parser(__doc__)
     parser.add_argument("--methods", nargs="*", default=None, help="methods to read (default: every _wps row found)")
-    parser.add_argument("--out", default=None, help="csv to write (default: print only)")
+    parser.add_argument("--out", default=None, help="csv to write (default: print only); g7.csv beside it")
+    parser.add_argument("--figures", default=None, help="folder for weights_along_<case>.png, weight_map_<case>.png")
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = config.load(args.profile, ["domain=maze", *args.overrides], args.params)
-    rows, skill_models = [], {}
+    rows, skill_models, panels, maps = [], {}, {}, {}
     for run_dir in sorted((Path(cfg.artifacts_dir) / "rl").glob("*/*/seed*")):
         case, method = run_dir.parts[-3:-1]
         if (args.methods and method not in args.methods) or METHODS[method]["start"] != "weighted_prior":
@@ -140,12 +213,36 @@ def main():
             continue
         path = rollout.skill_model_path(cfg, case, method)
         skill_models.setdefault(path, nets.load_skill_model(artifacts.require(path)))
-        rows.append(run_health(cfg, case, method, run_dir, skill_models[path]))
+        rule, first, row = run_health(cfg, case, method, run_dir, skill_models[path])
+        rows.append(row)
+        if row["seed"] == 0:
+            panels.setdefault(case, []).append((method, *first))
+            if METHODS[method]["weights"] in weights.FRESH_RULES:
+                maps.setdefault(case, []).append((method, rule))
         print({k: round(v, 3) if isinstance(v, float) else v for k, v in rows[-1].items()}, flush=True)
+    if args.figures:
+        for case in panels:
+            weights_along(cfg, case, panels[case], args.figures)
+            if case in maps:
+                weight_map(cfg, case, maps[case], skill_models[rollout.skill_model_path(cfg, case, maps[case][0][0])],
+                           args.figures)
     table = pd.DataFrame(rows)
+    print(table.groupby(["case", "method"]).mean(numeric_only=True).round(3).to_string())
+    gate = g7_table(table, cfg.gates.weight_agreement_min)
+    print(gate.to_string(index=False))
     if args.out:
         artifacts.save_csv(Path(args.out), table)
-    print(table.groupby(["case", "method"]).mean(numeric_only=True).round(3).to_string())
+        artifacts.save_csv(Path(args.out).with_name("g7.csv"), gate)
+
+
+def g7_table(table, bar):
+    """Gate G7 per method: the mean over seeds of each case's agreement on replay and evaluation states, and whether
+    the rule is admitted to the v4 grid (gates.weight_agreement_min: every one of them at least `bar`)."""
+    means = table.groupby(["method", "case"])[["agreement_replay", "agreement_eval"]].mean().unstack("case")
+    means.columns = [f"{kind.removeprefix('agreement_')}_{case}" for kind, case in means.columns]
+    means["seeds"] = table.groupby("method")["seed"].nunique()
+    means["admitted"] = (means.drop(columns="seeds") >= bar).all(axis=1)
+    return means.round(3).reset_index()
 
 
 if __name__ == "__main__":

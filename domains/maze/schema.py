@@ -5,6 +5,7 @@ The mazes are data: env.layouts names each one's open gates, and those names are
 """
 from infra.config import Bool, ConfigError, Float, Int, List, Str, _fail
 
+ORACLE_WEIGHTS = True  # domain.py has oracle_weights (G4's room rule): the privileged methods may run here
 GATE_TUPLE = List(Int(0, 1), 4, 4)  # (U1, L1, U2, L2): the upper and lower gate of each wall column, 1 = open
 
 
@@ -55,5 +56,6 @@ SCHEMA = {
     "demos.probe_corr_steps": Int(1, 10000),
     # --- gates: the maze's own (domain.gates) ---
     "gates.switch_min": Float(0.0, 1.0),
+    "gates.weight_agreement_min": Float(0.0, 1.0),
     "gates.scripted_episodes": Int(1, 100000),
 }
