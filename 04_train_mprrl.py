@@ -9,13 +9,17 @@ with what each one is, in infra/config.py METHODS:
                   a Bayes filter over the dynamics discriminator (_bayes_w), the domain's privileged
                   oracle weights (_oracle_w, a diagnostic), and weights w(s) of a net trained across
                   episodes on the dynamics discriminator's evidence-to-go (_evidence_w) or local evidence
-                  (_learned_w); for these the weights of every SAC batch are recomputed from w(s), w(s')
+                  (_learned_w), or w(s) read from the agent's critic (_critic_w); for these the weights of every
+                  SAC batch are recomputed from w(s), w(s')
+  aspire          the peer ASPiRe's adaptive weight module (a net w(s) trained on the critic's value of the composite
+                  prior, a step after every SAC update) inside the mprrl learner
   spirl           skill-space SAC, one prior: the case's pooled prior (m = 1)
   spirl_oracle    skill-space SAC with the target shape's own skill model and prior (m = 1)
   sac             flat SAC on the 8-d action from scratch (target entropy -8)
   bc_sac          flat SAC whose actor starts from the case's BC policy
-  *_wps           (beyond the paper) an mprrl row whose pi(z|s) starts at the weighted prior: the w-weighted
-                  product pi* of the priors at s plus a residual MLP that starts at zero (nets.WeightedPriorPolicy)
+  *_wps           (beyond the paper) an mprrl or aspire row whose pi(z|s) starts at the weighted prior: the w-weighted
+                  product pi* of the priors at s plus a residual MLP that starts at zero (nets.WeightedPriorPolicy),
+                  regularised by KL(pi || pi*)
 Skill-space methods: pi(z|s) picks a skill z every H actions, the skill decoder turns it into H
 actions, the high-level reward is their sum (a skill ends early if the episode ends), and the task
 weights come from the method's weight rule (learners/weights.py): set at an episode's start, updated from
@@ -160,8 +164,6 @@ def run_settings(cfg, case, method, k):
     oracle = domain.CODE["oracle"] if rule == "oracle" or oracle_diagnostic(domain, method) else []
     features = domain.CODE.get("features", []) if rule in weights.LEARNING_RULES else []  # weight_features
     return settings, code + domain.CODE["env"] + list(dict.fromkeys(oracle + features))
-
-
 
 
 def oracle_diagnostic(domain, method):

@@ -81,7 +81,8 @@ STYLE = {
 }
 # Colours for methods STYLE does not list, handed out in the order drawn (none is STYLE's, none is black).
 EXTRA_COLOURS = ("#e31a1c", "#1f78b4", "#33a02c", "#6a3d9a", "#b15928", "#17becf", "#fb9a99", "#a6cee3",
-                 "#b2df8a", "#cab2d6", "#fdbf6f", "#bcbd22")
+                 "#b2df8a", "#cab2d6", "#fdbf6f", "#bcbd22", "#ff7f00", "#8dd3c7", "#bebada", "#fb8072", "#80b1d3",
+                 "#fdb462", "#b3de69", "#fccde5", "#bc80bd", "#ccebc5", "#7f3b08", "#2d004b")
 WEIGHTING_MARKERS = {"adaptive": "o", "hardmax": "s", "uniform": "^"}
 ZOOM_TOP = 0.1  # a method whose mean eval success never exceeds this is "near 0" (plot_curves' zoomed panel)
 PEER = "sb3_sac"  # bench/peer_sb3.py: Stable-Baselines3's SAC with its defaults, the kit's `sac` beside it
@@ -319,11 +320,11 @@ def over_seeds(per_seed, case, method, keys):
 
 def style_of(methods):
     """{method: line style} for a figure's methods: STYLE's; a method it does not list gets the next
-    EXTRA_COLOURS colour, its weighting's marker (by name; else a hexagon) and its family's line (MPR-RL
-    solid, `_pp` dash-dot with a hollow marker, anything else dashed)."""
+    EXTRA_COLOURS colour, its weighting's marker (by name; else a hexagon) and its family's line (MPR-RL and
+    ASPiRe solid, `_pp` dash-dot with a hollow marker, anything else dashed)."""
     styles, unknown = {}, [m for m in methods if m not in STYLE]
     for k, method in enumerate(unknown):
-        product, multi_prior = "_pp" in method, config.METHODS[method]["priors"] == "per_task"
+        product, multi_prior = "_pp" in method, method.startswith(("mprrl", "aspire"))
         styles[method] = dict(color=EXTRA_COLOURS[k % len(EXTRA_COLOURS)],
                               marker=next((mk for w, mk in WEIGHTING_MARKERS.items() if w in method), "h"),
                               linestyle="-." if product else "-" if multi_prior else "--",

@@ -166,6 +166,9 @@ V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "pl
                "rl.skill_alpha_lr": 3.0e-3, "plots.video_every": None, "plots.video_width": None, **V2_NEW_KEYS}
 
 
+# Keys no stage reads (gate G7's admission rule: domains/maze/health.py, on development runs): new since a committed
+# folder, they change none of its results.
+NO_STAGE_READS = {"gates.weight_agreement_min"}
 WHERE = ("profile", "artifacts_dir", "results_dir")  # keys that say where a run writes, not what it computes
 # Keys that only one method reads (stage 04 leaves them out of every other run's fingerprint): new since a committed
 # grid without that method, they change none of its results.
@@ -228,7 +231,7 @@ def test_committed_results_of_the_defaults_are_not_stale(domain, folder, overrid
     if not (config.ROOT / folder / "results.md").exists():
         skip += ("rl.", "plots.")
     unread = {k for k, methods in METHOD_ONLY_KEYS.items() if k not in recorded
-              and not methods & set(recorded.get("rl.methods", []))}
+              and not methods & set(recorded.get("rl.methods", []))} | (NO_STAGE_READS - set(recorded))
     differ = {k: (recorded.get(k), resolved.get(k)) for k in set(recorded) | set(resolved)
               if not k.startswith(skip) and k not in unread and recorded.get(k) != resolved.get(k)}
     assert not differ, f"{folder} was made with other settings (recorded, today): {differ}"

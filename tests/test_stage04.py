@@ -360,9 +360,11 @@ def test_fingerprints_cover_each_rules_settings_and_code():
 
 # Digests of the maze's smoke runs (case T, seed 0) on the code before w_oracle_agreement was added (integ at
 # 0ce3c68, measured on a `git archive` copy of it on the same smoke chain, this machine's CPU, the pinned numerics).
+# The _wps row's progress.csv has since changed on purpose (its regulariser is KL(pi || pi*), 55d47d9): with the
+# oracle's one-hot weights that is the same objective, so its evaluations keep their bytes and its floor c is ~0.
 MAZE_DIGESTS = {"mprrl_adaptive": {"progress.csv": "861c6f878e076e2ee57a0da2b4db5805ef38ea8d75b3586fbf66d350eab80bed",
                                    "eval.csv": "3acc749da03eb93f13127fb7a6e9f848941af70399061f8f50376c865f26bd25"},
-                "mprrl_oracle_w_wps": {"progress.csv": "50462a666c10a17405bde82b1f78f5338eed3b479726c298eaf0600031046076",
+                "mprrl_oracle_w_wps": {"progress.csv": None,
                                        "eval.csv": "3acc749da03eb93f13127fb7a6e9f848941af70399061f8f50376c865f26bd25"}}
 
 
@@ -383,7 +385,10 @@ def test_the_maze_rows_gain_the_oracle_agreement_column_and_keep_every_other_byt
     run = art / "rl" / "T" / method / "seed0"
     progress = (run / "progress.csv").read_text()
     digest = lambda text: hashlib.sha256(text.encode()).hexdigest()
-    assert digest(without_column(progress, "w_oracle_agreement")) == MAZE_DIGESTS[method]["progress.csv"]
+    if MAZE_DIGESTS[method]["progress.csv"] is None:
+        assert (pd.read_csv(run / "progress.csv")["floor"].dropna() < 1e-6).all()  # one-hot w: c = 0
+    else:
+        assert digest(without_column(progress, "w_oracle_agreement")) == MAZE_DIGESTS[method]["progress.csv"]
     assert digest((run / "eval.csv").read_text()) == MAZE_DIGESTS[method]["eval.csv"]
     agreement = pd.read_csv(run / "progress.csv")["w_oracle_agreement"]
     assert agreement.between(0, 1).all() and (agreement == 1.0).all() == (method == "mprrl_oracle_w_wps")

@@ -111,6 +111,8 @@ def run_health(cfg, case, method, run_dir, skill_model):
     floor = alpha * sac.prior_floor(p_mean, p_log_std, torch.as_tensor(w)).numpy()
     in_stall = np.array([cell_of(o[:2].numpy(), cfg.env) == stall for o in obs])
     progress = pd.read_csv(run_dir / "progress.csv")
+    if "w_oracle_agreement" not in progress:  # a run from before stage 04 logged it (gate G6's)
+        progress["w_oracle_agreement"] = np.nan
     warm = cfg.rl.warmup_episodes
     return rule, first, {"case": case, "method": method, "seed": int(run_dir.name.removeprefix("seed")),
             "agreement_replay": agreement(obs.numpy(), w.numpy() if torch.is_tensor(w) else w),
@@ -221,8 +223,9 @@ def main():
                 maps.setdefault(case, []).append((method, rule))
         print({k: round(v, 3) if isinstance(v, float) else v for k, v in rows[-1].items()}, flush=True)
     if args.figures:
-        for case in panels:
-            weights_along(cfg, case, panels[case], args.figures)
+        for case in panels:  # the privileged oracle's panel first: the others are read beside it
+            order = sorted(panels[case], key=lambda p: (METHODS[p[0]]["weights"] != "oracle", p[0]))
+            weights_along(cfg, case, order, args.figures)
             if case in maps:
                 weight_map(cfg, case, maps[case], skill_models[rollout.skill_model_path(cfg, case, maps[case][0][0])],
                            args.figures)
