@@ -205,7 +205,10 @@ def main():
     parser.add_argument("--figures", default=None, help="folder for weights_along_<case>.png, weight_map_<case>.png")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    cfg = config.load(args.profile, ["domain=maze", *args.overrides], args.params)
+    try:
+        cfg = config.load(args.profile, ["domain=maze", *args.overrides], args.params)
+    except config.ConfigError as e:
+        raise SystemExit(f"config error: {e}") from None
     rows, skill_models, panels, maps = [], {}, {}, {}
     for run_dir in sorted((Path(cfg.artifacts_dir) / "rl").glob("*/*/seed*")):
         case, method = run_dir.parts[-3:-1]
@@ -222,6 +225,9 @@ def main():
             if METHODS[method]["weights"] in weights.FRESH_RULES:
                 maps.setdefault(case, []).append((method, rule))
         print({k: round(v, 3) if isinstance(v, float) else v for k, v in rows[-1].items()}, flush=True)
+    if not rows:
+        raise SystemExit(f"no finished run with the weighted-prior start under {Path(cfg.artifacts_dir) / 'rl'} "
+                         "(made by 04_train_mprrl.py domain=maze --method <row>_wps)")
     if args.figures:
         for case in panels:  # the privileged oracle's panel first: the others are read beside it
             order = sorted(panels[case], key=lambda p: (METHODS[p[0]]["weights"] != "oracle", p[0]))
