@@ -33,9 +33,10 @@ package and its section, not editing stages 02-04. Its module domain.py provides
   gates_figures(cfg, results_dir)     optional: markdown lines of the domain's figures of stage 03b
   results(cfg, runs, results_dir)     optional: {case: [markdown lines]} of the domain's own figures and
                         tables (stage 05); runs is {(case, method): [Run(seed, dir, progress, evals)]}
-and a schema module domains/<name>/schema.py with SCHEMA ({dotted key: validator} of its own keys), ORACLE_WEIGHTS
-= True if domain.py has oracle_weights, and optionally check(cfg) (the constraints across keys of the resolved config, raising infra.config.ConfigError:
-the maze's geometry), that imports nothing heavy: the config reads it before any stage runs.
+and a schema module domains/<name>/schema.py with SCHEMA ({dotted key: validator} of its own keys),
+ORACLE_WEIGHTS = True if domain.py has oracle_weights, and optionally check(cfg) (the constraints across keys of the
+resolved config, raising infra.config.ConfigError: the maze's geometry), that imports nothing heavy: the config
+reads it before any stage runs.
 """
 import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import importlib

@@ -40,9 +40,10 @@ Weights that read the agent's critic Q (CRITIC_RULES; stage 04 attaches the crit
   aspire  ASPiRe's adaptive weight module (Xu et al., NeurIPS 2022; real-stanford/ASPiRe, rl/component/weight_policy.py
           and rl/agents/composite_ac.py): w(s) = softmax(f(s) / T), an MLP of the scaled observation trained after every
           SAC update by one Adam step on  -E_eps[min_j Q_j(s, z)] + lambda_t mean_i (w_i - 1/m)^2,  z = mu* + sigma* eps
-          a sample of the composite prior pi*(w(s)) (ASPiRe learns a decoder for the minimiser of sum_i w_i KL(q || p_i);
-          for Gaussians it is the product prior, used here exactly), lambda_t annealed linearly from lambda to lambda_min
-          over a number of its updates. ASPiRe's settings are in params.yaml (rl.aspire_*) with what was changed
+          a sample of the composite prior pi*(w(s)) (ASPiRe learns a decoder for the minimiser of
+          sum_i w_i KL(q || p_i); for Gaussians it is the product prior, used here exactly), lambda_t annealed linearly
+          from lambda to lambda_min over a number of its updates. Its settings: params.yaml rl.aspire_* (ASPiRe's
+          published ones; what differs, and why: docs/method.md)
 Their weights move as training goes, as the learning rules' do (FRESH_RULES): every SAC batch's w, w' are recomputed.
 Evaluation episodes run a learning rule under `frozen`: it acts, but stores and learns nothing.
 """

@@ -78,7 +78,8 @@ def evaluate(cfg, case, method, checkpoint, skill_model, env):
 
 
 def state_weights(rule, obs, prior_mean):
-    """w(s) [n, m] of a rule of weights.FRESH_RULES at states obs [n, d] (the critic rule: at its last batch's spread)."""
+    """w(s) [n, m] of a rule of weights.FRESH_RULES at states obs [n, d] (the critic rule: at its last batch's
+    spread)."""
     if isinstance(rule, weights.CriticRule):
         return rule.weights_from(rule.values(obs, prior_mean))
     return rule.weights_at(obs)
