@@ -1,0 +1,103 @@
+"""Which single prior transfers at which initial yaw: the measurement behind a privileged peg oracle (issue 28).
+
+  python -m domains.peg.yaw_oracle artifacts_dir=DIR --episodes N --out FOLDER
+
+For every case, each of its prior tasks' priors alone on the target and the target's own prior (the family card's
+actors: the mean skill of one prior, rollout.prior_actor), on the first N fixed evaluation reset seeds (the card's
+first gates.episodes of them included), with each episode's initial raw yaw offset (the observation's yaw entry at
+the reset, peg to hole, not folded by the target's symmetry: a prior turns the peg to ITS shape's nearest
+alignment, so which prior fits the target depends on the raw angle, not on the misalignment to the target).
+Writes yaw_oracle.csv (case, bin in degrees, source, episodes, success, best: the bin's best single non-target
+prior, "" where none succeeds) and yaw_oracle.png. A development measurement: no stage reads it yet.
+"""
+from pathlib import Path
+
+import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+import numpy as np
+import pandas as pd
+import torch
+
+import domains
+from domains.peg.figures import YAW_OFFSET
+from infra import artifacts, config
+from learners import nets, rollout
+
+BIN_DEG = 15  # bin width: +-90 deg in 12 bins, ~20 episodes a bin at 240 episodes
+
+
+def episodes(env, act, reset_seeds):
+    """[(initial raw yaw offset in degrees, success)] of act on each reset seed."""
+    out = []
+    for seed in reset_seeds:
+        yaw = float(np.degrees(env.reset(seed=seed)[0][YAW_OFFSET]))
+        out.append((yaw, rollout.episode(env, act, seed)["success"]))
+    return out
+
+
+def case_rows(cfg, case, reset_seeds):
+    """The table's rows of one case: per source and yaw bin, episodes and success rate."""
+    skills = Path(cfg.artifacts_dir) / "skills"
+    case_model = nets.load_skill_model(artifacts.require(skills / case / "skill_model.pt"))
+    own = nets.load_skill_model(artifacts.require(skills / f"oracle_{case}" / "skill_model.pt"))
+    actors = {task: rollout.prior_actor(case_model, task) for task in cfg.cases[case]}
+    actors["own"] = rollout.prior_actor(own, case)
+    env = domains.get("peg").make_env(case, cfg.env)
+    edges = np.arange(-90, 90 + BIN_DEG, BIN_DEG)
+    rows = []
+    for source, act in actors.items():
+        found = np.array(episodes(env, act, reset_seeds), dtype=float)
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            mask = (found[:, 0] >= lo) & (found[:, 0] < hi)
+            rows.append(dict(case=case, yaw_lo_deg=int(lo), yaw_hi_deg=int(hi), source=source, episodes=int(mask.sum()),
+                             success=float(found[mask, 1].mean()) if mask.any() else np.nan))
+        print(f"{case}: {source} alone, success {found[:, 1].mean():.2f} over {len(found)} episodes", flush=True)
+    env.close()
+    table = pd.DataFrame(rows)
+    best = {}  # per bin the best non-target prior; "" where none succeeds (or no episode started there)
+    for lo, r in table[table.source != "own"].dropna(subset=["success"]).groupby("yaw_lo_deg"):
+        best[lo] = r.source[r.success.idxmax()] if r.success.max() > 0 else ""
+    table["best"] = table.yaw_lo_deg.map(best).fillna("")
+    return table
+
+
+def figure(cfg, table, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    cases = list(dict.fromkeys(table.case))
+    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 3.2), layout="constrained", squeeze=False)
+    for ax, case in zip(axes[0], cases):
+        rows = table[table.case == case]
+        for source, r in rows.groupby("source", sort=False):
+            centre = (r.yaw_lo_deg + r.yaw_hi_deg) / 2
+            ax.plot(centre, r.success, marker="o", linestyle="--" if source == "own" else "-",
+                    color="black" if source == "own" else None, label=f"{source}" + (" (oracle)" if source == "own"
+                                                                                      else " prior"))
+        ax.set(xlabel="initial raw yaw offset (deg)", ylabel="success", ylim=(-0.03, 1.03), xticks=range(-90, 91, 30),
+               title=f"target {case}: each prior alone, per yaw bin of {BIN_DEG} deg")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    artifacts.save_figure(path, fig, dpi=cfg.plots.dpi)
+    plt.close(fig)
+
+
+def main():
+    parser = config.make_parser(__doc__)
+    parser.add_argument("--episodes", type=int, default=240, help="fixed evaluation reset seeds per source")
+    parser.add_argument("--out", required=True, help="folder for yaw_oracle.csv and yaw_oracle.png")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    try:
+        cfg = config.load(args.profile, ["domain=peg", *args.overrides], args.params)
+    except config.ConfigError as e:
+        raise SystemExit(f"config error: {e}") from None
+    reset_seeds = artifacts.eval_reset_seeds(cfg.seed, args.episodes)
+    table = pd.concat([case_rows(cfg, case, reset_seeds) for case in cfg.cases])
+    out = Path(args.out)
+    artifacts.save_csv(out / "yaw_oracle.csv", table)
+    figure(cfg, table, out / "yaw_oracle.png")
+    print(table.pivot_table(index=["case", "yaw_lo_deg"], columns="source", values="success").round(2).to_string())
+
+
+if __name__ == "__main__":
+    main()
