@@ -100,6 +100,25 @@ def weighted_prior_actor(vae, policy, priors, rule):
     return act
 
 
+def restore_rule(checkpoint, rule, priors=None):
+    """The weight rule with the state the run's checkpoint holds (what it learned across episodes: nothing, for most
+    rules); a rule that reads the critic (weights.CRITIC_RULES) gets the run's critic and, for acting, the priors'
+    means at s from `priors` (the skill model's, in the rule's order)."""
+    rule.load_state_dict(checkpoint["rule"])
+    if hasattr(rule, "attach"):
+        means = None if priors is None else (lambda obs: torch.cat([p(as_batch(obs))[0] for p in priors]))
+        rule.attach(sac.twin_q_from_state(checkpoint["agent"]["critic"]), means)
+    return rule
+
+
+def replay_weights(checkpoint, rule):
+    """(obs [n, d], w [n, m], priors' mean and log std [n, m, nz]) of the run's replay buffer, w as the learner last
+    used it: a rule of weights.FRESH_RULES (restore_rule'd) at today's w(s), else the weights stored."""
+    data = checkpoint["buffer"]["data"]
+    w = weights.weights_of_states(rule, data["obs"], data["prior_mean"]) if rule is not None else data["w"]
+    return data["obs"], w, data["prior_mean"], data["prior_log_std"]
+
+
 def deterministic_actor(checkpoint, method, skill_model=None, weights_at=None):
     """The run's deterministic actor: tanh(mean) every step (flat) or the skill of the mean z every H steps.
 
@@ -114,12 +133,8 @@ def deterministic_actor(checkpoint, method, skill_model=None, weights_at=None):
                                           [w.shape[0] for w in weights_[:-1]])
         policy.load_state_dict(state)
         shapes, rule = weights_at
-        rule.load_state_dict(checkpoint["rule"])  # what it learned across episodes (nothing, for most rules)
         priors = [skill_model["priors"][s] for s in shapes]
-        if hasattr(rule, "attach"):  # a rule that reads the run's critic (weights.CRITIC_RULES)
-            rule.attach(sac.twin_q_from_state(checkpoint["agent"]["critic"]),
-                        lambda obs: torch.cat([p(as_batch(obs))[0] for p in priors]))
-        return weighted_prior_actor(skill_model["vae"], policy.eval(), priors, rule)
+        return weighted_prior_actor(skill_model["vae"], policy.eval(), priors, restore_rule(checkpoint, rule, priors))
     policy = policy_from_state(checkpoint["agent"]["policy"], flat)
     if not flat:
         return skill_actor(skill_model["vae"], lambda obs: policy(as_batch(obs))[0])

@@ -472,6 +472,14 @@ class AspireWeights:
         self.updates = state["updates"]
 
 
+def weights_of_states(rule, obs, prior_mean):
+    """w(s) [n, m] of a rule of FRESH_RULES at states obs [n, d] with the priors' means there [n, m, nz] (the critic
+    rule at its last batch's spread): today's weights of stored states, as a SAC batch gets them."""
+    if isinstance(rule, CriticRule):
+        return rule.weights_from(rule.values(obs, prior_mean))
+    return rule.weights_at(obs)
+
+
 @contextlib.contextmanager
 def frozen(rule):
     """Evaluation episodes: a learning rule acts with its w(s) but neither stores nor learns (others: unchanged)."""

@@ -1,7 +1,12 @@
 """End to end: the whole chain 01 -> 05 on the smoke profile, as `make smoke` runs it."""
+import subprocess
+import sys
+
+import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import ROOT
 from infra import config
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -90,3 +95,32 @@ def test_prior_rollouts(smoke_results):
         assert list(rows["prior"]) == [*priors, "pooled", f"{case} (oracle)"]
         assert (rows["episodes"] == cfg.plots.prior_rollout_episodes).all()
         assert rows["success_rate"].between(0, 1).all() and (rows["mean_return"] < cfg.env.success_bonus).all()
+
+
+# ---- the development tool behind a peg oracle (domains/peg/yaw_oracle.py) ----
+def test_yaw_oracle_bins_each_prior_alone_and_reads_the_runs_weights_by_yaw(smoke_chain, smoke_results, tmp_path):
+    """Each source alone per 15-degree bin of the initial raw yaw: every episode in one bin, the bin's best the
+    argmax of the non-target priors ("" where none succeeds); then the runs' weights by bin: uniform weights are
+    1/m in every bin with states, so their agreement with any bin's best is exactly 1/m."""
+    cfg = config.load("smoke")
+    args = ["--profile", "smoke", f"artifacts_dir={smoke_chain.dir}", "--out", str(tmp_path)]
+    subprocess.run([sys.executable, "-m", "domains.peg.yaw_oracle", "--episodes", "4", *args], cwd=ROOT, check=True,
+                   timeout=900)
+    table = pd.read_csv(tmp_path / "yaw_oracle.csv")
+    for case, priors in cfg.cases.items():
+        rows = table[table.case == case]
+        assert set(rows.source) == {*priors, "own"} and len(rows) == 12 * (len(priors) + 1)
+        assert (rows.groupby("source").episodes.sum() == 4).all()
+        for lo, b in rows.groupby("yaw_lo_deg"):
+            others = b[b.source != "own"].dropna(subset=["success"])
+            expected = others.source[others.success.idxmax()] if len(others) and others.success.max() > 0 else ""
+            assert (b.best.fillna("") == expected).all(), (case, lo)
+    subprocess.run([sys.executable, "-m", "domains.peg.yaw_oracle", "--weights", *args], cwd=ROOT, check=True,
+                   timeout=900)
+    found = pd.read_csv(tmp_path / "weights_vs_yaw.csv")
+    for case, priors in cfg.cases.items():
+        uniform = found[(found.case == case) & (found.method == "mprrl_uniform") & (found.states > 0)]
+        assert len(uniform) and np.allclose(uniform[[f"w_{p}" for p in priors]], 1 / 3, atol=1e-6)
+        assert np.allclose(uniform.agreement.dropna(), 1 / 3, atol=1e-6)
+    for case in set(found.case):
+        assert (tmp_path / f"weights_vs_yaw_{case}.png").read_bytes()[:8] == PNG_MAGIC

@@ -77,35 +77,15 @@ def evaluate(cfg, case, method, checkpoint, skill_model, env):
     return float(np.mean(successes)), act.starts, ends, first
 
 
-def state_weights(rule, obs, prior_mean):
-    """w(s) [n, m] of a rule of weights.FRESH_RULES at states obs [n, d] (the critic rule: at its last batch's
-    spread)."""
-    if isinstance(rule, weights.CriticRule):
-        return rule.weights_from(rule.values(obs, prior_mean))
-    return rule.weights_at(obs)
-
-
-def replay_weights(method, checkpoint, rule):
-    """(obs [n, d], w [n, m], priors' mean and log std [n, m, nz]) of the replay buffer, w as the learner last used
-    it."""
-    data = checkpoint["buffer"]["data"]
-    w = data["w"]
-    if METHODS[method]["weights"] in weights.FRESH_RULES:
-        w = state_weights(rule, data["obs"], data["prior_mean"])
-    return data["obs"], w, data["prior_mean"], data["prior_log_std"]
-
-
 def run_health(cfg, case, method, run_dir, skill_model):
     checkpoint = rollout.load_checkpoint(run_dir / "checkpoint.pt")
     oracle = maze.oracle_weights(cfg, case)
     env = Tracked(domains.get("maze").make_env(case, cfg.env))
     success, starts, ends, first = evaluate(cfg, case, method, checkpoint, skill_model, env)
     success_star = evaluate(cfg, case, method, zero_residual(checkpoint), skill_model, env)[0]
-    _, rule = domains.weighted_prior_rule(cfg, case, method)
-    rule.load_state_dict(checkpoint["rule"])
-    if hasattr(rule, "attach"):
-        rule.attach(sac.twin_q_from_state(checkpoint["agent"]["critic"]), None)
-    obs, w, p_mean, p_log_std = replay_weights(method, checkpoint, rule)
+    rule = rollout.restore_rule(checkpoint, domains.weighted_prior_rule(cfg, case, method)[1])
+    fresh = METHODS[method]["weights"] in weights.FRESH_RULES
+    obs, w, p_mean, p_log_std = rollout.replay_weights(checkpoint, rule if fresh else None)
     agreement = lambda os, ws: float(np.mean([np.dot(wi, oracle(o)) for o, wi in zip(os, ws)]))
     stall = Counter(ends).most_common(1)[0][0] if ends else None
     alpha = float(checkpoint["agent"]["log_alpha"].exp())
@@ -187,7 +167,7 @@ def weight_map(cfg, case, rules, skill_model, out_dir):
     fig, axes = plt.subplots(1, len(rules), figsize=(PANEL * len(rules), 0.75 * PANEL), layout="constrained",
                              squeeze=False)
     for ax, (method, rule) in zip(axes.flat, rules):
-        w = state_weights(rule, torch.as_tensor(grid), prior_mean).numpy()
+        w = weights.weights_of_states(rule, torch.as_tensor(grid), prior_mean).numpy()
         on_oracle = np.where(free, [np.dot(wi, oracle(o)) for wi, o in zip(w, grid)], np.nan)
         draw_maze(ax, env, method)
         image = ax.imshow(on_oracle.reshape(len(ys), len(xs)), extent=(-n_cols / 2, n_cols / 2, -n_rows / 2,

@@ -9,6 +9,13 @@ the reset, peg to hole, not folded by the target's symmetry: a prior turns the p
 alignment, so which prior fits the target depends on the raw angle, not on the misalignment to the target).
 Writes yaw_oracle.csv (case, bin in degrees, source, episodes, success, best: the bin's best single non-target
 prior, "" where none succeeds) and yaw_oracle.png. A development measurement: no stage reads it yet.
+
+  python -m domains.peg.yaw_oracle artifacts_dir=DIR --weights --out FOLDER
+
+reads FOLDER/yaw_oracle.csv and every finished run with one prior per task under DIR/rl: the weights it trains with
+at the end on its replay buffer's states (rollout.replay_weights), by bin of the state's raw yaw. Writes
+weights_vs_yaw.csv (case, method, seed, bin, states, mean w per prior, agreement: the mean weight on the bin's best
+prior, where there is one) and weights_vs_yaw_<case>.png (each method's mean weights per bin over the bins' best).
 """
 from pathlib import Path
 
@@ -20,7 +27,8 @@ import torch
 import domains
 from domains.peg.figures import YAW_OFFSET
 from infra import artifacts, config
-from learners import nets, rollout
+from infra.config import METHODS
+from learners import nets, rollout, weights
 
 BIN_DEG = 15  # bin width: +-90 deg in 12 bins, ~20 episodes a bin at 240 episodes
 
@@ -81,20 +89,97 @@ def figure(cfg, table, path):
     plt.close(fig)
 
 
+# ---- the runs' weights against the raw yaw ----
+def trained_rule(cfg, case, method, checkpoint):
+    """The run's weight rule with its checkpoint's state if its weights move as training goes (FRESH_RULES), else
+    None (the replay buffer's stored weights are the ones it trained with)."""
+    spec = METHODS[method]
+    if spec["weights"] not in weights.FRESH_RULES:
+        return None
+    disc = None
+    if spec["discriminator"]:
+        path = artifacts.discriminator_path(cfg, case, spec["discriminator"])
+        disc = nets.load_discriminator(artifacts.require(path))[0]
+    return rollout.restore_rule(checkpoint, domains.weight_rule(cfg, case, method, len(cfg.cases[case]), disc))
+
+
+def run_weight_rows(cfg, case, method, run_dir, best):
+    """Rows of one run: per raw-yaw bin its replay states' mean weights and their agreement with the bin's best."""
+    checkpoint = rollout.load_checkpoint(run_dir / "checkpoint.pt")
+    obs, w, _, _ = rollout.replay_weights(checkpoint, trained_rule(cfg, case, method, checkpoint))
+    yaw, w, priors = np.degrees(obs[:, YAW_OFFSET].numpy()), np.asarray(w), list(cfg.cases[case])
+    rows = []
+    for lo, source in best.items():
+        mask = (yaw >= lo) & (yaw < lo + BIN_DEG)
+        mean = w[mask].mean(0) if mask.any() else np.full(len(priors), np.nan)
+        rows.append(dict(case=case, method=method, seed=int(run_dir.name.removeprefix("seed")), yaw_lo_deg=lo,
+                         states=int(mask.sum()), **{f"w_{p}": float(v) for p, v in zip(priors, mean)},
+                         agreement=float(mean[priors.index(source)]) if source else np.nan))
+    return rows
+
+
+def weights_figure(cfg, case, rows, best, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    priors, methods = list(cfg.cases[case]), list(dict.fromkeys(rows.method))
+    fig, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.0), layout="constrained", squeeze=False)
+    colours = dict(zip(priors, ("C0", "C1", "C2", "C3")))
+    for ax, method in zip(axes[0], methods):
+        mean = rows[rows.method == method].groupby("yaw_lo_deg")[[f"w_{p}" for p in priors]].mean()
+        for lo, source in best.items():  # the bin's best single prior, measured (the privileged rule)
+            if source:
+                ax.axvspan(lo, lo + BIN_DEG, color=colours[source], alpha=0.15, linewidth=0)
+        for p in priors:
+            ax.plot(mean.index + BIN_DEG / 2, mean[f"w_{p}"], marker="o", color=colours[p], label=f"w_{p}")
+        agreement = rows[rows.method == method].agreement.mean()
+        ax.set(xlabel="raw yaw offset at the skill's start (deg)", ylim=(-0.03, 1.03), xticks=range(-90, 91, 30),
+               title=f"{method}: mean {agreement:.2f} on the best", ylabel="task weight")
+        ax.title.set_fontsize(8)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(f"{case}: weights on the replay states against the raw yaw; shading: the bin's best single prior "
+                 f"alone (yaw_oracle.csv)", fontsize=8)
+    artifacts.save_figure(path, fig, dpi=cfg.plots.dpi)
+    plt.close(fig)
+
+
+def weights_against_yaw(cfg, out):
+    table = artifacts.read_csv(out / "yaw_oracle.csv", "python -m domains.peg.yaw_oracle (without --weights)")
+    rows = []
+    for case in cfg.cases:
+        best = table[table.case == case].drop_duplicates("yaw_lo_deg").set_index("yaw_lo_deg")["best"]
+        best = {int(lo): ("" if pd.isna(b) else b) for lo, b in best.items()}
+        found = []
+        for run_dir in sorted((Path(cfg.artifacts_dir) / "rl" / case).glob("*/seed*")):
+            method = run_dir.parent.name
+            if METHODS[method]["priors"] == "per_task" and (run_dir / "summary.json").exists():
+                found += run_weight_rows(cfg, case, method, run_dir, best)
+        if found:
+            weights_figure(cfg, case, pd.DataFrame(found), best, out / f"weights_vs_yaw_{case}.png")
+        rows += found
+    table = pd.DataFrame(rows)
+    artifacts.save_csv(out / "weights_vs_yaw.csv", table)
+    print(table.groupby(["case", "method"])["agreement"].mean().round(2).to_string())
+
+
 def main():
     parser = config.make_parser(__doc__)
     parser.add_argument("--episodes", type=int, default=240, help="fixed evaluation reset seeds per source")
     parser.add_argument("--out", required=True, help="folder for yaw_oracle.csv and yaw_oracle.png")
+    parser.add_argument("--weights", action="store_true", help="read the runs' weights against the raw yaw instead")
     args = parser.parse_args()
     torch.set_num_threads(1)
     try:
         cfg = config.load(args.profile, ["domain=peg", *args.overrides], args.params)
     except config.ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
+    if args.weights:
+        return weights_against_yaw(cfg, Path(args.out))
     reset_seeds = artifacts.eval_reset_seeds(cfg.seed, args.episodes)
     table = pd.concat([case_rows(cfg, case, reset_seeds) for case in cfg.cases])
     out = Path(args.out)
-    artifacts.save_csv(out / "yaw_oracle.csv", table)
+    artifacts.save_csv(out / "yaw_oracle.csv", table, checked=True)
     figure(cfg, table, out / "yaw_oracle.png")
     print(table.pivot_table(index=["case", "yaw_lo_deg"], columns="source", values="success").round(2).to_string())
 
