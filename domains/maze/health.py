@@ -21,6 +21,7 @@ The oracle never acts here: it is read to score the weights, as in stage 04's w_
                              at rest at each point), from the run's final state
 """
 import copy
+import sys
 from collections import Counter
 from pathlib import Path
 
@@ -184,12 +185,8 @@ def main():
     parser.add_argument("--methods", nargs="*", default=None, help="methods to read (default: every _wps row found)")
     parser.add_argument("--out", default=None, help="csv to write (default: print only); g7.csv beside it")
     parser.add_argument("--figures", default=None, help="folder for weights_along_<case>.png, weight_map_<case>.png")
-    args = parser.parse_args()
+    args, cfg = config.from_cli(parser, [*sys.argv[1:], "domain=maze"])  # the maze's runs, whatever the profile
     torch.set_num_threads(1)
-    try:
-        cfg = config.load(args.profile, ["domain=maze", *args.overrides], args.params)
-    except config.ConfigError as e:
-        raise SystemExit(f"config error: {e}") from None
     rows, skill_models, panels, maps = [], {}, {}, {}
     for run_dir in sorted((Path(cfg.artifacts_dir) / "rl").glob("*/*/seed*")):
         case, method = run_dir.parts[-3:-1]

@@ -17,6 +17,7 @@ at the end on its replay buffer's states (rollout.replay_weights), by bin of the
 weights_vs_yaw.csv (case, method, seed, bin, states, mean w per prior, agreement: the mean weight on the bin's best
 prior, where there is one) and weights_vs_yaw_<case>.png (each method's mean weights per bin over the bins' best).
 """
+import sys
 from pathlib import Path
 
 import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
@@ -168,12 +169,8 @@ def main():
     parser.add_argument("--episodes", type=int, default=240, help="fixed evaluation reset seeds per source")
     parser.add_argument("--out", required=True, help="folder for yaw_oracle.csv and yaw_oracle.png")
     parser.add_argument("--weights", action="store_true", help="read the runs' weights against the raw yaw instead")
-    args = parser.parse_args()
+    args, cfg = config.from_cli(parser, [*sys.argv[1:], "domain=peg"])  # the peg's runs, whatever the profile
     torch.set_num_threads(1)
-    try:
-        cfg = config.load(args.profile, ["domain=peg", *args.overrides], args.params)
-    except config.ConfigError as e:
-        raise SystemExit(f"config error: {e}") from None
     if args.weights:
         return weights_against_yaw(cfg, Path(args.out))
     reset_seeds = artifacts.eval_reset_seeds(cfg.seed, args.episodes)
