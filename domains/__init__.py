@@ -91,18 +91,22 @@ def weight_rule(cfg, case, method, m, discriminator=None, seed=0):
                              aspire=aspire)
 
 
-def weighted_prior_rule(cfg, case, method):
-    """(the case's prior shapes, weight rule) of a method with the weighted-prior start, else None: what stage 05
-    replays its policy with (rollout.deterministic_actor loads the rule's state from the run's checkpoint). The
-    discriminator is loaded only when the method has one."""
+def method_rule(cfg, case, method):
+    """(the case's prior shapes, weight rule) of a skill-space method, its discriminator loaded when it has one: the
+    rule a run's checkpoint restores (rollout.restore_rule) for stage 05 and the development tools."""
     from infra import artifacts
     from infra.config import METHODS
     from learners import nets
     spec = METHODS[method]
-    if spec["start"] != "weighted_prior":
-        return None
     shapes, disc = list(cfg.cases[case]), None
     if spec["discriminator"]:
         disc, _ = nets.load_discriminator(artifacts.require(artifacts.discriminator_path(cfg, case,
                                                                                       spec["discriminator"])))
     return shapes, weight_rule(cfg, case, method, len(shapes), disc)
+
+
+def weighted_prior_rule(cfg, case, method):
+    """method_rule of a method with the weighted-prior start, else None: what stage 05 replays its policy with
+    (rollout.deterministic_actor loads the rule's state from the run's checkpoint)."""
+    from infra.config import METHODS
+    return method_rule(cfg, case, method) if METHODS[method]["start"] == "weighted_prior" else None

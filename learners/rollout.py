@@ -115,7 +115,7 @@ def replay_weights(checkpoint, rule):
     """(obs [n, d], w [n, m], priors' mean and log std [n, m, nz]) of the run's replay buffer, w as the learner last
     used it: a rule of weights.FRESH_RULES (restore_rule'd) at today's w(s), else the weights stored."""
     data = checkpoint["buffer"]["data"]
-    w = weights.weights_of_states(rule, data["obs"], data["prior_mean"]) if rule is not None else data["w"]
+    w = rule.weights_at(data["obs"], data["prior_mean"]) if rule is not None else data["w"]
     return data["obs"], w, data["prior_mean"], data["prior_log_std"]
 
 

@@ -44,7 +44,8 @@ Weights that read the agent's critic Q (CRITIC_RULES; stage 04 attaches the crit
           sum_i w_i KL(q || p_i); for Gaussians it is the product prior, used here exactly), lambda_t annealed linearly
           from lambda to lambda_min over a number of its updates. Its settings: params.yaml rl.aspire_* (ASPiRe's
           published ones; what differs, and why: docs/method.md)
-Their weights move as training goes, as the learning rules' do (FRESH_RULES): every SAC batch's w, w' are recomputed.
+Their weights move as training goes, as the learning rules' do (FRESH_RULES): every SAC batch's w, w' are recomputed
+(batch_weights); each such rule has weights_at(obs, prior_mean), its w(s) at stored states [B, ...] -> [B, m].
 Evaluation episodes run a learning rule under `frozen`: it acts, but stores and learns nothing.
 """
 import contextlib
@@ -261,8 +262,9 @@ class StateWeightNet:
                              / self.in_scale)
 
     @torch.no_grad()
-    def weights_at(self, obs):
-        """w(s) for a batch of observations [B, obs_dim] (numpy or torch) -> torch float32 [B, m]."""
+    def weights_at(self, obs, prior_mean=None):
+        """w(s) for a batch of observations [B, obs_dim] (numpy or torch) -> torch float32 [B, m] (prior_mean: the
+        critic rule's argument, not read here)."""
         return torch.softmax(self.net(self.net_inputs(obs)), -1)
 
     def weights(self, obs):
@@ -364,6 +366,10 @@ class CriticRule:
             return _uniform_rows(len(v), self.m)
         return torch.softmax(v / (self.temperature * self.spread), -1)
 
+    def weights_at(self, obs, prior_mean):
+        """w(s) [B, m] at states obs [B, obs_dim] with the priors' means there [B, m, nz], at the latest spread."""
+        return self.weights_from(self.values(torch.as_tensor(obs), prior_mean))
+
     def batch_weights(self, b):
         """(w(s), w(s')) of a replay batch under today's critic; the batch sets the spread."""
         v, next_v = self.values(b["obs"], b["prior_mean"]), self.values(b["next_obs"], b["next_prior_mean"])
@@ -372,7 +378,7 @@ class CriticRule:
 
     def weights(self, obs):
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32))[None]
-        return self.weights_from(self.values(x, self.prior_means(obs)[None]))[0].numpy()
+        return self.weights_at(x, self.prior_means(obs)[None])[0].numpy()
 
     def reset(self, obs):
         return self.weights(obs)
@@ -420,7 +426,8 @@ class AspireWeights:
         return torch.softmax(self.net(torch.as_tensor(obs, dtype=torch.float32) / self.in_scale) / self.temperature, -1)
 
     @torch.no_grad()
-    def weights_at(self, obs):
+    def weights_at(self, obs, prior_mean=None):
+        """w(s) [B, m] at observations [B, obs_dim] (prior_mean: the critic rule's argument, not read here)."""
         return self.soft_weights(torch.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(-1, len(self.in_scale)))
 
     def batch_weights(self, b):
@@ -470,14 +477,6 @@ class AspireWeights:
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["generator"])
         self.updates = state["updates"]
-
-
-def weights_of_states(rule, obs, prior_mean):
-    """w(s) [n, m] of a rule of FRESH_RULES at states obs [n, d] with the priors' means there [n, m, nz] (the critic
-    rule at its last batch's spread): today's weights of stored states, as a SAC batch gets them."""
-    if isinstance(rule, CriticRule):
-        return rule.weights_from(rule.values(obs, prior_mean))
-    return rule.weights_at(obs)
 
 
 @contextlib.contextmanager

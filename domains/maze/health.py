@@ -84,7 +84,7 @@ def run_health(cfg, case, method, run_dir, skill_model):
     env = Tracked(domains.get("maze").make_env(case, cfg.env))
     success, starts, ends, first = evaluate(cfg, case, method, checkpoint, skill_model, env)
     success_star = evaluate(cfg, case, method, zero_residual(checkpoint), skill_model, env)[0]
-    rule = rollout.restore_rule(checkpoint, domains.weighted_prior_rule(cfg, case, method)[1])
+    rule = rollout.restore_rule(checkpoint, domains.method_rule(cfg, case, method)[1])
     fresh = METHODS[method]["weights"] in weights.FRESH_RULES
     obs, w, p_mean, p_log_std = rollout.replay_weights(checkpoint, rule if fresh else None)
     agreement = lambda os, ws: float(np.mean([np.dot(wi, oracle(o)) for o, wi in zip(os, ws)]))
@@ -168,7 +168,7 @@ def weight_map(cfg, case, rules, skill_model, out_dir):
     fig, axes = plt.subplots(1, len(rules), figsize=(PANEL * len(rules), 0.75 * PANEL), layout="constrained",
                              squeeze=False)
     for ax, (method, rule) in zip(axes.flat, rules):
-        w = weights.weights_of_states(rule, torch.as_tensor(grid), prior_mean).numpy()
+        w = rule.weights_at(torch.as_tensor(grid), prior_mean).numpy()
         on_oracle = np.where(free, [np.dot(wi, oracle(o)) for wi, o in zip(w, grid)], np.nan)
         draw_maze(ax, env, method)
         image = ax.imshow(on_oracle.reshape(len(ys), len(xs)), extent=(-n_cols / 2, n_cols / 2, -n_rows / 2,

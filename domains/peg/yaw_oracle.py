@@ -94,14 +94,9 @@ def figure(cfg, table, path):
 def trained_rule(cfg, case, method, checkpoint):
     """The run's weight rule with its checkpoint's state if its weights move as training goes (FRESH_RULES), else
     None (the replay buffer's stored weights are the ones it trained with)."""
-    spec = METHODS[method]
-    if spec["weights"] not in weights.FRESH_RULES:
+    if METHODS[method]["weights"] not in weights.FRESH_RULES:
         return None
-    disc = None
-    if spec["discriminator"]:
-        path = artifacts.discriminator_path(cfg, case, spec["discriminator"])
-        disc = nets.load_discriminator(artifacts.require(path))[0]
-    return rollout.restore_rule(checkpoint, domains.weight_rule(cfg, case, method, len(cfg.cases[case]), disc))
+    return rollout.restore_rule(checkpoint, domains.method_rule(cfg, case, method)[1])
 
 
 def run_weight_rows(cfg, case, method, run_dir, best):
