@@ -119,7 +119,7 @@ def check_rules(cfg, cases, methods):
         if not hasattr(domain, "oracle_weights"):
             config_error(f"method {m} needs privileged oracle weights, which domain {cfg.domain!r} does not "
                          "define (domains/<name>/domain.py oracle_weights); leave it out of rl.methods there")
-        for c in cases:
+        for c in cases if not hasattr(domain, "oracle_inputs") else ():  # one read from artifacts: later, checked
             if domain.oracle_weights(cfg, c) is None:
                 config_error(f"method {m}: domain {cfg.domain!r} has no oracle weights for case {c} "
                              f"(priors {cfg.cases[c]})")
@@ -139,7 +139,10 @@ def method_inputs(cfg, case, method):
     if spec["priors"] == "oracle":
         return [skills / f"oracle_{case}" / "skill_model.pt"]
     disc = [artifacts.discriminator_path(cfg, case, spec["discriminator"])] if spec["discriminator"] else []
-    return [skills / case / "skill_model.pt"] + disc
+    domain = domains.get(cfg.domain)
+    reads_oracle = spec["weights"] == "oracle" or oracle_diagnostic(domain, method)
+    oracle = domain.oracle_inputs(cfg, case) if reads_oracle and hasattr(domain, "oracle_inputs") else []
+    return [skills / case / "skill_model.pt"] + disc + oracle  # oracle: e.g. the peg's yaw table (stage 03b)
 
 
 def run_settings(cfg, case, method, k):

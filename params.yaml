@@ -190,6 +190,7 @@ peg:
     non_target_max: null         # no absolute bound on the peg: the rule is relative to the own prior
     non_target_max_ratio: 0.8    # a case tests transfer only if every non-target prior stays below 0.8 x the own
     discriminator_min: 0.7       # the peg v3 issue's aim for the dynamics discriminator in contact
+    yaw_oracle_episodes: 240     # the oracle's table: ~20 episodes per 15-deg bin of +-90 (+-0.11 at 0.5); issue 28's measurement
   discriminator:
     contact_threshold: 1.0     # N; a transition counts as "in contact" for the accuracy split when |f_z| of s or s' exceeds this (open: above sensor noise, below any real touch)
   plots:
@@ -254,7 +255,8 @@ profiles:
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                    mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, mprrl_bayes_w, spirl, spirl_oracle, sac, bc_sac,
                    mprrl_uniform_wps, mprrl_adaptive_wps, mprrl_evidence_w, mprrl_learned_w, mprrl_evidence_w_wps,
-                   mprrl_critic_w, aspire, mprrl_bayes_w_wps, mprrl_learned_w_wps, mprrl_critic_w_wps, aspire_wps],  # every method the peg has (no oracle_weights)
+                   mprrl_critic_w, aspire, mprrl_bayes_w_wps, mprrl_learned_w_wps, mprrl_critic_w_wps, aspire_wps,
+                   mprrl_oracle_w, mprrl_oracle_w_wps],  # every method, the privileged ones too (both domains have oracle weights)
          seeds: 1, episodes: 3, warmup_episodes: 1, skill_updates_per_step: 2, batch_size: 32, eval_period: 2, eval_episodes: 1, checkpoint_period: 1, critic_hidden: [32, 32],
          residual_hidden: [32, 32]}  # every method in seconds
     maze:
@@ -262,16 +264,12 @@ profiles:
       results_dir: artifacts_smoke/maze/results
       demos: {per_task: 4, max_attempts: 20, probe_episodes: 15}  # 15 short probes: held-out transitions where s' differs (G5's side)
       gates: {scripted_episodes: 2}
-      rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
-                     mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, mprrl_bayes_w, mprrl_oracle_w, spirl, spirl_oracle, sac,
-                     bc_sac, mprrl_uniform_wps, mprrl_adaptive_wps, mprrl_oracle_w_wps, mprrl_evidence_w,
-                     mprrl_learned_w, mprrl_evidence_w_wps, mprrl_critic_w, aspire, mprrl_bayes_w_wps,
-                     mprrl_learned_w_wps, mprrl_critic_w_wps, aspire_wps]}  # every method: the shared list and the maze's privileged oracle weights
     peg:
       artifacts_dir: artifacts_smoke/peg
       results_dir: artifacts_smoke/peg/results
       env: {episode_steps: 80}  # shorter episodes; the expert still finishes in time in 94-99% per shape (field; stage 01 keeps the successes)
       demos: {per_task: 4, max_attempts: 20, probe_episodes: 3}
+      gates: {yaw_oracle_episodes: 4}  # the oracle table's code paths (most bins empty: uniform there)
   # Experiment v1, as first built and run (results/v1/): the agent observed the exact hole, the expert
   # searched with a private 5 mm error, and the learner used v1's settings. `make all PROFILE=v1`.
   v1:

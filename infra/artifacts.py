@@ -28,6 +28,7 @@ MADE_BY = {
     "demos": "01_collect_demos.py (make demos)",
     "skills": "02_train_vae_priors.py (make skills)",
     "discriminator": "03_train_discriminator.py (make discriminator)",
+    "gates": "03b_check_gates.py (make gates)",
     "rl": "04_train_mprrl.py (make rl)",
     "peer": "bench/peer_sb3.py (make peer)",
 }

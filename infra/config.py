@@ -247,7 +247,8 @@ METHODS = {
                                  "evidence, carried across the episode's skills (SPEC 12)"),
     "mprrl_oracle_w": _skill("per_task", "oracle",
                              what="privileged diagnostic beyond the paper: weighted KL, the domain's oracle weights "
-                                  "(maze: G4's room rule), pooled start as the other mprrl rows"),
+                                  "(maze: G4's room rule; peg: the best prior per raw-yaw bin), pooled start as the other "
+                                  "mprrl rows"),
     "mprrl_evidence_w": _skill("per_task", "evidence", discriminator="dynamics",
                                what="beyond the paper: weighted KL, w(s) = softmax g(s), a net regressing the dynamics "
                                     "discriminator's discounted evidence-to-go along the agent's own episodes (SPEC 12)"),

@@ -20,7 +20,8 @@ from infra import artifacts, cluster
 from conftest import ROOT, run_stage
 
 CASE = "hexagon"
-INPUTS = [f"skills/{CASE}/skill_model.pt", f"discriminator/{CASE}/discriminator.pt"]  # no bc_policy.pt
+INPUTS = [f"skills/{CASE}/skill_model.pt", f"discriminator/{CASE}/discriminator.pt",
+          f"gates/{CASE}/yaw_oracle.csv"]  # no bc_policy.pt; the yaw table: mprrl_adaptive's w_oracle_agreement
 TIMING = {"wall_time_s", "env_steps_per_s"}
 
 
@@ -62,7 +63,7 @@ GRID = ["rl.methods=[mprrl_adaptive, sac]"]  # one skill-space and one flat meth
 
 @pytest.fixture(scope="module")
 def ray_grid(smoke_chain, ray_address, tmp_path_factory):
-    art = artifacts_with(smoke_chain.upto(3), tmp_path_factory.mktemp("ray_grid"))
+    art = artifacts_with(smoke_chain.upto(3.5), tmp_path_factory.mktemp("ray_grid"))
     out = stage04(art, "--case", CASE, "--launcher", "ray", "--address", ray_address, overrides=GRID).stdout
     assert "2 runs selected, 0 complete and up to date (skipped), 2 to run" in out
     assert "2 of 2 runs done, 0 failed" in out
@@ -71,7 +72,7 @@ def ray_grid(smoke_chain, ray_address, tmp_path_factory):
 
 @pytest.mark.parametrize("method", ["mprrl_adaptive", "sac"])
 def test_ray_runs_equal_the_stage_run_directly(ray_grid, smoke_chain, tmp_path, method):
-    direct = artifacts_with(smoke_chain.upto(3), tmp_path)
+    direct = artifacts_with(smoke_chain.upto(3.5), tmp_path)
     stage04(direct, "--case", CASE, "--method", method, "--seed", "0")
     run = f"rl/{CASE}/{method}/seed0"
     assert run_files(ray_grid / run) == run_files(direct / run)
@@ -110,10 +111,10 @@ def test_second_submission_runs_nothing_and_a_failed_run_is_listed(ray_grid, ray
 def test_killed_worker_is_retried_and_its_run_resumes_to_the_same_numbers(smoke_chain, ray_address, tmp_path):
     overrides = ["rl.episodes=8"]  # long enough to be killed in the middle (a checkpoint every episode)
     args = ["--case", CASE, "--method", "sac", "--seed", "0"]
-    direct = artifacts_with(smoke_chain.upto(3), tmp_path / "direct")
+    direct = artifacts_with(smoke_chain.upto(3.5), tmp_path / "direct")
     stage04(direct, *args, overrides=overrides)
 
-    art = artifacts_with(smoke_chain.upto(3), tmp_path / "ray")
+    art = artifacts_with(smoke_chain.upto(3.5), tmp_path / "ray")
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONHASHSEED="0")
     driver = subprocess.Popen([sys.executable, str(ROOT / "04_train_mprrl.py"), "--profile", "smoke",
                                f"artifacts_dir={art}", f"results_dir={art / 'results'}", *overrides, *args,
@@ -165,7 +166,7 @@ STOPPED = ["rl.episodes=4"], ["--case", CASE, "--method", "mprrl_adaptive", "--s
 
 @pytest.fixture(scope="module")
 def uninterrupted(smoke_chain, tmp_path_factory):
-    art = artifacts_with(smoke_chain.upto(3), tmp_path_factory.mktemp("uninterrupted"))
+    art = artifacts_with(smoke_chain.upto(3.5), tmp_path_factory.mktemp("uninterrupted"))
     overrides, args = STOPPED
     stage04(art, *args, overrides=overrides)
     return run_files(art / f"rl/{CASE}/mprrl_adaptive/seed0")
@@ -175,7 +176,7 @@ def uninterrupted(smoke_chain, tmp_path_factory):
 def test_bad_checkpoint_is_reported_and_the_run_restarts_from_scratch(smoke_chain, uninterrupted, tmp_path,
                                                                        damage):
     overrides, args = STOPPED
-    art = artifacts_with(smoke_chain.upto(3), tmp_path)
+    art = artifacts_with(smoke_chain.upto(3.5), tmp_path)
     run = art / f"rl/{CASE}/mprrl_adaptive/seed0"
     stage04(art, *args, "--stop-after-episodes", "2", overrides=overrides)
     ckpt = run / "checkpoint.pt"

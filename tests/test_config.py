@@ -262,12 +262,16 @@ def test_the_alpha_bound_binds_the_multi_prior_methods_only():
     assert config.alpha_bound(config.load(overrides=["rl.max_alpha=0.5"]).rl, "mprrl_adaptive") == 0.5
 
 
-def test_a_privileged_method_in_a_domain_without_oracle_weights_is_a_config_error():
+def test_a_privileged_method_in_a_domain_without_oracle_weights_is_a_config_error(monkeypatch):
     """Caught where the config resolves (so the Makefile's guard stops before any stage), and each domain's schema
-    says truly whether its domain.py has the hook."""
+    says truly whether its domain.py has the hook (both have it: the peg is patched to lack it)."""
     import domains
+    import domains.peg.schema
+    methods = ["domain=peg", "rl.methods=[mprrl_adaptive, mprrl_oracle_w_wps]"]
+    assert "mprrl_oracle_w_wps" in config.load("default", methods).rl.methods
+    monkeypatch.setattr(domains.peg.schema, "ORACLE_WEIGHTS", False)
     with pytest.raises(config.ConfigError, match="oracle weights"):
-        config.load("default", ["domain=peg", "rl.methods=[mprrl_adaptive, mprrl_oracle_w_wps]"])
-    assert "mprrl_oracle_w" in config.load("smoke", ["domain=maze"]).rl.methods
+        config.load("default", methods)
+    monkeypatch.undo()
     for name in DOMAINS:
         assert domains.domain_has_oracle_weights(name) == hasattr(domains.get(name), "oracle_weights"), name

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from conftest import ROOT
-from infra import config
+from infra import artifacts, config
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -115,6 +115,9 @@ def test_yaw_oracle_bins_each_prior_alone_and_reads_the_runs_weights_by_yaw(smok
             others = b[b.source != "own"].dropna(subset=["success"])
             expected = others.source[others.success.idxmax()] if len(others) and others.success.max() > 0 else ""
             assert (b.best.fillna("") == expected).all(), (case, lo)
+        # stage 03b's table, the oracle's (gates.yaw_oracle_episodes = 4 on smoke): the same episodes, no own prior
+        stage = artifacts.read_csv(smoke_chain.dir / "gates" / case / "yaw_oracle.csv")
+        pd.testing.assert_frame_equal(stage, rows[rows.source != "own"].reset_index(drop=True))
     subprocess.run([sys.executable, "-m", "domains.peg.yaw_oracle", "--weights", *args], cwd=ROOT, check=True,
                    timeout=900)
     found = pd.read_csv(tmp_path / "weights_vs_yaw.csv")

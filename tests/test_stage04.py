@@ -23,38 +23,39 @@ from conftest import ROOT, run_stage
 CASE = "hexagon"  # one case keeps the suite fast; --list-runs covers both
 PRIORS = ["circle", "square", "triangle"]
 METHODS = list(config.load("smoke").rl.methods)  # the peg's smoke grid: every method the peg has
-PRIVILEGED = ["mprrl_oracle_w", "mprrl_oracle_w_wps"]  # the domain's oracle_weights: the maze has them, the peg not
 SKILLS, ORACLE, BC = f"skills/{CASE}/skill_model.pt", f"skills/oracle_{CASE}/skill_model.pt", f"skills/{CASE}/bc_policy.pt"
 DISCRIMINATOR = {"demos": f"discriminator/{CASE}/discriminator.pt",
                  "dynamics": f"discriminator/{CASE}_dynamics/discriminator.pt"}
-# What each method may read (relative to artifacts_dir), written out by hand; nothing else is present when it runs.
+YAW_TABLE = f"gates/{CASE}/yaw_oracle.csv"  # the peg's oracle weights (stage 03b): every per-task method logs them
+# What each method may read on the peg (relative to artifacts_dir), written out by hand; nothing else is present
+# when it runs. The per-task methods read the yaw table for w_oracle_agreement, the oracle rows for their weights.
 ALLOWED = {
-    "mprrl_adaptive": [SKILLS, DISCRIMINATOR["demos"]],
-    "mprrl_hardmax": [SKILLS, DISCRIMINATOR["demos"]],
-    "mprrl_uniform": [SKILLS],
-    "mprrl_adaptive_pp": [SKILLS, DISCRIMINATOR["demos"]],
-    "mprrl_hardmax_pp": [SKILLS, DISCRIMINATOR["demos"]],
-    "mprrl_uniform_pp": [SKILLS],
-    "mprrl_adaptive_dyn": [SKILLS, DISCRIMINATOR["dynamics"]],
-    "mprrl_adaptive_dyn_pp": [SKILLS, DISCRIMINATOR["dynamics"]],
-    "mprrl_bayes_w": [SKILLS, DISCRIMINATOR["dynamics"]],
-    "mprrl_oracle_w": [SKILLS],  # and the domain's geometry (code, no artifact)
-    "mprrl_oracle_w_wps": [SKILLS],
+    "mprrl_adaptive": [SKILLS, DISCRIMINATOR["demos"], YAW_TABLE],
+    "mprrl_hardmax": [SKILLS, DISCRIMINATOR["demos"], YAW_TABLE],
+    "mprrl_uniform": [SKILLS, YAW_TABLE],
+    "mprrl_adaptive_pp": [SKILLS, DISCRIMINATOR["demos"], YAW_TABLE],
+    "mprrl_hardmax_pp": [SKILLS, DISCRIMINATOR["demos"], YAW_TABLE],
+    "mprrl_uniform_pp": [SKILLS, YAW_TABLE],
+    "mprrl_adaptive_dyn": [SKILLS, DISCRIMINATOR["dynamics"], YAW_TABLE],
+    "mprrl_adaptive_dyn_pp": [SKILLS, DISCRIMINATOR["dynamics"], YAW_TABLE],
+    "mprrl_bayes_w": [SKILLS, DISCRIMINATOR["dynamics"], YAW_TABLE],
+    "mprrl_oracle_w": [SKILLS, YAW_TABLE],  # the maze: its geometry (code, no artifact)
+    "mprrl_oracle_w_wps": [SKILLS, YAW_TABLE],
     "spirl": [SKILLS],
     "spirl_oracle": [ORACLE],
     "sac": [],
     "bc_sac": [BC],
-    "mprrl_uniform_wps": [SKILLS],
-    "mprrl_adaptive_wps": [SKILLS, DISCRIMINATOR["demos"]],
-    "mprrl_evidence_w": [SKILLS, DISCRIMINATOR["dynamics"]],
-    "mprrl_learned_w": [SKILLS, DISCRIMINATOR["dynamics"]],
-    "mprrl_evidence_w_wps": [SKILLS, DISCRIMINATOR["dynamics"]],
-    "mprrl_critic_w": [SKILLS],  # the critic is the run's own
-    "aspire": [SKILLS],
-    "mprrl_bayes_w_wps": [SKILLS, DISCRIMINATOR["dynamics"]],
-    "mprrl_learned_w_wps": [SKILLS, DISCRIMINATOR["dynamics"]],
-    "mprrl_critic_w_wps": [SKILLS],
-    "aspire_wps": [SKILLS],
+    "mprrl_uniform_wps": [SKILLS, YAW_TABLE],
+    "mprrl_adaptive_wps": [SKILLS, DISCRIMINATOR["demos"], YAW_TABLE],
+    "mprrl_evidence_w": [SKILLS, DISCRIMINATOR["dynamics"], YAW_TABLE],
+    "mprrl_learned_w": [SKILLS, DISCRIMINATOR["dynamics"], YAW_TABLE],
+    "mprrl_evidence_w_wps": [SKILLS, DISCRIMINATOR["dynamics"], YAW_TABLE],
+    "mprrl_critic_w": [SKILLS, YAW_TABLE],  # the critic is the run's own
+    "aspire": [SKILLS, YAW_TABLE],
+    "mprrl_bayes_w_wps": [SKILLS, DISCRIMINATOR["dynamics"], YAW_TABLE],
+    "mprrl_learned_w_wps": [SKILLS, DISCRIMINATOR["dynamics"], YAW_TABLE],
+    "mprrl_critic_w_wps": [SKILLS, YAW_TABLE],
+    "aspire_wps": [SKILLS, YAW_TABLE],
 }
 WPS = [m for m in METHODS if config.METHODS[m]["start"] == "weighted_prior"]  # log kl_weighted_prior too
 PROGRESS_COLUMNS = ["episode", "env_steps", "return", "success", "insertion_depth"] + \
@@ -63,9 +64,14 @@ LEARNER_COLUMNS = {"skill": ["critic_loss", "q", "actor_loss", "divergence", "fl
                    "flat": ["critic_loss", "q", "actor_loss", "entropy"]}
 
 
-def test_the_peg_grid_is_every_method_but_the_privileged_ones():
-    assert sorted(METHODS + PRIVILEGED) == sorted(config.RL_METHODS) == sorted(ALLOWED)
-    assert set(PRIVILEGED) <= set(config.load("smoke", ["domain=maze"]).rl.methods)  # CI runs them on the maze
+def test_the_smoke_grids_are_every_method():
+    assert sorted(METHODS) == sorted(config.RL_METHODS) == sorted(ALLOWED)
+    assert config.load("smoke", ["domain=maze"]).rl.methods == METHODS
+
+
+def maze_allowed(method):
+    """ALLOWED[method] on the maze's case T: the same models; its oracle reads no artifact."""
+    return [f.replace(CASE, "T") for f in ALLOWED[method] if f != YAW_TABLE]
 
 
 def isolated_artifacts(src, dst, files):
@@ -86,7 +92,7 @@ def stage04(art, *extra, overrides=(), check=True):
 @pytest.fixture(scope="module")
 def method_runs(smoke_chain, tmp_path_factory):
     """Each method run once on the smoke profile in its own artifacts dir with only its allowed inputs."""
-    src = smoke_chain.upto(3)
+    src = smoke_chain.upto(3.5)  # 03b: the yaw table
     dirs = {}
     for method in METHODS:
         art = isolated_artifacts(src, tmp_path_factory.mktemp(f"only_{method}"), ALLOWED[method])
@@ -140,8 +146,11 @@ MAIN_DIGESTS = {"progress.csv": "baad566c538389d6225c62e02a5df7ff697708314d552ac
 
 
 def test_the_paper_rows_give_the_numbers_of_main(method_runs):
+    """Byte for byte, but for the column the peg's oracle weights added (w_oracle_agreement: a diagnostic, read only)."""
     run = method_runs["mprrl_adaptive"]
-    assert {f: hashlib.sha256((run / f).read_bytes()).hexdigest() for f in MAIN_DIGESTS} == MAIN_DIGESTS
+    progress = without_column((run / "progress.csv").read_text(), "w_oracle_agreement")
+    assert hashlib.sha256(progress.encode()).hexdigest() == MAIN_DIGESTS["progress.csv"]
+    assert hashlib.sha256((run / "eval.csv").read_bytes()).hexdigest() == MAIN_DIGESTS["eval.csv"]
 
 
 @pytest.mark.parametrize("method", WPS)
@@ -209,32 +218,48 @@ def test_list_runs_prints_only_the_runs():
     assert proc.stdout.split() == ["square/spirl/seed0", "square/spirl/seed1"]
 
 
+def patched_stage04(patch, art, *args):
+    """Stage 04 on the smoke profile with `patch` (Python) run first in its process."""
+    code = (f"import runpy, sys; {patch}; sys.argv = ['04_train_mprrl.py'] + sys.argv[1:]; "
+            f"runpy.run_path({str(ROOT / '04_train_mprrl.py')!r}, run_name='__main__')")
+    return subprocess.run([sys.executable, "-c", code, "--profile", "smoke", f"artifacts_dir={art}", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+
+
 def test_a_privileged_or_unknown_weight_rule_is_a_config_error_and_writes_nothing(tmp_path):
-    """The peg has no oracle_weights: mprrl_oracle_w there stops with exit 2 (from --method or rl.methods, and
-    on --list-runs) before anything is written; so does a method whose weight rule learners/weights.py lacks."""
+    """In a domain without oracle_weights (the peg with its hook taken out), mprrl_oracle_w stops with exit 2 (from
+    --method or rl.methods, and on --list-runs) before anything is written; so does a method whose weight rule
+    learners/weights.py lacks."""
     art = tmp_path / "art"
-    for extra, overrides in [(["--case", CASE, "--method", "mprrl_oracle_w"], ()),
-                             ([], ["rl.methods=[mprrl_adaptive, mprrl_oracle_w]"]),
-                             (["--list-runs", "--method", "mprrl_oracle_w"], ())]:
-        proc = stage04(art, *extra, overrides=overrides, check=False)
+    no_oracle = ("import domains.peg.domain as d, domains.peg.schema as s; del d.oracle_weights, d.oracle_inputs; "
+                 "s.ORACLE_WEIGHTS = False")
+    for extra in [["--case", CASE, "--method", "mprrl_oracle_w"], ["rl.methods=[mprrl_adaptive, mprrl_oracle_w]"],
+                  ["--list-runs", "--method", "mprrl_oracle_w"]]:
+        proc = patched_stage04(no_oracle, art, *extra)
         assert proc.returncode == 2, proc.stderr
         assert "config error" in proc.stderr and "oracle" in proc.stderr and "peg" in proc.stderr
         assert not art.exists()
     # an unknown rule: a method whose spec names one (patched into METHODS before the stage runs)
-    code = ("import runpy, sys; from infra import config; config.METHODS['mprrl_bayes_w']['weights'] = 'bayse'; "
-            f"sys.argv = ['04_train_mprrl.py'] + sys.argv[1:]; runpy.run_path({str(ROOT / '04_train_mprrl.py')!r}, "
-            "run_name='__main__')")
-    proc = subprocess.run([sys.executable, "-c", code, "--profile", "smoke", f"artifacts_dir={art}", "--case", CASE,
-                           "--method", "mprrl_bayes_w"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    proc = patched_stage04("from infra import config; config.METHODS['mprrl_bayes_w']['weights'] = 'bayse'", art,
+                           "--case", CASE, "--method", "mprrl_bayes_w")
     assert proc.returncode == 2, proc.stderr
     assert "config error" in proc.stderr and "unknown weight rule 'bayse'" in proc.stderr
     assert not art.exists()
 
 
+def test_the_peg_oracle_without_its_yaw_table_names_stage_03b_and_writes_nothing(smoke_chain, tmp_path):
+    art = isolated_artifacts(smoke_chain.upto(3), tmp_path, [SKILLS])
+    proc = stage04(art, "--case", CASE, "--method", "mprrl_oracle_w", "--seed", "0", check=False)
+    assert proc.returncode != 0
+    assert "yaw_oracle.csv" in proc.stderr + proc.stdout and "03b_check_gates.py" in proc.stderr + proc.stdout
+    assert not (art / "rl").exists()
+
+
 def stop_and_resume_equals_uninterrupted(chain, tmp_path, method, case=CASE, domain_args=(), force=False):
     """A run stopped with --stop-after-episodes and resumed ends with the uninterrupted run's files; returns
     (artifacts dir, stage-04 args, overrides, run dir, the uninterrupted progress.csv and eval.csv)."""
-    art = isolated_artifacts(chain.upto(3), tmp_path, [f.replace(CASE, case) for f in ALLOWED[method]])
+    files = ALLOWED[method] if case == CASE else maze_allowed(method)
+    art = isolated_artifacts(chain.upto(3.5), tmp_path, files)
     overrides = [*domain_args, "rl.episodes=4"]
     args = ["--case", case, "--method", method, "--seed", "0"]
     run = art / "rl" / case / method / "seed0"
@@ -380,7 +405,7 @@ def test_the_maze_rows_gain_the_oracle_agreement_column_and_keep_every_other_byt
     """On the maze (it has oracle_weights) a per-task row's progress.csv has w_oracle_agreement, the weights' mass on
     the oracle's prior at the skills' starts; cut out, the table is the one of the code before it, byte for
     byte, and so is eval.csv: the oracle is only read (G7's diagnostic), never acted or trained on."""
-    art = isolated_artifacts(maze_smoke_chain.upto(3), tmp_path, [f.replace(CASE, "T") for f in ALLOWED[method]])
+    art = isolated_artifacts(maze_smoke_chain.upto(3), tmp_path, maze_allowed(method))
     stage04(art, "--case", "T", "--method", method, "--seed", "0", overrides=["domain=maze"])
     run = art / "rl" / "T" / method / "seed0"
     progress = (run / "progress.csv").read_text()

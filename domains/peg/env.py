@@ -47,6 +47,7 @@ from domains.peg.sim import PandaSim, p, quat_yaw  # p: pybullet, imported quiet
 BASE_OBS_SCALE = np.array([1.0] * 7 + [0.5] * 7 + [0.02, 0.02, 0.02] + [1.0] + [20.0], dtype=np.float32)
 SETPOINT_OBS_SCALE = np.array([0.01, 0.01, 0.01, 0.05], dtype=np.float32)
 FORCE_Z = 18  # the index of f_z in either layout (the setpoint's lead is appended after it)
+TIP_OFFSET, YAW_OFFSET = slice(14, 17), 17  # the tip's offset to the rim centre (m), the yaw offset (rad)
 ACT_DIM = 8
 
 

@@ -6,7 +6,8 @@ results(cfg, runs, results_dir) is the domain's `results` (domain.py): it writes
                            yaw) on one initial state (reset seed plots.waypoint_seed); waypoints.csv the points
   weights_by_misalignment.csv  adaptive-weight methods' task weights against the peg's yaw misalignment
                            (from the runs' replay buffers in checkpoint.pt)
-and returns {case: markdown lines} for results.md. A figure or table whose inputs are missing is skipped
+and returns {case: markdown lines} for results.md. gates_figures(cfg, results_dir), the domain's figures of stage
+03b, draws the yaw oracle's table (oracle.py): yaw_oracle.png, yaw_oracle.csv. A figure or table whose inputs are missing is skipped
 with a warning naming the file; nothing here stops the stage.
 
 runs: stage 05's {(case, method): [run]} of the complete runs (run.seed, run.dir, run.progress,
@@ -22,16 +23,13 @@ import numpy as np
 import pandas as pd
 import torch
 
-from domains.peg import shapes as shapes_lib
-from domains.peg.env import PegInHoleEnv
+from domains.peg import oracle, shapes as shapes_lib
+from domains.peg.env import TIP_OFFSET, YAW_OFFSET, PegInHoleEnv
 from infra import artifacts, config
 from learners import nets, rollout, sac
 
 ADAPTIVE_POLICY = "mprrl_adaptive"  # whose trained policy joins the waypoint figure
 MISALIGNMENT_BINS_DEG = [0, 5, 10, 20, 180]  # |yaw offset to the nearest aligned angle of the target|
-# Observation layout (env.py): obs[14:17] the peg tip's offset to the hole's rim centre (m), obs[17] the
-# peg's yaw offset to the hole (rad).
-TIP_OFFSET, YAW_OFFSET = slice(14, 17), 17
 PRIOR_COLOURS = ("#e6550d", "#31a354", "#756bb1")  # the waypoint figure's priors, in the case's order
 AGREE_MM = 1.0  # sources whose xyz waypoints all lie within this (mm) are drawn as one path
 
@@ -279,3 +277,44 @@ def misalignment_markdown(cfg, case, tables):
                   for r in rows]
         lines.append("")
     return lines
+
+
+# ---- stage 03b: the yaw oracle's table (oracle.py) ----
+def gates_figures(cfg, results_dir):
+    """yaw_oracle.csv (every case's table) and yaw_oracle.png in results_dir; markdown lines: each case's best prior
+    per raw-yaw bin, the privileged rule of mprrl_oracle_w."""
+    tables = pd.concat([artifacts.read_csv(oracle.table_path(cfg, case), "03b_check_gates.py (make gates)")
+                        for case in cfg.cases])
+    artifacts.save_csv(results_dir / "yaw_oracle.csv", tables)
+    yaw_oracle_figure(cfg, tables, results_dir / "yaw_oracle.png")
+    lines = ["## The yaw oracle (mprrl_oracle_w's privileged weights)", "",
+             f"Each prior alone on the target per {oracle.BIN_DEG}-degree bin of the initial raw yaw offset (peg to "
+             f"hole), {cfg.gates.yaw_oracle_episodes} fixed episodes; the bin's best prior is the oracle's one-hot "
+             "choice at that yaw (uniform where none succeeds). Figure: `yaw_oracle.png`.", ""]
+    for case in cfg.cases:
+        runs = []  # consecutive bins with one best prior, as [lo, hi, best]
+        for lo, b in oracle.best_by_bin(tables[tables.case == case]).items():
+            if runs and runs[-1][2] == b:
+                runs[-1][1] = lo + oracle.BIN_DEG
+            else:
+                runs.append([lo, lo + oracle.BIN_DEG, b])
+        lines += [f"**{case}** (raw yaw in degrees): " + ", ".join(f"[{lo}, {hi}) {b or 'uniform'}"
+                                                               for lo, hi, b in runs), ""]
+    return lines
+
+
+def yaw_oracle_figure(cfg, table, path):
+    """Per case, each source's success against the bin of the initial raw yaw (the own prior dashed, if measured)."""
+    cases = list(dict.fromkeys(table.case))
+    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 3.2), layout="constrained", squeeze=False)
+    for ax, case in zip(axes[0], cases):
+        for source, r in table[table.case == case].groupby("source", sort=False):
+            own = source == "own"
+            ax.plot((r.yaw_lo_deg + r.yaw_hi_deg) / 2, r.success, marker="o", linestyle="--" if own else "-",
+                    color="black" if own else None, label="own (oracle)" if own else f"{source} prior")
+        ax.set(xlabel="initial raw yaw offset (deg)", ylabel="success", ylim=(-0.03, 1.03), xticks=range(-90, 91, 30),
+               title=f"target {case}: each prior alone, per yaw bin of {oracle.BIN_DEG} deg")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    artifacts.save_figure(path, fig, dpi=cfg.plots.dpi)
+    plt.close(fig)

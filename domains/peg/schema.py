@@ -5,6 +5,8 @@ infra/config.py validates them beside the shared keys when `domain: peg`; the va
 from domains.peg.shapes import SHAPES as TASKS  # noqa: F401 (the domain's tasks)
 from infra.config import Bool, Choice, ConfigError, Float, Int, Range
 
+ORACLE_WEIGHTS = True  # domain.py has oracle_weights (the best prior per raw-yaw bin, oracle.py)
+
 # --- env: simulation, controller, shapes, task (sim.py, shapes.py, env.py) ---
 ENV_SCHEMA = {
     "physics_hz": Int(60, 2000),
@@ -75,6 +77,7 @@ DEMOS_SCHEMA = {
 }
 SCHEMA = {**{f"env.{k}": v for k, v in ENV_SCHEMA.items()}, **{f"demos.{k}": v for k, v in DEMOS_SCHEMA.items()},
           "discriminator.contact_threshold": Float(0.0, 1000.0),  # the split of D's accuracy table
+          "gates.yaw_oracle_episodes": Int(1, 100000),            # the yaw oracle's table (oracle.py)
           "plots.waypoint_seed": Int(0, 2**31 - 1)}               # the state of the 10-waypoint figure
 
 

@@ -8,7 +8,8 @@ first gates.episodes of them included), with each episode's initial raw yaw offs
 the reset, peg to hole, not folded by the target's symmetry: a prior turns the peg to ITS shape's nearest
 alignment, so which prior fits the target depends on the raw angle, not on the misalignment to the target).
 Writes yaw_oracle.csv (case, bin in degrees, source, episodes, success, best: the bin's best single non-target
-prior, "" where none succeeds) and yaw_oracle.png. A development measurement: no stage reads it yet.
+prior, "" where none succeeds) and yaw_oracle.png. Stage 03b measures the same without the own prior, on gates.yaw_oracle_episodes (domains/peg/oracle.py): the
+privileged weights of mprrl_oracle_w read that table.
 
   python -m domains.peg.yaw_oracle artifacts_dir=DIR --weights --out FOLDER
 
@@ -26,68 +27,23 @@ import pandas as pd
 import torch
 
 import domains
-from domains.peg.figures import YAW_OFFSET
+from domains.peg import figures, oracle
+from domains.peg.env import YAW_OFFSET
 from infra import artifacts, config
 from infra.config import METHODS
 from learners import nets, rollout, weights
 
-BIN_DEG = 15  # bin width: +-90 deg in 12 bins, ~20 episodes a bin at 240 episodes
-
-
-def episodes(env, act, reset_seeds):
-    """[(initial raw yaw offset in degrees, success)] of act on each reset seed."""
-    out = []
-    for seed in reset_seeds:
-        yaw = float(np.degrees(env.reset(seed=seed)[0][YAW_OFFSET]))
-        out.append((yaw, rollout.episode(env, act, seed)["success"]))
-    return out
-
-
 def case_rows(cfg, case, reset_seeds):
-    """The table's rows of one case: per source and yaw bin, episodes and success rate."""
+    """The table's rows of one case: per source (its priors and the target's own) and yaw bin, episodes, success."""
     skills = Path(cfg.artifacts_dir) / "skills"
     case_model = nets.load_skill_model(artifacts.require(skills / case / "skill_model.pt"))
     own = nets.load_skill_model(artifacts.require(skills / f"oracle_{case}" / "skill_model.pt"))
     actors = {task: rollout.prior_actor(case_model, task) for task in cfg.cases[case]}
     actors["own"] = rollout.prior_actor(own, case)
     env = domains.get("peg").make_env(case, cfg.env)
-    edges = np.arange(-90, 90 + BIN_DEG, BIN_DEG)
-    rows = []
-    for source, act in actors.items():
-        found = np.array(episodes(env, act, reset_seeds), dtype=float)
-        for lo, hi in zip(edges[:-1], edges[1:]):
-            mask = (found[:, 0] >= lo) & (found[:, 0] < hi)
-            rows.append(dict(case=case, yaw_lo_deg=int(lo), yaw_hi_deg=int(hi), source=source, episodes=int(mask.sum()),
-                             success=float(found[mask, 1].mean()) if mask.any() else np.nan))
-        print(f"{case}: {source} alone, success {found[:, 1].mean():.2f} over {len(found)} episodes", flush=True)
+    table = oracle.yaw_table(case, env, actors, reset_seeds)
     env.close()
-    table = pd.DataFrame(rows)
-    best = {}  # per bin the best non-target prior; "" where none succeeds (or no episode started there)
-    for lo, r in table[table.source != "own"].dropna(subset=["success"]).groupby("yaw_lo_deg"):
-        best[lo] = r.source[r.success.idxmax()] if r.success.max() > 0 else ""
-    table["best"] = table.yaw_lo_deg.map(best).fillna("")
     return table
-
-
-def figure(cfg, table, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    cases = list(dict.fromkeys(table.case))
-    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 3.2), layout="constrained", squeeze=False)
-    for ax, case in zip(axes[0], cases):
-        rows = table[table.case == case]
-        for source, r in rows.groupby("source", sort=False):
-            centre = (r.yaw_lo_deg + r.yaw_hi_deg) / 2
-            ax.plot(centre, r.success, marker="o", linestyle="--" if source == "own" else "-",
-                    color="black" if source == "own" else None, label=f"{source}" + (" (oracle)" if source == "own"
-                                                                                      else " prior"))
-        ax.set(xlabel="initial raw yaw offset (deg)", ylabel="success", ylim=(-0.03, 1.03), xticks=range(-90, 91, 30),
-               title=f"target {case}: each prior alone, per yaw bin of {BIN_DEG} deg")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    artifacts.save_figure(path, fig, dpi=cfg.plots.dpi)
-    plt.close(fig)
 
 
 # ---- the runs' weights against the raw yaw ----
@@ -106,7 +62,7 @@ def run_weight_rows(cfg, case, method, run_dir, best):
     yaw, w, priors = np.degrees(obs[:, YAW_OFFSET].numpy()), np.asarray(w), list(cfg.cases[case])
     rows = []
     for lo, source in best.items():
-        mask = (yaw >= lo) & (yaw < lo + BIN_DEG)
+        mask = (yaw >= lo) & (yaw < lo + oracle.BIN_DEG)
         mean = w[mask].mean(0) if mask.any() else np.full(len(priors), np.nan)
         rows.append(dict(case=case, method=method, seed=int(run_dir.name.removeprefix("seed")), yaw_lo_deg=lo,
                          states=int(mask.sum()), **{f"w_{p}": float(v) for p, v in zip(priors, mean)},
@@ -125,9 +81,9 @@ def weights_figure(cfg, case, rows, best, path):
         mean = rows[rows.method == method].groupby("yaw_lo_deg")[[f"w_{p}" for p in priors]].mean()
         for lo, source in best.items():  # the bin's best single prior, measured (the privileged rule)
             if source:
-                ax.axvspan(lo, lo + BIN_DEG, color=colours[source], alpha=0.15, linewidth=0)
+                ax.axvspan(lo, lo + oracle.BIN_DEG, color=colours[source], alpha=0.15, linewidth=0)
         for p in priors:
-            ax.plot(mean.index + BIN_DEG / 2, mean[f"w_{p}"], marker="o", color=colours[p], label=f"w_{p}")
+            ax.plot(mean.index + oracle.BIN_DEG / 2, mean[f"w_{p}"], marker="o", color=colours[p], label=f"w_{p}")
         agreement = rows[rows.method == method].agreement.mean()
         ax.set(xlabel="raw yaw offset at the skill's start (deg)", ylim=(-0.03, 1.03), xticks=range(-90, 91, 30),
                title=f"{method}: mean {agreement:.2f} on the best", ylabel="task weight")
@@ -144,8 +100,7 @@ def weights_against_yaw(cfg, out):
     table = artifacts.read_csv(out / "yaw_oracle.csv", "python -m domains.peg.yaw_oracle (without --weights)")
     rows = []
     for case in cfg.cases:
-        best = table[table.case == case].drop_duplicates("yaw_lo_deg").set_index("yaw_lo_deg")["best"]
-        best = {int(lo): ("" if pd.isna(b) else b) for lo, b in best.items()}
+        best = oracle.best_by_bin(table[table.case == case])
         found = []
         for run_dir in sorted((Path(cfg.artifacts_dir) / "rl" / case).glob("*/seed*")):
             method = run_dir.parent.name
@@ -172,7 +127,7 @@ def main():
     table = pd.concat([case_rows(cfg, case, reset_seeds) for case in cfg.cases])
     out = Path(args.out)
     artifacts.save_csv(out / "yaw_oracle.csv", table, checked=True)
-    figure(cfg, table, out / "yaw_oracle.png")
+    figures.yaw_oracle_figure(cfg, table, out / "yaw_oracle.png")
     print(table.pivot_table(index=["case", "yaw_lo_deg"], columns="source", values="success").round(2).to_string())
 
 
