@@ -191,6 +191,7 @@ peg:
     non_target_max_ratio: 0.8    # a case tests transfer only if every non-target prior stays below 0.8 x the own
     discriminator_min: 0.7       # the peg v3 issue's aim for the dynamics discriminator in contact
     yaw_oracle_episodes: 240     # the oracle's table: ~20 episodes per 15-deg bin of +-90 (+-0.11 at 0.5); issue 28's measurement
+    weight_agreement_min: 0.5    # G7 (yaw_oracle --weights): mean weight on the bin's best prior >= this on replay states in bins with one, case square: the maze's majority bar
   discriminator:
     contact_threshold: 1.0     # N; a transition counts as "in contact" for the accuracy split when |f_z| of s or s' exceeds this (open: above sensor noise, below any real touch)
   plots:

@@ -169,6 +169,9 @@ V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "pl
 # Keys no stage reads (gate G7's admission rule: domains/maze/health.py, on development runs): new since a committed
 # folder, they change none of its results.
 NO_STAGE_READS = {"gates.weight_agreement_min"}
+# Keys of diagnostics added since a committed folder: it lacks their rows, and no number it holds depends on them
+# (the peg's yaw oracle, issue 28: a gate row, the privileged rows' weights and the w_oracle_agreement column).
+ADDED_DIAGNOSTICS = {"gates.yaw_oracle_episodes"}
 WHERE = ("profile", "artifacts_dir", "results_dir")  # keys that say where a run writes, not what it computes
 # Keys that only one method reads (stage 04 leaves them out of every other run's fingerprint): new since a committed
 # grid without that method, they change none of its results.
@@ -231,7 +234,7 @@ def test_committed_results_of_the_defaults_are_not_stale(domain, folder, overrid
     if not (config.ROOT / folder / "results.md").exists():
         skip += ("rl.", "plots.")
     unread = {k for k, methods in METHOD_ONLY_KEYS.items() if k not in recorded
-              and not methods & set(recorded.get("rl.methods", []))} | (NO_STAGE_READS - set(recorded))
+              and not methods & set(recorded.get("rl.methods", []))} | ((NO_STAGE_READS | ADDED_DIAGNOSTICS) - set(recorded))
     differ = {k: (recorded.get(k), resolved.get(k)) for k in set(recorded) | set(resolved)
               if not k.startswith(skip) and k not in unread and recorded.get(k) != resolved.get(k)}
     assert not differ, f"{folder} was made with other settings (recorded, today): {differ}"

@@ -125,5 +125,10 @@ def test_yaw_oracle_bins_each_prior_alone_and_reads_the_runs_weights_by_yaw(smok
         uniform = found[(found.case == case) & (found.method == "mprrl_uniform") & (found.states > 0)]
         assert len(uniform) and np.allclose(uniform[[f"w_{p}" for p in priors]], 1 / 3, atol=1e-6)
         assert np.allclose(uniform.agreement.dropna(), 1 / 3, atol=1e-6)
+    gate = pd.read_csv(tmp_path / "g7.csv").set_index(["case", "method"])  # G7: uniform has no majority anywhere
+    for case in cfg.cases:
+        if (case, "mprrl_uniform") in gate.index:
+            assert gate.loc[(case, "mprrl_uniform"), "agreement"] == pytest.approx(1 / 3, abs=1e-3)
+            assert not gate.loc[(case, "mprrl_uniform"), "admitted"]
     for case in set(found.case):
         assert (tmp_path / f"weights_vs_yaw_{case}.png").read_bytes()[:8] == PNG_MAGIC

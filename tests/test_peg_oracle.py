@@ -60,3 +60,10 @@ def test_a_corrupt_yaw_table_stops_the_oracle_naming_stage_03b(monkeypatch, tmp_
     path.write_text(path.read_text().replace("circle", "cirkle", 1))
     with pytest.raises(SystemExit, match="03b_check_gates.py"):
         oracle.oracle_weights(cfg, "square")
+
+
+def test_a_yaw_table_of_other_priors_stops_the_oracle_naming_stage_03b(monkeypatch, tmp_path):
+    cfg = config.load("smoke", [f"artifacts_dir={tmp_path}"])
+    artifacts.save_csv(oracle.table_path(cfg, "hexagon"), hand_table(monkeypatch), checked=True)  # square's priors
+    with pytest.raises(SystemExit):
+        oracle.oracle_weights(cfg, "hexagon")

@@ -58,8 +58,11 @@ ALLOWED = {
     "aspire_wps": [SKILLS, YAW_TABLE],
 }
 WPS = [m for m in METHODS if config.METHODS[m]["start"] == "weighted_prior"]  # log kl_weighted_prior too
-PROGRESS_COLUMNS = ["episode", "env_steps", "return", "success", "insertion_depth"] + \
-                   [f"w_{s}" for s in PRIORS] + ["alpha", "kl"]
+def progress_columns(method):
+    """progress.csv's columns before the learner's: the weights (NaN but per-task) and, the peg having oracle weights,
+    their agreement with the oracle's (NaN but per-task); the weighted-prior start its distance to pi*."""
+    return ["episode", "env_steps", "return", "success", "insertion_depth"] + [f"w_{s}" for s in PRIORS] + \
+        ["w_oracle_agreement", "alpha", "kl"] + (["kl_weighted_prior"] if method in WPS else [])
 LEARNER_COLUMNS = {"skill": ["critic_loss", "q", "actor_loss", "divergence", "floor"],
                    "flat": ["critic_loss", "q", "actor_loss", "entropy"]}
 
@@ -109,8 +112,7 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
         assert (run / name).exists(), name
     progress = pd.read_csv(run / "progress.csv")
     learner = config.METHODS[method]["learner"]
-    assert list(progress.columns) == PROGRESS_COLUMNS + (["kl_weighted_prior"] if method in WPS else []) + \
-        LEARNER_COLUMNS[learner]
+    assert list(progress.columns) == progress_columns(method) + LEARNER_COLUMNS[learner]
     updated = progress["episode"] >= 1  # smoke: warm-up 1 episode, then updates in every episode
     assert progress.loc[updated, LEARNER_COLUMNS[learner]].notna().all().all()
     assert progress.loc[~updated, LEARNER_COLUMNS[learner]].isna().all().all()
@@ -131,9 +133,9 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
     w = progress[[f"w_{s}" for s in PRIORS]]
     if config.METHODS[method]["priors"] == "per_task":
         np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-5)
-        assert progress["kl"].notna().all()
+        assert progress["kl"].notna().all() and progress["w_oracle_agreement"].between(0, 1).all()
     else:
-        assert w.isna().all().all()  # no weights over the case's prior shapes
+        assert w.isna().all().all() and progress["w_oracle_agreement"].isna().all()  # no weights over the priors
     if method in ("sac", "bc_sac"):
         assert progress["kl"].isna().all()
 
@@ -197,6 +199,10 @@ def test_weights_stored_in_replay(method_runs, method):
         assert (is_onehot(w) | is_uniform(w)).all() and is_onehot(w).any()
     elif config.METHODS[method]["weights"] == "uniform":
         assert is_uniform(w).all() and is_uniform(next_w).all()
+    elif config.METHODS[method]["weights"] == "oracle":  # the yaw table's choice at each stored state
+        cfg = config.load("smoke", [f"artifacts_dir={method_runs[method].parents[3]}"])
+        weights_of = domains.get("peg").oracle_weights(cfg, CASE)
+        np.testing.assert_array_equal(next_w, np.stack([weights_of(o) for o in buf["next_obs"].numpy()]))
     else:
         assert not is_uniform(next_w).all()  # adaptive: the discriminator moves the weights
 
@@ -245,6 +251,30 @@ def test_a_privileged_or_unknown_weight_rule_is_a_config_error_and_writes_nothin
     assert proc.returncode == 2, proc.stderr
     assert "config error" in proc.stderr and "unknown weight rule 'bayse'" in proc.stderr
     assert not art.exists()
+
+
+def test_the_peg_oracle_acts_with_its_yaw_tables_choice(smoke_chain, tmp_path):
+    """A yaw table whose best prior is square in [-15, 15) and triangle elsewhere (written by hand, with its
+    digest): the oracle row's weights are that choice at each skill's start, one-hot there (uniform only where the peg
+    has turned past the measured +-90 degrees); the table's bytes are in the run's fingerprint."""
+    art = isolated_artifacts(smoke_chain.upto(3.5), tmp_path, [SKILLS, YAW_TABLE])
+    table = artifacts.read_csv(art / YAW_TABLE)
+    table["best"] = np.where(table.yaw_lo_deg.isin([-15, 0]), "square", "triangle")
+    artifacts.save_csv(art / YAW_TABLE, table, checked=True)
+    stage04(art, "--case", CASE, "--method", "mprrl_oracle_w", "--seed", "0")
+    cfg = config.load("smoke", [f"artifacts_dir={art}"])
+    buf = torch.load(art / "rl" / CASE / "mprrl_oracle_w" / "seed0" / "checkpoint.pt", weights_only=False)["buffer"]
+    obs, w = buf["data"]["obs"].numpy(), buf["data"]["w"].numpy()
+    yaw = np.degrees(obs[:, 17])
+    inside = (yaw >= -90) & (yaw < 90)
+    expected = np.where((yaw >= -15) & (yaw < 15), 1, 2)  # square, triangle
+    np.testing.assert_array_equal(w[inside], np.eye(3, dtype=np.float32)[expected[inside]])
+    np.testing.assert_allclose(w[~inside], 1 / 3)
+    assert inside.any()
+    stamp = cluster.load_stage().run_fingerprint(cfg, CASE, "mprrl_oracle_w", 0)
+    table["best"] = "triangle"
+    artifacts.save_csv(art / YAW_TABLE, table, checked=True)
+    assert cluster.load_stage().run_fingerprint(cfg, CASE, "mprrl_oracle_w", 0) != stamp
 
 
 def test_the_peg_oracle_without_its_yaw_table_names_stage_03b_and_writes_nothing(smoke_chain, tmp_path):

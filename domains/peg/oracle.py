@@ -82,8 +82,12 @@ def weights_of_yaw(best, priors):
 def oracle_weights(cfg, case):
     """The privileged weights of mprrl_oracle_w from the case's stage-03b table (a missing or corrupt one stops the
     stage, naming 03b)."""
-    table = artifacts.read_csv(table_path(cfg, case), "03b_check_gates.py (make gates)")
-    return weights_of_yaw(best_by_bin(table), list(cfg.cases[case]))
+    path, priors = table_path(cfg, case), list(cfg.cases[case])
+    best = best_by_bin(artifacts.read_csv(path, "03b_check_gates.py (make gates)"))
+    if set(best.values()) - {"", *priors}:
+        artifacts.fail(f"{path} names priors {sorted(set(best.values()) - {'', *priors})} that case {case} does not "
+                       f"have ({', '.join(priors)}): it was made for other cases; rerun 03b_check_gates.py (make gates)")
+    return weights_of_yaw(best, priors)
 
 
 def composed_success(table):

@@ -78,6 +78,7 @@ DEMOS_SCHEMA = {
 SCHEMA = {**{f"env.{k}": v for k, v in ENV_SCHEMA.items()}, **{f"demos.{k}": v for k, v in DEMOS_SCHEMA.items()},
           "discriminator.contact_threshold": Float(0.0, 1000.0),  # the split of D's accuracy table
           "gates.yaw_oracle_episodes": Int(1, 100000),            # the yaw oracle's table (oracle.py)
+          "gates.weight_agreement_min": Float(0.0, 1.0),          # G7's bar (yaw_oracle.py --weights)
           "plots.waypoint_seed": Int(0, 2**31 - 1)}               # the state of the 10-waypoint figure
 
 

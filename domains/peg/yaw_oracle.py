@@ -16,7 +16,9 @@ privileged weights of mprrl_oracle_w read that table.
 reads FOLDER/yaw_oracle.csv and every finished run with one prior per task under DIR/rl: the weights it trains with
 at the end on its replay buffer's states (rollout.replay_weights), by bin of the state's raw yaw. Writes
 weights_vs_yaw.csv (case, method, seed, bin, states, mean w per prior, agreement: the mean weight on the bin's best
-prior, where there is one) and weights_vs_yaw_<case>.png (each method's mean weights per bin over the bins' best).
+prior, where there is one), weights_vs_yaw_<case>.png (each method's mean weights per bin over the bins' best) and
+g7.csv (gate G7 on the peg: each method's agreement over its replay states in bins with a best prior, admitted at
+gates.weight_agreement_min).
 """
 import sys
 from pathlib import Path
@@ -75,9 +77,13 @@ def weights_figure(cfg, case, rows, best, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     priors, methods = list(cfg.cases[case]), list(dict.fromkeys(rows.method))
-    fig, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.0), layout="constrained", squeeze=False)
+    ncols = min(len(methods), 4)
+    nrows = -(-len(methods) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.0 * nrows), layout="constrained", squeeze=False)
     colours = dict(zip(priors, ("C0", "C1", "C2", "C3")))
-    for ax, method in zip(axes[0], methods):
+    for ax in axes.flat[len(methods):]:
+        ax.set_visible(False)
+    for ax, method in zip(axes.flat, methods):
         mean = rows[rows.method == method].groupby("yaw_lo_deg")[[f"w_{p}" for p in priors]].mean()
         for lo, source in best.items():  # the bin's best single prior, measured (the privileged rule)
             if source:
@@ -111,7 +117,20 @@ def weights_against_yaw(cfg, out):
         rows += found
     table = pd.DataFrame(rows)
     artifacts.save_csv(out / "weights_vs_yaw.csv", table)
-    print(table.groupby(["case", "method"])["agreement"].mean().round(2).to_string())
+    gate = g7_table(table, cfg.gates.weight_agreement_min)
+    artifacts.save_csv(out / "g7.csv", gate)
+    print(gate.to_string(index=False))
+
+
+def g7_table(rows, bar):
+    """Gate G7 on the peg: per case and method, the weight on the bin's best prior averaged over the replay states
+    in bins that have one (each run's, then the mean over its seeds); admitted where it is at least `bar`."""
+    scored = rows.dropna(subset=["agreement"])
+    per_run = scored.groupby(["case", "method", "seed"]).apply(
+        lambda r: (r.agreement * r.states).sum() / r.states.sum(), include_groups=False).rename("agreement")
+    gate = per_run.groupby(["case", "method"]).agg(["mean", "count"]).reset_index()
+    gate = gate.rename(columns={"mean": "agreement", "count": "seeds"})
+    return gate.assign(agreement=gate.agreement.round(3), admitted=gate.agreement >= bar)
 
 
 def main():
