@@ -29,7 +29,8 @@ Outputs per run in artifacts_dir/rl/<case>/<method>/seed<k>/: progress.csv (one 
 episode, with the learner's mean losses, Q, alpha, divergence and floor over its updates; _wps rows also
 kl_weighted_prior, the episode's mean KL(pi(.|s) || pi*(.|s)), 0 until the first update; on a domain with
 oracle_weights, w_oracle_agreement: the episode's mean over its skills of sum_i w_i(s) oracle_i(s), for methods
-with one prior per task (NaN for the rest), a diagnostic only: the oracle never acts or trains), eval.csv
+with one prior per task (NaN for the rest), a diagnostic only: the oracle never acts or trains; aspire rows also
+weight_loss and weight_lambda, the weight module's loss and its penalty's lambda_t), eval.csv
 (deterministic-policy evaluations on rl.eval_episodes fixed reset seeds), config.yaml, checkpoint.pt
 (every rl.checkpoint_period episodes: a killed run resumes from it and ends with the same numbers; its
 digest checkpoint.pt.sha256 is checked on load, and a corrupt or truncated one is reported and the run
@@ -71,6 +72,7 @@ METHODS = config.METHODS
 # What each learner's update() returns that progress.csv logs (episode means over its updates).
 LEARNER_LOGS = {"skill": ("critic_loss", "q", "actor_loss", "divergence", "floor"),
                 "flat": ("critic_loss", "q", "actor_loss", "entropy")}
+RULE_LOGS = ("weight_loss", "weight_lambda")  # a weight rule that learns by the critic (aspire): its loss, lambda_t
 
 
 # ---- command line ----
@@ -467,9 +469,11 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
             with torch.enable_grad():  # the episode itself runs under no_grad
                 for _ in range(updates_per * n):
                     batch = replay_batch(buffer, r.batch_size, fresh_rule)
-                    episode_logs.append(agent.update(batch))
-                    if rule_learns:
-                        models["rule"].learn(batch)
+                    logs = agent.update(batch)
+                    if rule_learns:  # its loss and lambda_t, logged beside the learner's
+                        logs = {**logs, "weight_loss": models["rule"].learn(batch),
+                                "weight_lambda": torch.tensor(models["rule"].penalty_scale())}
+                    episode_logs.append(logs)
             state["updates"] += updates_per * n
 
     # -- the training loop: one episode at a time, checkpoints at episode boundaries --
@@ -497,7 +501,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
         row["alpha"], row["kl"] = float(agent.log_alpha.detach().exp()), ep["kl"]
         if METHODS[method]["start"] == "weighted_prior":  # how far pi has moved from its start, pi*
             row["kl_weighted_prior"] = ep["kl_weighted_prior"]
-        for key in LEARNER_LOGS[learner]:  # episode means of the learner's losses, Q, divergence, floor
+        for key in LEARNER_LOGS[learner] + (RULE_LOGS if rule_learns else ()):  # episode means of the updates' logs
             row[key] = float(torch.stack([u[key] for u in episode_logs]).mean()) if episode_logs else math.nan
         state["progress"].append(row)
         state["episode"] = e + 1
