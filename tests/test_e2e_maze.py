@@ -164,3 +164,37 @@ def test_health_scores_the_oracle_at_one_and_every_rule_between_zero_and_one(maz
     for case in CFG.cases:
         assert_image(tmp_path / f"weights_along_{case}.png")
         assert_image(tmp_path / f"weight_map_{case}.png")
+
+
+# ---- the development tool: which evidence gives the right weights (domains/maze/evidence_check.py) ----
+def test_evidence_check_regenerates_the_runs_episodes_and_scores_each_target(maze, tmp_path):
+    """On the smoke chain's evidence-to-go runs: every skill of the replay buffer is replayed to the state it was
+    stored with (else the tool stops), and each source x target's agreement with the oracle is a weight in [0, 1]."""
+    out = tmp_path / "evidence.csv"
+    subprocess.run([sys.executable, "-m", "domains.maze.evidence_check", "--profile", "smoke", f"artifacts_dir={maze}",
+                    "--out", str(out)], cwd=ROOT, check=True, timeout=900)
+    table = pd.read_csv(out)
+    assert set(table.method) == {"mprrl_evidence_w", "mprrl_evidence_w_wps"} and set(table.case) == set(CFG.cases)
+    assert set(zip(table.source, table.target)) == {(s, t) for s in ("D", "exact") for t in ("to_go", "first_visit")}
+    assert table.agreement.between(0, 1).all() and (table.states > 0).all()
+
+
+def test_exact_evidence_is_zero_where_the_mazes_agree_and_first_visit_sums_one_place():
+    from domains.maze import evidence_check as ec
+    consistent = np.array([[True, True, True], [True, False, False], [False, True, True], [False, False, False]])
+    llr = ec.exact_llr(consistent, 0.05)
+    np.testing.assert_allclose(llr[0], 0.0, atol=1e-12)  # alike in every maze: no evidence
+    np.testing.assert_allclose(llr[3], 0.0, atol=1e-12)  # none gives the observed s': uniform, none either
+    hand = lambda p: np.log(0.95 * p + 0.05 / 3) + np.log(3)
+    np.testing.assert_allclose(llr[1], [hand(1), hand(0), hand(0)])
+    np.testing.assert_allclose(llr[2], [hand(0), hand(0.5), hand(0.5)])
+    # differing transitions at t = 2, 3 (cell (2, 3)) and 5 (cell (2, 6)): ahead of t <= 2 the first visit is 2-3
+    evidence = np.arange(6 * 3, dtype=float).reshape(6, 3)
+    differ = np.array([False, False, True, True, False, True])
+    cells = np.array([[3, 1], [3, 2], [2, 3], [2, 3], [2, 4], [2, 6]])
+    out = ec.first_visit(evidence, differ, cells)
+    for t in (0, 1, 2):
+        np.testing.assert_allclose(out[t], evidence[2] + evidence[3])
+    np.testing.assert_allclose(out[3], evidence[3])
+    np.testing.assert_allclose(out[4], evidence[5])
+    np.testing.assert_allclose(out[5], evidence[5])

@@ -67,3 +67,14 @@ def test_a_yaw_table_of_other_priors_stops_the_oracle_naming_stage_03b(monkeypat
     artifacts.save_csv(oracle.table_path(cfg, "hexagon"), hand_table(monkeypatch), checked=True)  # square's priors
     with pytest.raises(SystemExit):
         oracle.oracle_weights(cfg, "hexagon")
+
+
+def test_g7_weighs_each_bin_by_its_states_and_averages_the_seeds():
+    from domains.peg.yaw_oracle import g7_table
+    rows = pd.DataFrame(dict(case="square", method="m", seed=[0, 0, 0, 1], yaw_lo_deg=[0, 15, 60, 0],
+                             states=[30, 10, 5, 10], agreement=[0.8, 0.4, np.nan, 0.2]))
+    gate = g7_table(rows, 0.5).set_index(["case", "method"])
+    # seed 0: (0.8 * 30 + 0.4 * 10) / 40 = 0.7 (the bin without a best prior left out); seed 1: 0.2
+    assert gate.loc[("square", "m"), "agreement"] == pytest.approx(0.45) and gate.loc[("square", "m"), "seeds"] == 2
+    assert not gate.loc[("square", "m"), "admitted"]
+    assert g7_table(rows.assign(agreement=np.nan), 0.5).empty

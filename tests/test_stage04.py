@@ -115,10 +115,11 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
     learns = config.METHODS[method]["weights"] == "aspire"  # the weight module's own loss and lambda_t
     assert list(progress.columns) == progress_columns(method) + LEARNER_COLUMNS[learner] + \
         (["weight_loss", "weight_lambda"] if learns else [])
+    updated = progress["episode"] >= 1  # smoke: warm-up 1 episode, then updates in every episode
     if learns:  # lambda falls linearly from rl.aspire_lambda, one step per update
         assert (np.diff(progress.loc[updated, "weight_lambda"]) < 0).all()
         assert (progress.loc[updated, "weight_lambda"] <= config.load("smoke").rl.aspire_lambda).all()
-    updated = progress["episode"] >= 1  # smoke: warm-up 1 episode, then updates in every episode
+        assert progress.loc[updated, "weight_loss"].notna().all() and progress.loc[~updated, "weight_loss"].isna().all()
     assert progress.loc[updated, LEARNER_COLUMNS[learner]].notna().all().all()
     assert progress.loc[~updated, LEARNER_COLUMNS[learner]].isna().all().all()
     if learner == "skill":

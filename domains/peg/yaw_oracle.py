@@ -125,12 +125,12 @@ def weights_against_yaw(cfg, out):
 def g7_table(rows, bar):
     """Gate G7 on the peg: per case and method, the weight on the bin's best prior averaged over the replay states
     in bins that have one (each run's, then the mean over its seeds); admitted where it is at least `bar`."""
-    scored = rows.dropna(subset=["agreement"])
-    per_run = scored.groupby(["case", "method", "seed"]).apply(
-        lambda r: (r.agreement * r.states).sum() / r.states.sum(), include_groups=False).rename("agreement")
-    gate = per_run.groupby(["case", "method"]).agg(["mean", "count"]).reset_index()
+    scored = rows.dropna(subset=["agreement"]).assign(weighted=lambda r: r.agreement * r.states)
+    per_run = scored.groupby(["case", "method", "seed"])[["weighted", "states"]].sum()
+    per_run["agreement"] = per_run.weighted / per_run.states
+    gate = per_run.groupby(["case", "method"]).agreement.agg(["mean", "count"]).reset_index()
     gate = gate.rename(columns={"mean": "agreement", "count": "seeds"})
-    return gate.assign(agreement=gate.agreement.round(3), admitted=gate.agreement >= bar)
+    return gate.assign(admitted=gate.agreement >= bar, agreement=gate.agreement.round(3))
 
 
 def main():
