@@ -90,14 +90,15 @@ def weights_figure(cfg, case, rows, best, path):
                 ax.axvspan(lo, lo + oracle.BIN_DEG, color=colours[source], alpha=0.15, linewidth=0)
         for p in priors:
             ax.plot(mean.index + oracle.BIN_DEG / 2, mean[f"w_{p}"], marker="o", color=colours[p], label=f"w_{p}")
-        agreement = rows[rows.method == method].agreement.mean()
+        gate = g7_table(rows[rows.method == method], 0.5)  # G7's agreement, as g7.csv (the bar is not drawn)
+        agreement = f"{gate.agreement.iloc[0]:.2f}" if len(gate) else "-"
         ax.set(xlabel="raw yaw offset at the skill's start (deg)", ylim=(-0.03, 1.03), xticks=range(-90, 91, 30),
-               title=f"{method}: mean {agreement:.2f} on the best", ylabel="task weight")
+               title=f"{method}: G7 {agreement} on the best", ylabel="task weight")
         ax.title.set_fontsize(8)
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
     fig.suptitle(f"{case}: weights on the replay states against the raw yaw; shading: the bin's best single prior "
-                 f"alone (yaw_oracle.csv)", fontsize=8)
+                 "alone (yaw_oracle.csv); G7: the mean weight on it over the states in bins that have one", fontsize=8)
     artifacts.save_figure(path, fig, dpi=cfg.plots.dpi)
     plt.close(fig)
 
