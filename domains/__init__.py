@@ -24,8 +24,8 @@ package and its section, not editing stages 02-04. Its module domain.py provides
   oracle_weights(cfg, case)   optional: privileged task weights, a function obs -> float32 [m] over cfg.cases[case]
                         (None if the case has none), for the diagnostic method mprrl_oracle_w; a domain without
                         it cannot run that method (stage 04: a config error). The maze: G4's region switch;
-                        the peg: the best prior of the raw yaw's bin. Where it exists, stage 04 also logs w_oracle_agreement of every per-task method (a
-                        diagnostic, never used to act or train)
+                        the peg: the best prior of the raw yaw's bin. Where it exists, stage 04 also logs
+                        w_oracle_agreement of every per-task method (a diagnostic, never used to act or train)
   oracle_inputs(cfg, case)    optional, with oracle_weights: the artifact files it reads (stage 04 checks and hashes
                         them). The peg: its yaw table, measured by stage 03b (its gates hook)
   weight_features(x)    optional: the features of the scaled observation x = obs / obs_scale [..., obs_dim] that the

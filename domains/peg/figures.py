@@ -6,9 +6,9 @@ results(cfg, runs, results_dir) is the domain's `results` (domain.py): it writes
                            yaw) on one initial state (reset seed plots.waypoint_seed); waypoints.csv the points
   weights_by_misalignment.csv  adaptive-weight methods' task weights against the peg's yaw misalignment
                            (from the runs' replay buffers in checkpoint.pt)
-and returns {case: markdown lines} for results.md. gates_figures(cfg, results_dir), the domain's figures of stage
-03b, draws the yaw oracle's table (oracle.py): yaw_oracle.png, yaw_oracle.csv. A figure or table whose inputs are missing is skipped
-with a warning naming the file; nothing here stops the stage.
+and returns {case: markdown lines} for results.md. A figure or table whose inputs are missing is skipped with a
+warning naming the file; nothing here stops the stage. gates_figures(cfg, results_dir), the domain's figures of
+stage 03b, draws the yaw oracle's table (oracle.py): yaw_oracle.png, yaw_oracle.csv.
 
 runs: stage 05's {(case, method): [run]} of the complete runs (run.seed, run.dir, run.progress,
 run.evals), every checkpoint.pt already checked against its digest.

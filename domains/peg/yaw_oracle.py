@@ -8,8 +8,8 @@ first gates.episodes of them included), with each episode's initial raw yaw offs
 the reset, peg to hole, not folded by the target's symmetry: a prior turns the peg to ITS shape's nearest
 alignment, so which prior fits the target depends on the raw angle, not on the misalignment to the target).
 Writes yaw_oracle.csv (case, bin in degrees, source, episodes, success, best: the bin's best single non-target
-prior, "" where none succeeds) and yaw_oracle.png. Stage 03b measures the same without the own prior, on gates.yaw_oracle_episodes (domains/peg/oracle.py): the
-privileged weights of mprrl_oracle_w read that table.
+prior, "" where none succeeds) and yaw_oracle.png. Stage 03b measures the same without the own prior, on
+gates.yaw_oracle_episodes (domains/peg/oracle.py): the privileged weights of mprrl_oracle_w read that table.
 
   python -m domains.peg.yaw_oracle artifacts_dir=DIR --weights --out FOLDER
 
@@ -97,8 +97,9 @@ def weights_figure(cfg, case, rows, best, path):
         ax.title.set_fontsize(8)
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
-    fig.suptitle(f"{case}: weights on the replay states against the raw yaw; shading: the bin's best single prior "
-                 "alone (yaw_oracle.csv); G7: the mean weight on it over the states in bins that have one", fontsize=8)
+    fig.suptitle(f"{case}: weights on the replay states against the raw yaw; shading: the bin's best single "
+                 "prior alone (yaw_oracle.csv); G7: the mean weight on it over the states in bins that have one",
+                 fontsize=8)
     artifacts.save_figure(path, fig, dpi=cfg.plots.dpi)
     plt.close(fig)
 
