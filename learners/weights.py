@@ -191,7 +191,12 @@ class OracleRule:
 # ---- weights that are functions of the state, learned across episodes (module docstring) ----
 def transition_llr(discriminator, obs, act, next_obs, floor):
     """LLR_t,i = log((1 - floor) softmax D_i + floor / m) + log m per transition: float64 numpy [n, m]."""
-    p = transition_probs(discriminator, obs, act, next_obs).double().numpy()
+    return floored_llr(transition_probs(discriminator, obs, act, next_obs).double().numpy(), floor)
+
+
+def floored_llr(p, floor):
+    """log((1 - floor) p + floor / m) + log m of task probabilities p [n, m]: 0 where p is uniform, at most
+    log(m / floor) nats against a task in one transition."""
     m = p.shape[-1]
     return np.log((1 - floor) * p + floor / m) + np.log(m)
 

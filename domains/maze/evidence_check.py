@@ -61,10 +61,9 @@ def regenerate(env, vae, data):
 def exact_llr(consistent, floor):
     """LLR_i = log((1 - floor) p_i + floor / m) + log m with p uniform over the prior mazes consistent with the
     observed s' (bool [n, m]; uniform over all where none is): float64 [n, m]."""
-    m = consistent.shape[1]
     some = consistent.any(1, keepdims=True)
-    p = np.where(some, consistent / np.maximum(consistent.sum(1, keepdims=True), 1), 1.0 / m)
-    return np.log((1 - floor) * p + floor / m) + np.log(m)
+    p = np.where(some, consistent / np.maximum(consistent.sum(1, keepdims=True), 1), 1.0 / consistent.shape[1])
+    return weights.floored_llr(p, floor)
 
 
 def first_visit(llr, differ, cells):
