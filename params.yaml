@@ -87,7 +87,7 @@ plots:
   prior_rollout_episodes: 50  # episodes per prior of "what the priors do alone" (stage 05; the evaluation seeds and more): +-0.07 at a rate of 0.5
   dpi: 120                   # resolution of the saved PNGs (small files, committed under results/)
   video_every: 2             # rollout GIFs: a frame every this many env steps (12 frames/s at 24 actions/s, played in real time)
-  video_width: 256           # rollout GIFs: pixels per method's panel, height 3/4 of it (smoke: 12 panels, 41 frames = 0.23 MB per case)
+  video_width: 256           # rollout GIFs: pixels per method's panel, height 3/4 of it (a 4 x 3 grid of 12 methods: 1024 x 576 px)
   bootstrap_reps: 2000       # stratified-bootstrap resamples per 95% CI (IQM, P(improvement)): a 2.5% bound's own Monte-Carlo error is then ~6% of the bootstrap std (0.4-1.7 s a CI)
 
 # ==== the peg family (domains/peg/): peg-in-hole on a Franka Panda, four shapes (the paper's) ====
@@ -249,9 +249,10 @@ maze:
 profiles:
   # CI smoke test: the whole chain in a few minutes on 2 cores. Numbers shrink, code paths do not.
   smoke:
-    skills: {vae_steps: 60, prior_steps: 40, bc_steps: 40}  # gradient steps: every stage-02 code path in ~10 s (sizes unchanged, so stage 04 loads the same shapes)
-    discriminator: {steps: 60}  # gradient steps: stage 03 in ~5 s
-    plots: {prior_rollout_episodes: 2, bootstrap_reps: 200}  # bootstrap: 1 seed has no CI; 200 keeps any override of rl.seeds quick
+    skills: {vae_steps: 60, prior_steps: 40, bc_steps: 40}  # gradient steps: every stage-02 code path in 20-30 s (sizes unchanged, so stage 04 loads the same shapes)
+    discriminator: {steps: 60}  # gradient steps: stage 03 in 10-15 s
+    plots: {prior_rollout_episodes: 2, bootstrap_reps: 200,  # bootstrap: 1 seed has no CI; 200 keeps any override of rl.seeds quick
+            video_every: 10, video_width: 128}  # the GIFs' code paths: small frames, a few per panel (rendering time goes with pixels)
     gates: {episodes: 2}       # the gates' code paths, not their values
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                    mprrl_adaptive_dyn, mprrl_adaptive_dyn_pp, mprrl_bayes_w, spirl, spirl_oracle, sac, bc_sac,
@@ -269,6 +270,7 @@ profiles:
       artifacts_dir: artifacts_smoke/peg
       results_dir: artifacts_smoke/peg/results
       env: {episode_steps: 80}  # shorter episodes; the expert still finishes in time in 94-99% per shape (field; stage 01 keeps the successes)
+      skills: {batch_size: 64}  # the closed-loop decoder steps through each sequence: a quarter of the batch, a third of stage 02's time
       demos: {per_task: 4, max_attempts: 20, probe_episodes: 3}
       gates: {yaw_oracle_episodes: 4}  # the oracle table's code paths (most bins empty: uniform there)
   # Experiment v1, as first built and run (results/v1/): the agent observed the exact hole, the expert

@@ -50,23 +50,27 @@ def run_stage(script, *args, check=True, timeout=900):
 class SmokeChain:
     """Stages run once per test session on the smoke profile of one domain into one temporary artifacts dir.
     Stage 3.5 is the gates (03b), which the Makefile runs before any RL run. Under `pytest -n` (make test) the
-    workers share the folder: a file lock lets one worker run a stage while the other waits, and a marker
-    file per stage tells every worker what is already built."""
+    workers share the folder: a file lock per stage lets one worker run it while another waits, and a marker
+    file per stage tells every worker what is already built. A lock per stage, not per chain: a worker that
+    needs stages 1-3 does not wait while another runs 04 and 05."""
 
     def __init__(self, root, domain="peg"):
         self.dir, self.domain = Path(root), domain
         self.dir.mkdir(parents=True, exist_ok=True)
-        self.lock = FileLock(str(self.dir) + ".lock")
 
     def args(self):
         return ["--profile", "smoke", f"domain={self.domain}", f"artifacts_dir={self.dir}",
                 f"results_dir={self.dir / 'results'}"]
 
+    def lock(self, n):
+        """The lock of stage n: held while a worker runs it in the shared folder."""
+        return FileLock(f"{self.dir}.stage{n}.lock")
+
     def upto(self, last):
-        with self.lock:
-            for n in sorted(STAGES):
+        for n in sorted(n for n in STAGES if n <= last):
+            with self.lock(n):
                 marker = self.dir / f".stage{n}.done"
-                if n <= last and not marker.exists():
+                if not marker.exists():
                     run_stage(STAGES[n], *self.args())
                     marker.touch()
         return self.dir

@@ -117,7 +117,8 @@ def test_yaw_oracle_bins_each_prior_alone_and_reads_the_runs_weights_by_yaw(smok
             assert (b.best.fillna("") == expected).all(), (case, lo)
         # stage 03b's table, the oracle's (gates.yaw_oracle_episodes = 4 on smoke): the same episodes, no own prior
         stage = artifacts.read_csv(smoke_chain.dir / "gates" / case / "yaw_oracle.csv")
-        pd.testing.assert_frame_equal(stage, rows[rows.source != "own"].reset_index(drop=True))
+        as_read = lambda t: t.astype({"best": object})  # a case where no bin has a best reads back as floats (NaN)
+        pd.testing.assert_frame_equal(as_read(stage), as_read(rows[rows.source != "own"].reset_index(drop=True)))
     subprocess.run([sys.executable, "-m", "domains.peg.yaw_oracle", "--weights", *args], cwd=ROOT, check=True,
                    timeout=900)
     found = pd.read_csv(tmp_path / "weights_vs_yaw.csv")

@@ -94,14 +94,19 @@ def stage04(art, *extra, overrides=(), check=True):
 
 @pytest.fixture(scope="module")
 def method_runs(smoke_chain, tmp_path_factory):
-    """Each method run once on the smoke profile in its own artifacts dir with only its allowed inputs."""
+    """Each method run once on the smoke profile in an artifacts dir holding only its allowed inputs. Methods
+    allowed the same inputs share a dir and one stage-04 process (runs in one process equal each run alone:
+    tests/test_quiet_run.py), which saves a process start (torch, its optimiser's compiler) per method."""
     src = smoke_chain.upto(3.5)  # 03b: the yaw table
-    dirs = {}
+    groups = {}
     for method in METHODS:
-        art = isolated_artifacts(src, tmp_path_factory.mktemp(f"only_{method}"), ALLOWED[method])
+        groups.setdefault(tuple(ALLOWED[method]), []).append(method)
+    dirs = {}
+    for i, (files, methods) in enumerate(groups.items()):
+        art = isolated_artifacts(src, tmp_path_factory.mktemp(f"inputs{i}"), files)
         assert not (art / "demos").exists()
-        stage04(art, "--case", CASE, "--method", method, "--seed", "0")
-        dirs[method] = art / "rl" / CASE / method / "seed0"
+        stage04(art, "--case", CASE, "--seed", "0", overrides=[f"rl.methods=[{', '.join(methods)}]"])
+        dirs.update({m: art / "rl" / CASE / m / "seed0" for m in methods})
     return dirs
 
 
@@ -147,10 +152,11 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
 
 
 # Digests of the smoke run of mprrl_adaptive (hexagon, seed 0) on main's code before the weighted-prior start was
-# added (commit ef9b1c4, measured on a `git archive` copy of it, on this machine's CPU under the pinned numerics):
-# the paper's rows keep their code path and their numbers, byte for byte.
-MAIN_DIGESTS = {"progress.csv": "baad566c538389d6225c62e02a5df7ff697708314d552ac621e291bb438af1ec",
-                "eval.csv": "8c1e731a8e317ec0d2b09fc3b9c228be9f974d8410736fc05d8624e83be0f01c"}
+# added (commit ef9b1c4, measured on a `git archive` copy of it, on this machine's CPU under the pinned numerics,
+# with the peg's smoke skills.batch_size=64 of today's params.yaml as an override): the paper's rows keep their
+# code path and their numbers, byte for byte.
+MAIN_DIGESTS = {"progress.csv": "e113a6cf288639720fd75ce96a5580fb0964844639d8ba33ac69c46a899319d9",
+                "eval.csv": "da94eb350ba7b1c9bff064441337a546b0b26fc0170e9f4bb0b109a946f4ce00"}
 
 
 def test_the_paper_rows_give_the_numbers_of_main(method_runs):
@@ -291,48 +297,61 @@ def test_the_peg_oracle_without_its_yaw_table_names_stage_03b_and_writes_nothing
     assert not (art / "rl").exists()
 
 
-def stop_and_resume_equals_uninterrupted(chain, tmp_path, method, case=CASE, domain_args=(), force=False):
-    """A run stopped with --stop-after-episodes and resumed ends with the uninterrupted run's files; returns
-    (artifacts dir, stage-04 args, overrides, run dir, the uninterrupted progress.csv and eval.csv)."""
-    files = ALLOWED[method] if case == CASE else maze_allowed(method)
-    art = isolated_artifacts(chain.upto(3.5), tmp_path, files)
-    overrides = [*domain_args, "rl.episodes=4"]
-    args = ["--case", case, "--method", method, "--seed", "0"]
-    run = art / "rl" / case / method / "seed0"
+def stopped_and_resumed(chain, root, methods, case=CASE, domain_args=(), force=False):
+    """The runs of `methods` (seed 0 of `case`) three times over, each time in one stage-04 process:
+    uninterrupted, then from scratch stopped with --stop-after-episodes 2, then resumed (with --force: it restarts
+    only complete runs). Returns {method: (run dir, the uninterrupted files and summary, what the stop left)};
+    the artifacts dir holds the models every method of the group may read; the last invocation's args too."""
+    files = dict.fromkeys(f for m in methods for f in (ALLOWED[m] if case == CASE else maze_allowed(m)))
+    art = isolated_artifacts(chain.upto(3.5), root, files)
+    overrides = [*domain_args, "rl.episodes=4", f"rl.methods=[{', '.join(methods)}]"]
+    args = ["--case", case, "--seed", "0"]
+    runs = {m: art / "rl" / case / m / "seed0" for m in methods}
     stage04(art, *args, overrides=overrides)
-    full = {f: (run / f).read_bytes() for f in ["progress.csv", "eval.csv"]}
-    full_summary = json.loads((run / "summary.json").read_text())
+    full = {m: ({f: (run / f).read_bytes() for f in ["progress.csv", "eval.csv"]},
+                json.loads((run / "summary.json").read_text())) for m, run in runs.items()}
     shutil.rmtree(art / "rl")
-    shutil.rmtree(art / "results")  # the run store too: it would count the run as done
+    shutil.rmtree(art / "results")  # the run store too: it would count the runs as done
 
     out = stage04(art, *args, "--stop-after-episodes", "2", overrides=overrides).stdout
-    assert "stopped after 2 episodes" in out
-    assert not (run / "summary.json").exists() and (run / "checkpoint.pt").exists()
-    assert len(pd.read_csv(run / "progress.csv")) == 2
-    # the resumed invocation; with --force for one method: --force restarts only complete runs
+    assert out.count("stopped after 2 episodes") == len(methods)
+    stop = {m: dict(summary=(run / "summary.json").exists(), checkpoint=(run / "checkpoint.pt").exists(),
+                    rows=len(pd.read_csv(run / "progress.csv"))) for m, run in runs.items()}
     out = stage04(art, *args, *(["--force"] if force else []), overrides=overrides).stdout
-    assert "resuming from checkpoint at episode 2" in out
+    assert out.count("resuming from checkpoint at episode 2") == len(methods)
+    return {m: (run, *full[m], stop[m]) for m, run in runs.items()}, (art, args, overrides)
+
+
+def check_resumed_equals_uninterrupted(run, full, full_summary, stop):
+    assert stop == dict(summary=False, checkpoint=True, rows=2)  # the stopped run: 2 episodes, no summary
     for f, data in full.items():
         assert (run / f).read_bytes() == data, f
     summary = json.loads((run / "summary.json").read_text())
     timing = {"wall_time_s", "env_steps_per_s"}
     assert {k: v for k, v in summary.items() if k not in timing} == \
            {k: v for k, v in full_summary.items() if k not in timing}
-    return art, args, overrides, run, full
 
 
-@pytest.mark.parametrize("method", ["mprrl_adaptive", "mprrl_bayes_w", "sac", "mprrl_adaptive_wps", "mprrl_learned_w",
-                                    "mprrl_evidence_w_wps", "mprrl_critic_w_wps", "aspire_wps"])
-def test_resume_after_stop_equals_uninterrupted_run(smoke_chain, tmp_path, method):
-    art, args, overrides, run, full = stop_and_resume_equals_uninterrupted(smoke_chain, tmp_path, method,
-                                                                           force=method == "mprrl_adaptive")
-    if method != "mprrl_adaptive":
-        return
-    # a complete run is skipped on rerun (summary untouched) ...
+RESUMED = ["mprrl_adaptive", "mprrl_bayes_w", "sac", "mprrl_adaptive_wps", "mprrl_learned_w", "mprrl_evidence_w_wps",
+           "mprrl_critic_w_wps", "aspire_wps"]
+
+
+@pytest.fixture(scope="module")
+def resumed_runs(smoke_chain, tmp_path_factory):
+    return stopped_and_resumed(smoke_chain, tmp_path_factory.mktemp("resumed"), RESUMED, force=True)
+
+
+@pytest.mark.parametrize("method", RESUMED)
+def test_resume_after_stop_equals_uninterrupted_run(resumed_runs, method):
+    check_resumed_equals_uninterrupted(*resumed_runs[0][method])
+
+
+def test_a_complete_run_is_skipped_and_force_reruns_it_to_the_same_numbers(resumed_runs):
+    (art, args, overrides), (run, full, *_) = resumed_runs[1], resumed_runs[0]["mprrl_adaptive"]
+    args = [*args, "--method", "mprrl_adaptive"]
     mtime = os.stat(run / "summary.json").st_mtime_ns
     out = stage04(art, *args, overrides=overrides).stdout
     assert "skipped" in out and os.stat(run / "summary.json").st_mtime_ns == mtime
-    # ... and --force reruns it from scratch to the same numbers
     stage04(art, *args, "--force", overrides=overrides)
     assert (run / "progress.csv").read_bytes() == full["progress.csv"]
 
@@ -359,12 +378,18 @@ def test_the_peg_smoke_chain_runs_a_closed_loop_decoder(smoke_chain):
     assert vae["kwargs"]["obs_dim"] == 19 and "obs_scale" in vae["state_dict"]
 
 
+@pytest.fixture(scope="module")
+def maze_resumed_runs(maze_smoke_chain, tmp_path_factory):
+    return stopped_and_resumed(maze_smoke_chain, tmp_path_factory.mktemp("maze_resumed"),
+                               ["mprrl_oracle_w", "mprrl_evidence_w"], case="T", domain_args=["domain=maze"])[0]
+
+
 @pytest.mark.parametrize("method", ["mprrl_oracle_w", "mprrl_evidence_w"])
-def test_resume_with_the_maze_oracle_weights_equals_uninterrupted_run(maze_smoke_chain, tmp_path, method):
+def test_resume_with_the_maze_oracle_weights_equals_uninterrupted_run(maze_resumed_runs, method):
     """The privileged rule's run (its weights one-hot, from the ball's room) resumes to the same numbers too, and so
     does evidence-to-go's (its net reads the maze's weight_features, the position); both log w_oracle_agreement."""
-    *_, run, full = stop_and_resume_equals_uninterrupted(maze_smoke_chain, tmp_path, method, case="T",
-                                                         domain_args=["domain=maze"])
+    run = maze_resumed_runs[method][0]
+    check_resumed_equals_uninterrupted(*maze_resumed_runs[method])
     ckpt = torch.load(run / "checkpoint.pt", weights_only=False)
     w = ckpt["buffer"]["data"]["next_w"].numpy()
     agreement = pd.read_csv(run / "progress.csv")["w_oracle_agreement"]
