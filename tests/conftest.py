@@ -1,5 +1,7 @@
-"""Shared test helpers: run a stage as a user would, compare saved tensors, lazily built smoke chains."""
+"""Shared test helpers: run a stage as a user would, isolated artifacts dirs, compare saved tensors, poison demos,
+lazily built smoke chains."""
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -7,9 +9,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 import infra  # noqa: E402, F401  (first: pins the CPU numerics before numpy and torch load)
+import numpy as np
 import pytest
 import torch
 from filelock import FileLock
+
+from infra.artifacts import load_npz, save_npz
 
 
 STAGES = {1: "01_collect_demos.py", 2: "02_train_vae_priors.py", 3: "03_train_discriminator.py",
@@ -45,6 +50,32 @@ def run_stage(script, *args, check=True, timeout=900):
         raise AssertionError(f"{script} {' '.join(map(str, args))} exited {proc.returncode}\n"
                              f"--- stdout ---\n{proc.stdout[-4000:]}\n--- stderr ---\n{proc.stderr[-4000:]}")
     return proc
+
+
+def isolated_artifacts(src, dst, files):
+    """An artifacts dir `dst` holding only `files` (paths relative to `src`, a smoke chain's dir), with digests."""
+    for f in files:
+        (dst / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(src / f, dst / f)
+        shutil.copy(src / f"{f}.sha256", dst / f"{f}.sha256")  # its digest: a stage takes no input without it
+    return dst
+
+
+def stage04(art, *extra, overrides=(), check=True):
+    """Stage 04 on the smoke profile in artifacts dir `art`, its run store under it too. The overrides go in one
+    contiguous block (argparse's positional list)."""
+    return run_stage("04_train_mprrl.py", "--profile", "smoke", f"artifacts_dir={art}",
+                     f"results_dir={art / 'results'}", *overrides, *extra, check=check)
+
+
+def poison_demos(folder, names, seed=0):
+    """Overwrite demos/<name>.npz in `folder` with random actions and noisy observations (the leak tests)."""
+    rng = np.random.default_rng(seed)
+    for name in names:
+        demo = load_npz(folder / "demos" / f"{name}.npz")
+        demo["actions"] = rng.uniform(-1, 1, demo["actions"].shape).astype(np.float32)
+        demo["obs"] = demo["obs"] + rng.normal(0, 0.1, demo["obs"].shape).astype(np.float32)
+        save_npz(folder / "demos" / f"{name}.npz", **demo)
 
 
 class SmokeChain:

@@ -7,7 +7,6 @@ One local Ray instance (loopback only) serves the module; the stage's drivers co
 import json
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -17,7 +16,7 @@ import pytest
 import torch
 
 from infra import artifacts, cluster
-from conftest import ROOT, run_stage
+from conftest import ROOT, isolated_artifacts, run_stage, stage04
 
 CASE = "hexagon"
 INPUTS = [f"skills/{CASE}/skill_model.pt", f"discriminator/{CASE}/discriminator.pt",
@@ -31,19 +30,6 @@ def ray_address():
     yield ray.get_runtime_context().gcs_address
     ray.shutdown()
     os.environ.pop("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", None)
-
-
-def artifacts_with(src, dst, files=INPUTS):
-    for f in files:
-        (dst / f).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(src / f, dst / f)
-        shutil.copy(src / f"{f}.sha256", dst / f"{f}.sha256")  # its digest: a stage takes no input without it
-    return dst
-
-
-def stage04(art, *extra, overrides=(), check=True):
-    return run_stage("04_train_mprrl.py", "--profile", "smoke", f"artifacts_dir={art}",
-                     f"results_dir={art / 'results'}", *overrides, *extra, check=check)
 
 
 def run_files(run):
@@ -63,7 +49,7 @@ GRID = ["rl.methods=[mprrl_adaptive, sac]"]  # one skill-space and one flat meth
 
 @pytest.fixture(scope="module")
 def ray_grid(smoke_chain, ray_address, tmp_path_factory):
-    art = artifacts_with(smoke_chain.upto(3.5), tmp_path_factory.mktemp("ray_grid"))
+    art = isolated_artifacts(smoke_chain.upto(3.5), tmp_path_factory.mktemp("ray_grid"), INPUTS)
     out = stage04(art, "--case", CASE, "--launcher", "ray", "--address", ray_address, overrides=GRID).stdout
     assert "2 runs selected, 0 complete and up to date (skipped), 2 to run" in out
     assert "2 of 2 runs done, 0 failed" in out
@@ -72,7 +58,7 @@ def ray_grid(smoke_chain, ray_address, tmp_path_factory):
 
 @pytest.mark.parametrize("method", ["mprrl_adaptive", "sac"])
 def test_ray_runs_equal_the_stage_run_directly(ray_grid, smoke_chain, tmp_path, method):
-    direct = artifacts_with(smoke_chain.upto(3.5), tmp_path)
+    direct = isolated_artifacts(smoke_chain.upto(3.5), tmp_path, INPUTS)
     stage04(direct, "--case", CASE, "--method", method, "--seed", "0")
     run = f"rl/{CASE}/{method}/seed0"
     assert run_files(ray_grid / run) == run_files(direct / run)
@@ -111,10 +97,10 @@ def test_second_submission_runs_nothing_and_a_failed_run_is_listed(ray_grid, ray
 def test_killed_worker_is_retried_and_its_run_resumes_to_the_same_numbers(smoke_chain, ray_address, tmp_path):
     overrides = ["rl.episodes=8"]  # long enough to be killed in the middle (a checkpoint every episode)
     args = ["--case", CASE, "--method", "sac", "--seed", "0"]
-    direct = artifacts_with(smoke_chain.upto(3.5), tmp_path / "direct")
+    direct = isolated_artifacts(smoke_chain.upto(3.5), tmp_path / "direct", INPUTS)
     stage04(direct, *args, overrides=overrides)
 
-    art = artifacts_with(smoke_chain.upto(3.5), tmp_path / "ray")
+    art = isolated_artifacts(smoke_chain.upto(3.5), tmp_path / "ray", INPUTS)
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONHASHSEED="0")
     driver = subprocess.Popen([sys.executable, str(ROOT / "04_train_mprrl.py"), "--profile", "smoke",
                                f"artifacts_dir={art}", f"results_dir={art / 'results'}", *overrides, *args,
@@ -166,7 +152,7 @@ STOPPED = ["rl.episodes=4"], ["--case", CASE, "--method", "mprrl_adaptive", "--s
 
 @pytest.fixture(scope="module")
 def uninterrupted(smoke_chain, tmp_path_factory):
-    art = artifacts_with(smoke_chain.upto(3.5), tmp_path_factory.mktemp("uninterrupted"))
+    art = isolated_artifacts(smoke_chain.upto(3.5), tmp_path_factory.mktemp("uninterrupted"), INPUTS)
     overrides, args = STOPPED
     stage04(art, *args, overrides=overrides)
     return run_files(art / f"rl/{CASE}/mprrl_adaptive/seed0")
@@ -176,7 +162,7 @@ def uninterrupted(smoke_chain, tmp_path_factory):
 def test_bad_checkpoint_is_reported_and_the_run_restarts_from_scratch(smoke_chain, uninterrupted, tmp_path,
                                                                        damage):
     overrides, args = STOPPED
-    art = artifacts_with(smoke_chain.upto(3.5), tmp_path)
+    art = isolated_artifacts(smoke_chain.upto(3.5), tmp_path, INPUTS)
     run = art / f"rl/{CASE}/mprrl_adaptive/seed0"
     stage04(art, *args, "--stop-after-episodes", "2", overrides=overrides)
     ckpt = run / "checkpoint.pt"

@@ -9,9 +9,8 @@ import pandas as pd
 import pytest
 import torch
 
-from conftest import ROOT, identical, run_stage
+from conftest import ROOT, identical, poison_demos, run_stage
 from infra import config
-from infra.artifacts import load_npz, save_npz
 
 CFG = config.load("smoke", ["domain=maze"])
 CASE = "T"  # the case the leak test reruns alone; T is also a prior of case C, so its demos are not unused
@@ -118,12 +117,7 @@ def test_target_demos_reach_only_its_oracle(maze, tmp_path):
     stops, naming the file only the oracle reads."""
     folder = tmp_path
     shutil.copytree(maze / "demos", folder / "demos")
-    rng = np.random.default_rng(0)
-    for name in (CASE, f"probe_{CASE}"):
-        demo = load_npz(folder / "demos" / f"{name}.npz")
-        demo["actions"] = rng.uniform(-1, 1, demo["actions"].shape).astype(np.float32)
-        demo["obs"] = demo["obs"] + rng.normal(0, 0.1, demo["obs"].shape).astype(np.float32)
-        save_npz(folder / "demos" / f"{name}.npz", **demo)
+    poison_demos(folder, [CASE, f"probe_{CASE}"])
     args = ["--profile", "smoke", "domain=maze", f"artifacts_dir={folder}", "--case", CASE]
     run_stage("02_train_vae_priors.py", *args)
     for rel in [f"skills/{CASE}/skill_model.pt", f"skills/{CASE}/bc_policy.pt"]:

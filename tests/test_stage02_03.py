@@ -12,10 +12,10 @@ import torch
 import domains
 from infra import config
 from learners import nets
-from infra.artifacts import load_npz, save_npz
+from infra.artifacts import load_npz
 from learners.demo_data import split_episodes
 from learners.weights import next_skill_weights
-from conftest import identical, run_stage
+from conftest import identical, poison_demos, run_stage
 
 CFG = config.load("smoke")
 CASE = "hexagon"  # the case the leak and determinism tests rerun alone
@@ -167,12 +167,7 @@ def test_target_demos_never_leak_into_a_case(smoke, tmp_path):
     probe_stats = json.loads((folder / "demos" / f"probe_{CASE}.json").read_text())
     # the probe files poisoned below are the sweep probe's (smoke inherits the default demos.probe)
     assert probe_stats["settings"]["demos"]["probe"] == CFG.demos.probe == "sweep"
-    rng = np.random.default_rng(0)
-    for name in (CASE, f"probe_{CASE}"):
-        demo = load_npz(folder / "demos" / f"{name}.npz")
-        demo["actions"] = rng.uniform(-1, 1, demo["actions"].shape).astype(np.float32)
-        demo["obs"] = demo["obs"] + rng.normal(0, 0.1, demo["obs"].shape).astype(np.float32)
-        save_npz(folder / "demos" / f"{name}.npz", **demo)
+    poison_demos(folder, [CASE, f"probe_{CASE}"])
     run_stage("02_train_vae_priors.py", *stage_args(folder), "--case", CASE)
     for rel in [f"skills/{CASE}/skill_model.pt", f"skills/{CASE}/bc_policy.pt"]:
         assert identical(smoke / rel, folder / rel), f"{rel} changed when the target's demos changed"

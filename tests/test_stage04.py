@@ -18,7 +18,7 @@ import torch
 import domains
 from infra import artifacts, cluster, config
 from learners import nets, rollout
-from conftest import ROOT, run_stage
+from conftest import ROOT, isolated_artifacts, run_stage, stage04
 
 CASE = "hexagon"  # one case keeps the suite fast; --list-runs covers both
 PRIORS = ["circle", "square", "triangle"]
@@ -75,21 +75,6 @@ def test_the_smoke_grids_are_every_method():
 def maze_allowed(method):
     """ALLOWED[method] on the maze's case T: the same models; its oracle reads no artifact."""
     return [f.replace(CASE, "T") for f in ALLOWED[method] if f != YAW_TABLE]
-
-
-def isolated_artifacts(src, dst, files):
-    """An artifacts dir holding only `files` (copied from the smoke chain's dir)."""
-    for f in files:
-        (dst / f).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(src / f, dst / f)
-        shutil.copy(src / f"{f}.sha256", dst / f"{f}.sha256")  # its digest: a stage takes no input without it
-    return dst
-
-
-def stage04(art, *extra, overrides=(), check=True):
-    # overrides go in one contiguous block (argparse's positional list); the run store under art too
-    return run_stage("04_train_mprrl.py", "--profile", "smoke", f"artifacts_dir={art}",
-                     f"results_dir={art / 'results'}", *overrides, *extra, check=check)
 
 
 @pytest.fixture(scope="module")
