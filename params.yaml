@@ -87,7 +87,7 @@ plots:
   prior_rollout_episodes: 50  # episodes per prior of "what the priors do alone" (stage 05; the evaluation seeds and more): +-0.07 at a rate of 0.5
   dpi: 120                   # resolution of the saved PNGs (small files, committed under results/)
   video_every: 2             # rollout GIFs: a frame every this many env steps (12 frames/s at 24 actions/s, played in real time)
-  video_width: 256           # rollout GIFs: pixels per method's panel, height 3/4 of it (a 4 x 3 grid of 12 methods: 1024 x 576 px)
+  video_width: 256           # rollout GIFs: pixels per method's panel, height 3/4 of it (4 panels a row: the maze's 11 methods 1024 x 576 px)
   bootstrap_reps: 2000       # stratified-bootstrap resamples per 95% CI (IQM, P(improvement)): a 2.5% bound's own Monte-Carlo error is then ~6% of the bootstrap std (0.4-1.7 s a CI)
 
 # ==== the peg family (domains/peg/): peg-in-hole on a Franka Panda, four shapes (the paper's) ====
