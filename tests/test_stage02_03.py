@@ -137,7 +137,8 @@ def test_discriminator_metrics_and_confusion(smoke):
 
 def test_rerun_skips_up_to_date_models(smoke, smoke_chain):
     before = (smoke / "skills" / CASE / "skill_model.pt").stat().st_mtime_ns
-    with smoke_chain.lock(2), smoke_chain.lock(3):  # stages rerun in the shared folder: no other test worker builds in it meanwhile
+    # stages rerun in the shared folder: no other test worker builds in it meanwhile
+    with smoke_chain.lock(2), smoke_chain.lock(3):
         out = run_stage("02_train_vae_priors.py", *stage_args(smoke)).stdout
         assert out.count("up to date") == 2 * len(CFG.cases) + 2 * len(CFG.card_cases)  # the card's models too
         assert (smoke / "skills" / CASE / "skill_model.pt").stat().st_mtime_ns == before

@@ -109,7 +109,8 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
     if learns:  # lambda falls linearly from rl.aspire_lambda, one step per update
         assert (np.diff(progress.loc[updated, "weight_lambda"]) < 0).all()
         assert (progress.loc[updated, "weight_lambda"] <= config.load("smoke").rl.aspire_lambda).all()
-        assert progress.loc[updated, "weight_loss"].notna().all() and progress.loc[~updated, "weight_loss"].isna().all()
+        assert progress.loc[updated, "weight_loss"].notna().all()
+        assert progress.loc[~updated, "weight_loss"].isna().all()
     assert progress.loc[updated, LEARNER_COLUMNS[learner]].notna().all().all()
     assert progress.loc[~updated, LEARNER_COLUMNS[learner]].isna().all().all()
     if learner == "skill":
@@ -317,8 +318,8 @@ def check_resumed_equals_uninterrupted(run, full, full_summary, stop):
            {k: v for k, v in full_summary.items() if k not in timing}
 
 
-RESUMED = ["mprrl_adaptive", "mprrl_bayes_w", "sac", "mprrl_adaptive_wps", "mprrl_learned_w", "mprrl_evidence_w_wps",
-           "mprrl_critic_w_wps", "aspire_wps"]
+RESUMED = ["mprrl_adaptive", "mprrl_bayes_w", "sac", "mprrl_adaptive_wps", "mprrl_learned_w",
+           "mprrl_evidence_w_wps", "mprrl_critic_w_wps", "aspire_wps"]
 
 
 @pytest.fixture(scope="module")
