@@ -35,7 +35,8 @@ DOMAIN  ?=
 export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: all smoke test bench peer venv pipeline demos skills discriminator gates rl plots clean clean-smoke
+.PHONY: all smoke test bench peer venv pipeline demos skills discriminator gates rl plots clean clean-smoke \
+        stage-pipeline stage-demos stage-skills stage-discriminator stage-gates stage-rl stage-peer
 
 # `all` and `smoke`: the pipeline once per domain, one domain after the other (each on both cores).
 # Both end with the summary: each domain's results.md, how many of its gates hold, the wall time.
@@ -96,13 +97,13 @@ DOMAINS := $(wordlist 6,99,$(RESOLVED))
 # A config that does not resolve (DOMAIN=<unknown>, a bad override) stops every pipeline goal here with the
 # config error: with no artifacts folder its targets would be /gates.md, /skills/metrics.csv, ...
 ifeq ($(strip $(RESOLVED)),)
-ifneq ($(filter all smoke pipeline demos skills discriminator gates rl plots peer %.csv %.md %.json %.txt,\
+ifneq ($(filter all smoke pipeline demos skills discriminator gates rl plots peer stage-% %.csv %.md %.json %.txt,\
                 $(or $(MAKECMDGOALS),all)),)
 $(error config error (PROFILE=$(PROFILE) $(strip $(CFG_ARGS))): $(shell $(PY) -c 'from infra.config import load; \
           load("$(PROFILE)", "$(CFG_ARGS)".split())' 2>&1 | tail -1 | sed 's/^infra.config.ConfigError: //'))
 endif
 endif
-ifneq ($(filter peer,$(MAKECMDGOALS)),)
+ifneq ($(filter stage-peer,$(MAKECMDGOALS)),)
 PEER_SEEDS := $(shell $(PY) -c 'from infra.config import load; \
                 print(*range(load("$(PROFILE)", "$(CFG_ARGS)".split()).rl.seeds))' 2>/dev/null)
 endif
@@ -126,24 +127,31 @@ RL_RUNS := $(foreach run,$(RUNS),$(ART)/rl/$(run)/summary.json)
 PLOTS   := $(RESULTS)/results.md
 PEER_RUNS := $(foreach k,$(PEER_SEEDS),$(ART)/peer/$(PEER_CASE)/sb3_sac/seed$(k)/summary.json)
 
-pipeline: $(STAMP)
-	$(MAKE) --no-print-directory $(PLOTS)
-
-demos: $(STAMP) ; $(MAKE) --no-print-directory $(DEMOS)
-skills: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(SKILLS)
-discriminator: $(STAMP) ; $(MAKE) --no-print-directory $(DISC)
-gates: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(GATES)
+# Each goal installs .venv, then asks a sub-make for its files by name (stage-<goal>): on a fresh clone this make
+# parsed before .venv existed, so its file lists are empty; the sub-make reads them from params.yaml.
+pipeline: $(STAMP) ; $(MAKE) --no-print-directory stage-pipeline
+demos: $(STAMP) ; $(MAKE) --no-print-directory stage-demos
+skills: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) stage-skills
+discriminator: $(STAMP) ; $(MAKE) --no-print-directory stage-discriminator
+gates: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) stage-gates
 ifeq ($(RUNNER),ray)
 rl: $(STAMP) $(CLUSTER)
-	$(MAKE) --no-print-directory -j$(JOBS) $(SKILLS) $(DISC) $(GATES)
+	$(MAKE) --no-print-directory -j$(JOBS) stage-skills stage-discriminator stage-gates
 	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --launcher ray $(if $(RAY_ADDRESS),--address $(RAY_ADDRESS))
 else
-rl: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) $(RL_RUNS)
+rl: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) stage-rl
 endif
+stage-pipeline: $(PLOTS)
+stage-demos: $(DEMOS)
+stage-skills: $(SKILLS)
+stage-discriminator: $(DISC)
+stage-gates: $(GATES)
+stage-rl: $(RL_RUNS)
+stage-peer: $(PEER_RUNS)
 # Stage 05 alone: it reads each run from the run store where it is there, else from artifacts_dir, so a clone
 # with a committed store rebuilds the tables and curves without rerunning anything.
 plots: $(STAMP) ; $(PY) 05_eval_plots.py $(STAGE_ARGS)
-peer: $(STAMP) $(VENV)/.bench-installed ; $(MAKE) --no-print-directory -j$(JOBS) $(PEER_RUNS)
+peer: $(STAMP) $(VENV)/.bench-installed ; $(MAKE) --no-print-directory -j$(JOBS) stage-peer
 
 $(DEMOS): 01_collect_demos.py $(SIM_CODE)
 	$(PY) 01_collect_demos.py $(STAGE_ARGS)
