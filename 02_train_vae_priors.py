@@ -35,7 +35,7 @@ from tqdm import tqdm
 
 import domains
 from infra import artifacts, config
-from learners import demo_data, nets, skill_fit
+from learners import demo_data, nets, rollout, skill_fit
 from learners.demo_data import (action_windows, demo_path, load_demos, split_episodes, transitions,
                                 window_ids, window_states)
 
@@ -73,6 +73,9 @@ def fingerprint(name, shapes):
     """Hash of everything a model depends on: settings, seed, code, and its demo files' bytes."""
     code = [__file__, nets.__file__, demo_data.__file__, skill_fit.__file__]  # a code change retrains too
     settings = [name, shapes, cfg.seed, sk.to_dict(), FIT_CHANNELS]
+    if sk.model_restarts > 1:  # the restarts are judged by rollouts: the env is an input too
+        settings.append(cfg.env.to_dict())
+        code += [rollout.__file__, *DOMAIN.CODE["env"]]
     return artifacts.fingerprint(settings, code + [demo_path(cfg, s) for s in shapes])
 
 
@@ -96,6 +99,130 @@ def fit_windows(vae, priors, shapes, train, held):
     return skill_fit.fit_tables(vae, reads, parts, FIT_CHANNELS)
 
 
+def train_vae(name, pooled_train, pooled_held, obs_dim, act_dim, rng, curves):
+    """1. The skill VAE: reconstruction + beta * KL(q || N(0, I)) on all of the model's windows."""
+    closed_loop = dict(obs_dim=obs_dim, obs_scale=OBS_SCALE) if sk.decoder == "closed_loop" else {}
+    vae = nets.SkillVAE(sk.horizon, act_dim, sk.latent_dim, sk.vae_hidden, **closed_loop)
+    opt = torch.optim.Adam(vae.parameters(), lr=sk.lr)
+    curves["VAE rec MSE train"], curves["VAE rec MSE held"] = [], []
+    checkpoints = eval_steps(sk.vae_steps)
+    bar = tqdm(batches(len(pooled_train["actions"]), sk.batch_size, sk.vae_steps, rng), total=sk.vae_steps,
+               desc=f"{name} VAE", mininterval=1.0)
+    for step, idx in enumerate(bar):
+        loss, rec, kl = nets.vae_loss(vae, pooled_train["actions"][idx], sk.beta, pooled_train["states"][idx])
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        curves["VAE rec MSE train"].append((step, rec.item()))
+        if step in checkpoints:
+            with torch.no_grad():
+                held_actions, held_states = pooled_held["actions"], pooled_held["states"]
+                held_rec = ((vae.decode(vae.encode(held_actions, held_states)[0], held_states)
+                             - held_actions) ** 2).mean().item()
+            curves["VAE rec MSE held"].append((step, held_rec))
+        bar.set_postfix(rec=f"{rec.item():.4f}", kl=f"{kl.item():.1f}", refresh=False)
+    return nets.frozen(vae)
+
+
+def encode_windows(vae, shapes, train, held):
+    """q(z | a) of the frozen VAE on every window (the priors' targets), into each part's q_mean, q_log_std."""
+    with torch.no_grad():
+        for part in (train, held):
+            for shape in shapes:
+                part[shape]["q_mean"], part[shape]["q_log_std"] = vae.encode(part[shape]["actions"],
+                                                                              part[shape]["states"])
+
+
+def train_priors(name, vae, shapes, is_oracle, train, held, obs_dim, rng, curves):
+    """2. The skill priors p_i(z|s): one per shape (+ pooled for a case), on q(z|a) of the frozen VAE."""
+    encode_windows(vae, shapes, train, held)
+    pooled = lambda part: {k: torch.cat([part[s][k] for s in shapes]) for k in ("obs", "q_mean", "q_log_std")}
+    prior_data = {shape: train[shape] for shape in shapes}
+    held_prior_data = {shape: held[shape] for shape in shapes}
+    if not is_oracle:
+        prior_data["pooled"], held_prior_data["pooled"] = pooled(train), pooled(held)
+    priors = {p: nets.GaussianMLP(obs_dim, sk.latent_dim, sk.prior_hidden, in_scale=OBS_SCALE,
+                                  min_log_std=sk.prior_min_log_std) for p in prior_data}
+    # One Adam over all priors: their losses touch disjoint parameters, so this equals one Adam each.
+    opt = torch.optim.Adam([w for p in priors.values() for w in p.parameters()], lr=sk.lr)
+    for p in priors:
+        curves[f"prior {p} train"], curves[f"prior {p} held"] = [], []
+    checkpoints = eval_steps(sk.prior_steps)
+    bar = tqdm(range(sk.prior_steps), desc=f"{name} priors", mininterval=1.0)
+    for step in bar:
+        losses = {}
+        for p, data in prior_data.items():
+            idx = torch.as_tensor(rng.integers(0, len(data["obs"]), sk.batch_size))
+            losses[p] = nets.prior_loss(priors[p], data["obs"][idx], data["q_mean"][idx], data["q_log_std"][idx])
+        opt.zero_grad(set_to_none=True)
+        sum(losses.values()).backward()
+        opt.step()
+        for p, v in losses.items():
+            curves[f"prior {p} train"].append((step, v.item()))
+            if step in checkpoints:
+                with torch.no_grad():
+                    h = held_prior_data[p]
+                    curves[f"prior {p} held"].append((step, nets.prior_loss(priors[p], h["obs"], h["q_mean"],
+                                                                            h["q_log_std"]).item()))
+        bar.set_postfix(nll=f"{np.mean([v.item() for v in losses.values()]):.2f}", refresh=False)
+    return {p: nets.frozen(prior) for p, prior in priors.items()}
+
+
+def train_bc(name, pooled_train, pooled_held, obs_dim, act_dim, rng, curves):
+    """3. The BC policy (bc_sac's start): tanh Gaussian ML on the pooled prior transitions."""
+    # hidden sizes = skills.bc_hidden, which must equal the flat SAC actor's so bc_sac loads it as is
+    bc = nets.SquashedGaussianActor(obs_dim, act_dim, sk.bc_hidden, in_scale=OBS_SCALE)
+    opt = torch.optim.Adam(bc.parameters(), lr=sk.lr)
+    u_train = torch.atanh(pooled_train["t_act"].clamp(-sk.bc_action_clip, sk.bc_action_clip))
+    u_held = torch.atanh(pooled_held["t_act"].clamp(-sk.bc_action_clip, sk.bc_action_clip))
+    curves["BC train"], curves["BC held"] = [], []
+    checkpoints = eval_steps(sk.bc_steps)
+    bar = tqdm(batches(len(u_train), sk.batch_size, sk.bc_steps, rng), total=sk.bc_steps,
+               desc=f"{name} BC", mininterval=1.0)
+    for step, idx in enumerate(bar):
+        mean, log_std = bc(pooled_train["t_obs"][idx])
+        loss = nets.gaussian_nll(u_train[idx], mean, log_std).mean()  # the tanh Jacobian is data-only
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        curves["BC train"].append((step, loss.item()))
+        if step in checkpoints:
+            with torch.no_grad():
+                mean, log_std = bc(pooled_held["t_obs"])
+                curves["BC held"].append((step, nets.gaussian_nll(u_held, mean, log_std).mean().item()))
+        bar.set_postfix(nll=f"{loss.item():.3f}", refresh=False)
+    return bc, u_held
+
+
+def restart_seed(name, r):
+    """Restart 0 is the model's own seed, so model_restarts = 1 trains exactly the model of one training."""
+    return artifacts.derive_seed(cfg.seed, name) if r == 0 else artifacts.derive_seed(cfg.seed, name, "restart", r)
+
+
+def select_restart(name, shapes, restarts):
+    """The restart whose worst own prior (each shape's prior alone on its shape, at its mean skill; an oracle's
+    one prior on its target) succeeds most over skills.selection_episodes episodes whose reset seeds no gate,
+    evaluation or stage-05 rollout uses; ties keep the earlier restart. The pooled prior is not judged (no task
+    is its own). Returns (index, rows of restarts.csv)."""
+    seeds = artifacts.selection_reset_seeds(cfg.seed, sk.selection_episodes)
+    rows = []
+    for shape in shapes:
+        env = DOMAIN.make_env(shape, cfg.env)
+        for r, (vae, priors, _) in enumerate(restarts):
+            act = rollout.prior_actor(dict(vae=vae, priors=priors), shape)
+            rows.append(dict(model=name, restart=r, seed=restart_seed(name, r), prior=shape,
+                             success=rollout.success_rate(env, act, seeds)))
+        env.close()
+    table = pd.DataFrame(rows)
+    chosen, worst = skill_fit.best_restart(table)
+    table["chosen"] = table["restart"] == chosen
+    print(f"[{name}] restarts' worst own prior over {len(seeds)} selection episodes: "
+          + ", ".join(f"{r}: {v:.2f}" for r, v in worst.items()) + f"; keeping restart {chosen}")
+    return chosen, table
+
+
+eval_steps = lambda steps: set(np.linspace(0, steps - 1, 41).astype(int).tolist())  # ~40 held-out points
+
 # ---- training loop of every model ----
 for name in selected:
     shapes = all_models[name]
@@ -106,7 +233,7 @@ for name in selected:
         print(f"[{name}] up to date (inputs and settings unchanged), skipping; --force retrains")
         continue
     # Seeded by (seed, model name) alone, so a model is the same whether trained alone (--case) or not.
-    model_seed = artifacts.derive_seed(cfg.seed, name)
+    model_seed = restart_seed(name, 0)
     artifacts.seed_everything(model_seed)
     rng = np.random.default_rng(model_seed)
     print(f"[{name}] demos of {', '.join(shapes)}; seed {model_seed}")
@@ -129,97 +256,32 @@ for name in selected:
     pooled_train = {k: torch.cat([train[s][k] for s in shapes]) for k in tensors}
     pooled_held = {k: torch.cat([held[s][k] for s in shapes]) for k in tensors}
     act_dim, obs_dim = pooled_train["actions"].shape[-1], pooled_train["obs"].shape[-1]
+
+    # ---- 1, 2: the VAE and the priors, restart 0 (the model's seed), then 3: BC (the grid's cases only) ----
     curves = {}  # name -> list of (step, value); "held" curves are on the held-out windows
-    eval_steps = lambda steps: set(np.linspace(0, steps - 1, 41).astype(int).tolist())  # ~40 held-out points
-
-    # ---- 1. skill VAE: reconstruction + beta * KL(q || N(0, I)) on all of the model's windows ----
-    closed_loop = dict(obs_dim=obs_dim, obs_scale=OBS_SCALE) if sk.decoder == "closed_loop" else {}
-    vae = nets.SkillVAE(sk.horizon, act_dim, sk.latent_dim, sk.vae_hidden, **closed_loop)
-    opt = torch.optim.Adam(vae.parameters(), lr=sk.lr)
-    curves["VAE rec MSE train"], curves["VAE rec MSE held"] = [], []
-    checkpoints = eval_steps(sk.vae_steps)
-    bar = tqdm(batches(len(pooled_train["actions"]), sk.batch_size, sk.vae_steps, rng), total=sk.vae_steps,
-               desc=f"{name} VAE", mininterval=1.0)
-    for step, idx in enumerate(bar):
-        loss, rec, kl = nets.vae_loss(vae, pooled_train["actions"][idx], sk.beta, pooled_train["states"][idx])
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        curves["VAE rec MSE train"].append((step, rec.item()))
-        if step in checkpoints:
-            with torch.no_grad():
-                held_actions, held_states = pooled_held["actions"], pooled_held["states"]
-                held_rec = ((vae.decode(vae.encode(held_actions, held_states)[0], held_states)
-                             - held_actions) ** 2).mean().item()
-            curves["VAE rec MSE held"].append((step, held_rec))
-        bar.set_postfix(rec=f"{rec.item():.4f}", kl=f"{kl.item():.1f}", refresh=False)
-    nets.frozen(vae)
-
-    # ---- 2. skill priors p_i(z|s): one per shape (+ pooled for a case), on q(z|a) of the frozen VAE ----
-    with torch.no_grad():
-        for part in (train, held):
-            for shape in shapes:
-                part[shape]["q_mean"], part[shape]["q_log_std"] = vae.encode(part[shape]["actions"],
-                                                                              part[shape]["states"])
-    prior_data = {shape: train[shape] for shape in shapes}
-    if not is_oracle:
-        prior_data["pooled"] = {k: torch.cat([train[s][k] for s in shapes]) for k in ("obs", "q_mean", "q_log_std")}
-    priors = {p: nets.GaussianMLP(obs_dim, sk.latent_dim, sk.prior_hidden, in_scale=OBS_SCALE,
-                                  min_log_std=sk.prior_min_log_std) for p in prior_data}
-    # One Adam over all priors: their losses touch disjoint parameters, so this equals one Adam each.
-    opt = torch.optim.Adam([w for p in priors.values() for w in p.parameters()], lr=sk.lr)
-    for p in priors:
-        curves[f"prior {p} train"], curves[f"prior {p} held"] = [], []
-    held_prior_data = {shape: held[shape] for shape in shapes}
-    if not is_oracle:
-        held_prior_data["pooled"] = {k: torch.cat([held[s][k] for s in shapes]) for k in ("obs", "q_mean", "q_log_std")}
-    checkpoints = eval_steps(sk.prior_steps)
-    bar = tqdm(range(sk.prior_steps), desc=f"{name} priors", mininterval=1.0)
-    for step in bar:
-        losses = {}
-        for p, data in prior_data.items():
-            idx = torch.as_tensor(rng.integers(0, len(data["obs"]), sk.batch_size))
-            losses[p] = nets.prior_loss(priors[p], data["obs"][idx], data["q_mean"][idx], data["q_log_std"][idx])
-        opt.zero_grad(set_to_none=True)
-        sum(losses.values()).backward()
-        opt.step()
-        for p, v in losses.items():
-            curves[f"prior {p} train"].append((step, v.item()))
-            if step in checkpoints:
-                with torch.no_grad():
-                    h = held_prior_data[p]
-                    curves[f"prior {p} held"].append((step, nets.prior_loss(priors[p], h["obs"], h["q_mean"],
-                                                                            h["q_log_std"]).item()))
-        bar.set_postfix(nll=f"{np.mean([v.item() for v in losses.values()]):.2f}", refresh=False)
-    for p in priors.values():
-        nets.frozen(p)
-    artifacts.save_torch(model_dir / "skill_model.pt", nets.skill_model_blob(vae, priors, shapes))
-
-    # ---- 3. BC policy (bc_sac's start, the grid's cases only): tanh Gaussian ML on the pooled prior transitions ----
-    bc = None
+    vae = train_vae(name, pooled_train, pooled_held, obs_dim, act_dim, rng, curves)
+    restarts = [(vae, train_priors(name, vae, shapes, is_oracle, train, held, obs_dim, rng, curves), curves)]
+    bc, bc_curves = None, {}
     if name in cfg.cases:
-        # hidden sizes = skills.bc_hidden, which must equal the flat SAC actor's so bc_sac loads it as is
-        bc = nets.SquashedGaussianActor(obs_dim, act_dim, sk.bc_hidden, in_scale=OBS_SCALE)
-        opt = torch.optim.Adam(bc.parameters(), lr=sk.lr)
-        u_train = torch.atanh(pooled_train["t_act"].clamp(-sk.bc_action_clip, sk.bc_action_clip))
-        u_held = torch.atanh(pooled_held["t_act"].clamp(-sk.bc_action_clip, sk.bc_action_clip))
-        curves["BC train"], curves["BC held"] = [], []
-        checkpoints = eval_steps(sk.bc_steps)
-        bar = tqdm(batches(len(u_train), sk.batch_size, sk.bc_steps, rng), total=sk.bc_steps,
-                   desc=f"{name} BC", mininterval=1.0)
-        for step, idx in enumerate(bar):
-            mean, log_std = bc(pooled_train["t_obs"][idx])
-            loss = nets.gaussian_nll(u_train[idx], mean, log_std).mean()  # the tanh Jacobian is data-only
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            curves["BC train"].append((step, loss.item()))
-            if step in checkpoints:
-                with torch.no_grad():
-                    mean, log_std = bc(pooled_held["t_obs"])
-                    curves["BC held"].append((step, nets.gaussian_nll(u_held, mean, log_std).mean().item()))
-            bar.set_postfix(nll=f"{loss.item():.3f}", refresh=False)
+        bc, u_held = train_bc(name, pooled_train, pooled_held, obs_dim, act_dim, rng, bc_curves)
         artifacts.save_torch(model_dir / "bc_policy.pt", {"actor": nets.packed(bc)})
+    # ---- the other restarts (skills.model_restarts), each from its own seed; the best by rollouts is kept ----
+    for r in range(1, sk.model_restarts):
+        artifacts.seed_everything(restart_seed(name, r))
+        rng_r, curves_r = np.random.default_rng(restart_seed(name, r)), {}
+        vae_r = train_vae(f"{name} restart {r}", pooled_train, pooled_held, obs_dim, act_dim, rng_r, curves_r)
+        restarts.append((vae_r, train_priors(f"{name} restart {r}", vae_r, shapes, is_oracle, train, held, obs_dim,
+                                             rng_r, curves_r), curves_r))
+    chosen = 0
+    if len(restarts) > 1:
+        chosen, restart_table = select_restart(name, shapes, restarts)
+        artifacts.save_csv(model_dir / "restarts.csv", restart_table, checked=True)
+    for stale in (model_dir / "restarts.csv", model_dir / "restarts.csv.sha256") if len(restarts) == 1 else ():
+        stale.unlink(missing_ok=True)  # an earlier training's table would describe another model
+    vae, priors, curves = restarts[chosen]
+    encode_windows(vae, shapes, train, held)  # the kept VAE's encodings, for the metrics below
+    curves = {**curves, **bc_curves}
+    artifacts.save_torch(model_dir / "skill_model.pt", nets.skill_model_blob(vae, priors, shapes))
 
     # ---- metrics on the held-out episodes ----
     rows = []

@@ -23,6 +23,8 @@ skills:                      # stage 02: skill VAE, skill priors, oracle, BC pol
   held_out_fraction: 0.2     # fraction of each shape's demo episodes held out for the metrics (split by episode, per shape)
   bc_action_clip: 0.999      # BC fits atanh(a); demo actions at exactly +-1 (clipped noise) are pulled in to this first
   fit_min_channel_sum: 1.0   # fit: sign agreement where |demo channel sum| > this (peg yaw: 3x noise 0.32)
+  model_restarts: 1          # each skill model (VAE + priors) trained this many times; >1 keeps the restart whose worst own prior succeeds most alone (docs/method.md)
+  selection_episodes: 30     # model_restarts > 1: episodes per own prior that judge a restart, reset seeds disjoint from the gates' and evaluations' (+-0.09 at 0.5)
 
 discriminator:               # stage 03: task discriminator D(s, a, s') over a case's prior shapes (SPEC section 5)
   hidden: [256, 256]         # MLP hidden sizes; input is s / OBS_SCALE, a, (s' - s) / std(s' - s)
@@ -34,7 +36,9 @@ discriminator:               # stage 03: task discriminator D(s, a, s') over a c
 rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and flat SAC (learners/sac.py)
   seeds: 3                   # seeds per (case, method): runs seed0..seed{seeds-1}
   episodes: 400              # training episodes per run (budget, <= 40k env steps at T=100; unchanged from v1)
-  methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp, mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac]  # the maze's grid (infra/config.py METHODS says what each is; mprrl_adaptive_dyn_pp is left out); the peg runs 8
+  methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp, mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac,
+            mprrl_oracle_w, mprrl_oracle_w_wps, mprrl_evidence_w_wps, mprrl_learned_w_wps, mprrl_bayes_w_wps, mprrl_evidence_w, mprrl_learned_w, mprrl_critic_w, aspire]
+            # v4's maze grid (issue 31): v3's 11; the oracle weights, both starts; the _wps rows G7 admits; the rules' own rows; ASPiRe
   gamma: 0.99                # discount per decision: per skill (H actions) for skill-space methods, per action for flat SAC (open: SPiRL's high-level setting)
   tau: 0.005                 # Polyak rate of the target critics per update
   critic_lr: 3.0e-4          # Adam learning rate of the twin critic
@@ -179,10 +183,13 @@ peg:
   skills:                        # stage 02 on the peg where it differs from the shared skills section (peg v3, gate P2)
     decoder: closed_loop         # P2 with C's demos and steps: open loop 0.74/0.72/0.74/0.76, closed 0.84/0.80/0.80/0.86
     prior_steps: 30000           # the priors underfit the first turn at 3000 (hexagon wrong 33-42%); ~6 min per case model
+    model_restarts: 3            # P2: one model seed of three fails (case square's triangle 0.54 / 0.88 / 0.88, p2_seeds.csv); the best of 3 by rollouts
     vae_steps: 6000              # the closed-loop VAE reads the states too: case hexagon's own priors 0.80/0.68/0.54 at 3000, 0.92/0.88/0.96
   rl:                            # stage 04 on the peg where it differs from the shared rl section (peg v3)
     skill_updates_per_step: 2    # HL compute: the most a session's grid allows (measured at 4: skill runs ~250 s, make all ~3 h 15 min; README)
-    methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, spirl, spirl_oracle, sac, bc_sac]  # SPEC's 7 + adaptive with c out of the critic; 48 runs fit a session
+    methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, spirl, spirl_oracle, sac, bc_sac,
+              mprrl_oracle_w, mprrl_oracle_w_wps, mprrl_evidence_w, mprrl_learned_w, mprrl_critic_w, aspire]
+              # v4's peg grid: v3's 8 (SPEC's 7 + adaptive_pp); as the maze's, plus the _wps row of each rule the remade G7 admits
   gates:                         # stage 03b: measured before any RL run (README "Gates")
     episodes: 50                 # fixed episodes per prior source: +-0.07 at a rate of 0.5
     expert_min: 0.9              # SPEC: the expert inserts in >= 90% of episodes on every shape
@@ -192,6 +199,7 @@ peg:
     discriminator_min: 0.7       # the peg v3 issue's aim for the dynamics discriminator in contact
     yaw_oracle_episodes: 240     # the oracle's table: ~20 episodes per 15-deg bin of +-90 (+-0.11 at 0.5); issue 28's measurement
     weight_agreement_min: 0.5    # G7 (yaw_oracle --weights): mean weight on the bin's best prior >= this on replay states in bins with one, case square: the maze's majority bar
+                                 # v4: remade on the remade gates' models, as the maze's (seeds 0-2 of every non-privileged _wps row, case square)
   discriminator:
     contact_threshold: 1.0     # N; a transition counts as "in contact" for the accuracy split when |f_z| of s or s' exceeds this (open: above sensor noise, below any real touch)
   plots:
@@ -245,6 +253,7 @@ maze:
     switch_min: 0.7              # G4: the region switch of the learned non-target priors
     discriminator_min: 0.8       # G5: D's held-out accuracy where s' differs between the prior mazes, up to mazes alike there
     weight_agreement_min: 0.5    # G7 admits a rule's _wps row to the v4 grid: mean sum_i w_i oracle_i >= this on replay and eval states, both cases: a majority on the right prior
+                                 # v4: G7 remade before the grid, at its commit and settings, seeds 0-2 of every non-privileged _wps row (results/maze/README.md)
 
 profiles:
   # CI smoke test: the whole chain in a few minutes on 2 cores. Numbers shrink, code paths do not.
@@ -270,14 +279,27 @@ profiles:
       artifacts_dir: artifacts_smoke/peg
       results_dir: artifacts_smoke/peg/results
       env: {episode_steps: 80}  # shorter episodes; the expert still finishes in time in 94-99% per shape (field; stage 01 keeps the successes)
-      skills: {batch_size: 64}  # the closed-loop decoder steps through each sequence: a quarter of the batch, a third of stage 02's time
+      skills: {batch_size: 64,  # the closed-loop decoder steps through each sequence: a quarter of the batch, a third of stage 02's time
+               model_restarts: 2, selection_episodes: 1}  # the restarts' code path: one other restart, judged on one episode
       demos: {per_task: 4, max_attempts: 20, probe_episodes: 3}
       gates: {yaw_oracle_episodes: 4}  # the oracle table's code paths (most bins empty: uniform there)
+  # Experiment v3 (results/v3/<domain>/): the maze grid made at 0d39a68, the peg grid at c054fed, before the pinned
+  # numerics, the weighted-prior start and the new weight rules. Their rows and folders; the rest are today's
+  # defaults. `make all PROFILE=v3`.
+  v3:
+    rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
+                   mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac]}  # the maze's v3 grid of 11 methods
+    skills: {model_restarts: 1}  # one training per skill model
+    maze: {artifacts_dir: artifacts_v3/maze, results_dir: results/v3/maze}
+    peg:
+      artifacts_dir: artifacts_v3/peg
+      results_dir: results/v3/peg
+      rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, spirl, spirl_oracle, sac, bc_sac]}  # SPEC's 7 + adaptive_pp
   # Experiment v1, as first built and run (results/v1/): the agent observed the exact hole, the expert
   # searched with a private 5 mm error, and the learner used v1's settings. `make all PROFILE=v1`.
   v1:
     domain: peg
-    skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000}
+    skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000, model_restarts: 1}
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac], alpha_lr: 3.0e-3,
          skill_alpha_lr: 3.0e-3, max_alpha: 10.0, multi_prior_max_alpha: null, skill_time_limit_done: false, policy_min_log_std: -2.0,
          warmup_episodes: 5, skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5, alpha_target: divergence}
@@ -294,7 +316,7 @@ profiles:
     rl: {alpha_target: divergence, multi_prior_max_alpha: null, skill_updates_per_step: 1,  # v2's alpha (on the weighted KL, unbounded), compute
          methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                    mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac]}  # v2's grid of 11 methods
-    skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000}  # v2's open-loop decoder and its steps
+    skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000, model_restarts: 1}  # v2's decoder and steps, one training
     peg:
       artifacts_dir: artifacts_v2
       results_dir: results/v2

@@ -266,11 +266,27 @@ def derive_seed(*parts):
 
 
 EVAL_SEED_KEY = 10**6  # evaluation episodes: derive_seed(seed, EVAL_SEED_KEY, j), one fixed set for every run
+SELECTION_SEED_KEY = 2 * 10**6  # the skill stage's restart selection: derive_seed(seed, SELECTION_SEED_KEY, j)
+SELECTION_AVOIDS = 10**4  # selection seeds are checked against this many evaluation seeds (every use is fewer)
 
 
 def eval_reset_seeds(master_seed, n):
     """The reset seeds of the n evaluation episodes, shared by every run (and by outside learners)."""
     return [derive_seed(master_seed, EVAL_SEED_KEY, j) for j in range(n)]
+
+
+def selection_reset_seeds(master_seed, n):
+    """Reset seeds that judge the skill stage's restarts (skills.model_restarts): none of them is among the first
+    SELECTION_AVOIDS evaluation seeds, which the gates, stage 04's evaluations and stage 05's rollouts draw from, so
+    no restart is chosen on an episode that later measures it (31-bit hashes rarely meet; checked, not assumed)."""
+    avoid, seeds, j = set(eval_reset_seeds(master_seed, SELECTION_AVOIDS)), [], 0
+    while len(seeds) < n:
+        seed = derive_seed(master_seed, SELECTION_SEED_KEY, j)
+        if seed not in avoid and seed not in seeds:
+            seeds.append(seed)
+        j += 1
+    return seeds
+
 
 
 # ---- skip what is up to date: a fingerprint of settings, inputs and code, written last ----------

@@ -188,6 +188,8 @@ SKILLS_SCHEMA = {
     "held_out_fraction": Float(0.01, 0.9),
     "bc_action_clip": Float(0.5, 1.0),
     "fit_min_channel_sum": Float(0.0, 1000.0),
+    "model_restarts": Int(1, 100),
+    "selection_episodes": Int(1, 100000),
 }
 # --- discriminator: stage 03 (03_train_discriminator.py) and task weights (learners/weights.py) ---
 DISCRIMINATOR_SCHEMA = {

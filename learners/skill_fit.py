@@ -70,3 +70,10 @@ def fit_rows(table, channels, min_abs):
     for (prior, split), t in table.groupby(["prior", "split"], sort=False):
         rows += [(prior, split, metric, value) for metric, value in fit_summary(t, channels, min_abs)]
     return rows
+
+
+def best_restart(table):
+    """(the kept restart, each restart's worst success) of a table of rows (restart, prior, success): the restart
+    whose worst own prior succeeds most, the earliest of equals, so a tie keeps restart 0, the single training."""
+    worst = table.groupby("restart")["success"].min().sort_index()
+    return int(worst.idxmax()), worst  # idxmax: the first of the maxima

@@ -160,6 +160,7 @@ V2_NEW_KEYS = {"domain": "peg", "card_cases": {}, "skills.decoder": "open_loop",
                "skills.fit_min_channel_sum": None, "env.observe_setpoint": False, "demos.probe": "spiral",
                **{f"demos.probe_{k}": None for k in ("force", "sweep_amplitude", "sweep_rate", "yaw_stiffness")},
                "rl.residual_hidden": None,  # of methods no v1/v2 grid has
+               "skills.model_restarts": 1, "skills.selection_episodes": None,  # one training per model
                **{f"rl.{k}": None for keys in weights.RULE_KEYS.values() for k in keys}}
 V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "plots.prior_rollout_episodes": None,
                "rl.skill_time_limit_done": False, "rl.policy_min_log_std": -2.0, "rl.matmul_precision": "fp32",
@@ -172,6 +173,10 @@ NO_STAGE_READS = {"gates.weight_agreement_min"}
 # Keys of diagnostics added since a committed folder: it lacks their rows, and no number it holds depends on them
 # (the peg's yaw oracle, issue 28: a gate row, the privileged rows' weights and the w_oracle_agreement column).
 ADDED_DIAGNOSTICS = {"gates.yaw_oracle_episodes"}
+# Keys added since a folder was made, at the value that does what the code did before them (one training per
+# skill model; the selection episodes are read only with restarts).
+NEUTRAL_NEW_KEYS = {"skills.model_restarts": 1}
+ONLY_WITH_RESTARTS = {"skills.selection_episodes"}
 WHERE = ("profile", "artifacts_dir", "results_dir")  # keys that say where a run writes, not what it computes
 # Keys that only one method reads (stage 04 leaves them out of every other run's fingerprint): new since a committed
 # grid without that method, they change none of its results.
@@ -188,12 +193,20 @@ def recorded_config(folder):
     return config._flatten(yaml.safe_load((config.ROOT / folder / "config.yaml").read_text()))
 
 
-@pytest.mark.parametrize("profile, new_keys", [("v1", V1_NEW_KEYS), ("v2", V2_NEW_KEYS)])
-def test_a_recorded_profile_resolves_to_the_config_its_results_were_made_with(profile, new_keys):
-    """The `v1` and `v2` profiles are those experiments exactly: every key recorded in results/<v>/config.yaml
-    (but where it writes) resolves to the recorded value, and each newer key to its neutral value."""
-    recorded = {RENAMED.get(k, k): v for k, v in recorded_config(f"results/{profile}").items()}
-    resolved = config._flatten(config.load(profile).to_dict())
+# v3's grids predate the new weight rules and the weighted-prior start: their keys, read by methods v3 did not run.
+V3_NEW_KEYS = {"rl.residual_hidden": None, **{f"rl.{k}": None for keys in weights.RULE_KEYS.values() for k in keys},
+               "skills.model_restarts": 1, "skills.selection_episodes": None}  # one training per model
+
+
+@pytest.mark.parametrize("profile, domain, folder, new_keys", [
+    ("v1", None, "results/v1", V1_NEW_KEYS), ("v2", None, "results/v2", V2_NEW_KEYS),
+    ("v3", "peg", "results/v3/peg", V3_NEW_KEYS), ("v3", "maze", "results/v3/maze", V3_NEW_KEYS)])
+def test_a_recorded_profile_resolves_to_the_config_its_results_were_made_with(profile, domain, folder, new_keys):
+    """The `v1`, `v2` and `v3` profiles are those experiments exactly: every key recorded in the folder's
+    config.yaml (but where it writes) resolves to the recorded value, and each newer key to its neutral value."""
+    overrides = [f"domain={domain}"] if domain else []
+    recorded = {RENAMED.get(k, k): v for k, v in recorded_config(folder).items()}
+    resolved = config._flatten(config.load(profile, overrides).to_dict())
     assert {k: v for k, v in resolved.items() if k in recorded and k not in WHERE} == \
            {k: v for k, v in recorded.items() if k not in WHERE}
     added = set(resolved) - set(recorded) - set(WHERE)
@@ -202,7 +215,7 @@ def test_a_recorded_profile_resolves_to_the_config_its_results_were_made_with(pr
     for key in added - gates:
         if new_keys[key] is not None:
             assert resolved[key] == new_keys[key], key
-    assert config.load(profile).results_dir == f"results/{profile}"
+    assert config.load(profile, overrides).results_dir == folder
 
 
 def test_v1_runs_the_v1_methods():
@@ -219,34 +232,37 @@ def test_every_method_is_described_once():
 
 
 # The committed results of today's defaults, and the overrides each was made with (beyond where it writes).
-CURRENT_RESULTS = [("peg", "results/peg", []), ("peg", "results/peg/yaw60", ["peg.env.init_yaw_range=1.047"]),
-                   ("maze", "results/maze", [])]
+CURRENT_RESULTS = [("default", "maze", "results/maze", []),
+                   ("v3", "peg", "results/v3/peg/yaw60", ["peg.env.init_yaw_range=1.047"])]
+RUN_STORES = [("peg", "results/peg"), ("maze", "results/maze")]  # the default profile's (infra/run_store.py)
 
 
-@pytest.mark.parametrize("domain, folder, overrides", CURRENT_RESULTS)
-def test_committed_results_of_the_defaults_are_not_stale(domain, folder, overrides):
+@pytest.mark.parametrize("profile, domain, folder, overrides", CURRENT_RESULTS)
+def test_committed_results_of_the_defaults_are_not_stale(profile, domain, folder, overrides):
     """A folder of committed results was made with what the default profile resolves to today: a changed
     setting means remaking it. Gates-only folders (no grid's results.md yet) skip rl.* and plots.*, which the
     gates do not read."""
     recorded = recorded_config(folder)
-    resolved = config._flatten(config.load(overrides=[f"domain={domain}", *overrides]).to_dict())
+    resolved = config._flatten(config.load(profile, [f"domain={domain}", *overrides]).to_dict())
     skip = WHERE
     if not (config.ROOT / folder / "results.md").exists():
         skip += ("rl.", "plots.")
     unread = {k for k, methods in METHOD_ONLY_KEYS.items() if k not in recorded
               and not methods & set(recorded.get("rl.methods", []))} | ((NO_STAGE_READS | ADDED_DIAGNOSTICS) - set(recorded))
+    unread |= {k for k, v in NEUTRAL_NEW_KEYS.items() if k not in recorded and resolved.get(k) == v}
+    unread |= ONLY_WITH_RESTARTS - set(recorded) if resolved.get("skills.model_restarts") == 1 else set()
     differ = {k: (recorded.get(k), resolved.get(k)) for k in set(recorded) | set(resolved)
               if not k.startswith(skip) and k not in unread and recorded.get(k) != resolved.get(k)}
     assert not differ, f"{folder} was made with other settings (recorded, today): {differ}"
 
 
-@pytest.mark.parametrize("domain, folder, overrides", CURRENT_RESULTS)
-def test_committed_run_store_of_the_defaults_is_not_stale(domain, folder, overrides):
+@pytest.mark.parametrize("domain, folder", RUN_STORES)
+def test_committed_run_store_of_the_defaults_is_not_stale(domain, folder):
     """Every run in a committed run store (<folder>/runs, infra/run_store.py) was made by today's code and
     params.yaml: its stored settings-and-code fingerprint equals today's. The models' half of the fingerprint
     needs artifacts CI does not have; stage 04 checks the whole one before it counts a stored run as done."""
     stage = cluster.load_stage()
-    cfg = config.load(overrides=[f"domain={domain}", *overrides, f"results_dir={ROOT / folder}"])
+    cfg = config.load(overrides=[f"domain={domain}", f"results_dir={ROOT / folder}"])
     stale = run_store.stale_runs(cfg, stage.settings_fingerprint)
     assert not stale, f"{len(stale)} stored run(s) of {folder}/runs are stale (rerun them): {stale[:5]}"
 

@@ -10,8 +10,8 @@ import pytest
 import torch
 
 import domains
-from infra import config
-from learners import nets
+from infra import artifacts, config
+from learners import nets, skill_fit
 from infra.artifacts import load_npz
 from learners.demo_data import split_episodes
 from learners.weights import next_skill_weights
@@ -158,6 +158,42 @@ def test_same_seed_same_weights_alone_or_not(smoke, tmp_path):
     for rel in [f"skills/{CASE}/metrics.csv", f"discriminator/{CASE}/metrics.csv"]:
         assert (smoke / rel).read_text() == (folder / rel).read_text(), rel
     assert not (folder / "skills" / "metrics.csv").exists()  # not every model is trained there
+
+
+def test_the_kept_restart_is_the_one_whose_worst_prior_is_best():
+    """P2's numbers (case square, salts '', b, c: circle, hexagon, triangle): the worst prior decides, the first of
+    equals is kept, and where every restart ties restart 0 (the single training) stays."""
+    rows = [(r, p, v) for r, values in enumerate([(.98, .92, .54), (.92, .96, .88), (.90, .94, .88)])
+            for p, v in zip(("circle", "hexagon", "triangle"), values)]
+    table = pd.DataFrame(rows, columns=["restart", "prior", "success"])
+    chosen, worst = skill_fit.best_restart(table)
+    assert chosen == 1 and worst.tolist() == [.54, .88, .88]
+    assert skill_fit.best_restart(table.assign(success=0.0))[0] == 0
+
+
+def test_selection_episodes_are_none_of_the_evaluation_episodes():
+    seeds = artifacts.selection_reset_seeds(0, 200)
+    assert len(set(seeds)) == 200
+    assert not set(seeds) & set(artifacts.eval_reset_seeds(0, artifacts.SELECTION_AVOIDS))
+    assert seeds == artifacts.selection_reset_seeds(0, 200)  # fixed: every model is judged on the same episodes
+
+
+def test_restarts_keep_restart_zero_unless_another_is_better(smoke, tmp_path):
+    """The smoke chain trains each peg model twice (peg smoke: skills.model_restarts 2) and keeps the better by
+    rollouts of its own priors (restarts.csv). Restart 0 is the single training: model_restarts = 1 in a fresh
+    folder gives its bytes, so the kept model equals it exactly when restart 0 was kept. BC is trained once."""
+    assert CFG.skills.model_restarts == 2
+    folder = copy_demos(smoke, tmp_path)
+    run_stage("02_train_vae_priors.py", *stage_args(folder), "--case", CASE, "skills.model_restarts=1")
+    for name, priors in ((CASE, CFG.cases[CASE]), (f"oracle_{CASE}", [CASE])):
+        table = artifacts.read_csv(smoke / "skills" / name / "restarts.csv", "02_train_vae_priors.py")
+        assert sorted(set(table["prior"])) == sorted(priors) and sorted(set(table["restart"])) == [0, 1]
+        chosen = skill_fit.best_restart(table)[0]
+        assert set(table.loc[table["chosen"], "restart"]) == {chosen}
+        assert identical(smoke / "skills" / name / "skill_model.pt",
+                         folder / "skills" / name / "skill_model.pt") == (chosen == 0), name
+        assert not (folder / "skills" / name / "restarts.csv").exists()
+    assert identical(smoke / "skills" / CASE / "bc_policy.pt", folder / "skills" / CASE / "bc_policy.pt")
 
 
 def test_target_demos_never_leak_into_a_case(smoke, tmp_path):
