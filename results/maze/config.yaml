@@ -24,6 +24,8 @@ skills:
   held_out_fraction: 0.2
   bc_action_clip: 0.999
   fit_min_channel_sum: 1.0
+  model_restarts: 1
+  selection_episodes: 30
 discriminator:
   hidden:
   - 256
@@ -47,6 +49,15 @@ rl:
   - spirl_oracle
   - sac
   - bc_sac
+  - mprrl_oracle_w
+  - mprrl_oracle_w_wps
+  - mprrl_evidence_w_wps
+  - mprrl_learned_w_wps
+  - mprrl_bayes_w_wps
+  - mprrl_evidence_w
+  - mprrl_learned_w
+  - mprrl_critic_w
+  - aspire
   gamma: 0.99
   tau: 0.005
   critic_lr: 0.0003
@@ -62,11 +73,36 @@ rl:
   - 256
   - 256
   policy_init: prior
+  residual_hidden:
+  - 256
+  - 256
   init_alpha: 1.0
   target_divergence: 1.0
   max_alpha: null
   multi_prior_max_alpha: 1.0
   alpha_target: above_floor
+  bayes_decay: 0.9
+  bayes_floor: 0.05
+  weight_net_hidden:
+  - 64
+  - 64
+  weight_net_lr: 0.001
+  weight_net_steps: 2
+  weight_net_batch_size: 256
+  evidence_llr_floor: 0.05
+  evidence_discount: 0.98
+  local_evidence_window: 10
+  critic_w_temperature: 1.0
+  aspire_hidden:
+  - 128
+  - 128
+  - 128
+  aspire_lr: 0.0003
+  aspire_temperature: 0.1
+  aspire_samples: 20
+  aspire_lambda: 1.0
+  aspire_lambda_min: 0.001
+  aspire_anneal_updates: 10000
   skill_time_limit_done: true
   policy_min_log_std: -10.0
   target_entropy: -8.0
@@ -163,4 +199,5 @@ gates:
   non_target_max_ratio: null
   switch_min: 0.7
   discriminator_min: 0.8
+  weight_agreement_min: 0.5
 profile: default
