@@ -15,9 +15,10 @@ models again (make skills discriminator) and the checkpoints of the runs it draw
 Headline: the deterministic policy (mean skill / mean action) on rl.eval_episodes fixed reset seeds
 every rl.eval_period training episodes (stage 04's eval.csv), mean and POPULATION std (ddof=0) over
 seeds, and beside them the interquartile mean (IQM) with its 95% stratified-bootstrap CI
-(plots.bootstrap_reps resamples, learners/stats.py: rliable) and the probability that mprrl_adaptive
-improves on each other method. Beside the evaluation, the exploring policy's training episodes: per
-seed a trailing moving average over plots.smooth_episodes episodes, then mean and std over seeds.
+(plots.bootstrap_reps resamples, learners/stats.py: rliable) and the probability that each of
+plots.improvement_references improves on each other method. Beside the evaluation, the exploring policy's
+training episodes: per seed a trailing moving average over plots.smooth_episodes episodes, then mean and std
+over seeds.
 Writes into results_dir:
   <case>_curves.png       eval success, training success, training return; every method, mean +- std, its
                           last eval success in the legend; a zoomed panel when most methods stay near 0
@@ -25,8 +26,8 @@ Writes into results_dir:
   results.csv / .md       per case and method: eval success at the end and eval AUC (mean +- std, IQM
                           [95% CI]), eval episodes to plots.success_threshold; training success and
                           episodes beside them
-  improvement.csv         per case: P(mprrl_adaptive > other) of final eval success and eval AUC, 95% CI,
-                          and the verdict (better / hint / undecided: learners/stats.py, verdict)
+  improvement.csv         per case and reference: P(reference > other) of final eval success and eval AUC,
+                          95% CI, and the verdict (better / hint / undecided: learners/stats.py, verdict)
   diagnostics.csv         per case and method: final alpha, divergence, floor c, weighted KL, Q, weights
   prior_rollouts.csv      each prior alone on the target (high-level policy fixed at its mean)
   discriminator_on_target.csv  both discriminators on the target's expert demos (evaluation only), all
@@ -41,6 +42,7 @@ The peer curve: when bench/peer_sb3.py's runs exist (artifacts_dir/peer/<case>/s
 by `make peer`), SB3's SAC is drawn and tabled as method `sb3_sac` beside the kit's `sac`.
 """
 import io
+import itertools
 import re
 import sys
 from pathlib import Path
@@ -86,7 +88,6 @@ EXTRA_COLOURS = ("#e31a1c", "#1f78b4", "#33a02c", "#6a3d9a", "#b15928", "#17becf
 WEIGHTING_MARKERS = {"adaptive": "o", "hardmax": "s", "uniform": "^"}
 ZOOM_TOP = 0.1  # a method whose mean eval success never exceeds this is "near 0" (plot_curves' zoomed panel)
 PEER = "sb3_sac"  # bench/peer_sb3.py: Stable-Baselines3's SAC with its defaults, the kit's `sac` beside it
-REFERENCE = "mprrl_adaptive"  # the method whose probability of improvement over every other is tabled
 RULE = ("a method is **better** than another only where the CI of P(improvement) excludes 0.5 and the two "
         "methods' IQM CIs neither overlap nor touch; where only the P(improvement) CI excludes 0.5 it is a "
         "**hint**; otherwise their ordering is undecided.")  # stats.verdict decides it
@@ -500,34 +501,34 @@ def results_table(cfg, runs, curves):
 
 
 def improvement_table(cfg, runs, results):
-    """Per case and score: P(REFERENCE > other) with its 95% bootstrap CI for every other method with
-    runs, and what it decides by stats.verdict (with both methods' IQM CIs from the results table):
-    `decided` = the winner ("better"), "hint: <winner>", or "undecided". No rows for a case where
-    REFERENCE has no runs."""
+    """Per case, reference (plots.improvement_references) and score: P(reference > other) with its 95% bootstrap
+    CI for every other method with runs, and what it decides by stats.verdict (with both methods' IQM CIs from
+    the results table): `decided` = the winner ("better"), "hint: <winner>", or "undecided". No rows for a
+    reference without runs on the case."""
     columns = ["case", "score", "reference", "other", "p", "p_lo", "p_hi", "decided"]
     iqm_ci = results.set_index(["case", "method"])
     tables = []
     for case in cfg.cases:
         methods = methods_of(cfg, case, runs)
-        if REFERENCE not in methods:
-            continue
-        for score in SCORES:
-            table = stats.improvement_table({m: seed_scores(runs[case, m], score) for m in methods}, REFERENCE,
+        for reference, score in itertools.product(cfg.plots.improvement_references, SCORES):
+            if reference not in methods:
+                continue
+            table = stats.improvement_table({m: seed_scores(runs[case, m], score) for m in methods}, reference,
                                             cfg.plots.bootstrap_reps, cfg.seed)
             ci = lambda m: tuple(iqm_ci.loc[(case, m), [f"{score}_iqm_lo", f"{score}_iqm_hi"]])
-            table["decided"] = [decided_cell(stats.verdict(lo, hi, ci(REFERENCE), ci(other)), other)
+            table["decided"] = [decided_cell(stats.verdict(lo, hi, ci(reference), ci(other)), reference, other)
                                 for other, lo, hi in zip(table.other, table.p_lo, table.p_hi)]
             if len(table):
                 tables.append(table.assign(case=case, score=score))
     return pd.concat(tables, ignore_index=True)[columns] if tables else pd.DataFrame(columns=columns)
 
 
-def decided_cell(verdict, other):
+def decided_cell(verdict, reference, other):
     """improvement.csv's `decided`: the winner's name, "hint: <name>" or "undecided"."""
     strength, winner = verdict
     if strength == "undecided":
         return "undecided"
-    name = REFERENCE if winner == "a" else other
+    name = reference if winner == "a" else other
     return name if strength == "better" else f"hint: {name}"
 
 
@@ -795,7 +796,7 @@ def results_markdown(cfg, tables, videos_drawn, domain_lines, warnings):
     for case in cfg.cases:
         lines += [f"### case `{case}` (priors: {', '.join(cfg.cases[case])})", ""]
         lines += results_section(cfg, tables["results"], case)
-        lines += improvement_section(tables["improvement"], case)
+        lines += improvement_section(cfg, tables["improvement"], case)
         lines += diagnostics_section(cfg, tables["diagnostics"], case)
         lines += evidence_section(cfg, case, tables)
         lines += domain_lines.get(case, [])
@@ -859,8 +860,9 @@ def markdown_preamble(cfg):
             f"moving average ({plots.smooth_episodes} episodes, window full).", "",
             f"Uncertainty (rliable, learners/stats.py): IQM = interquartile mean over seeds (floor(n/4) seeds cut "
             f"from each end, so with fewer than 4 seeds it is the mean) with its 95% stratified-bootstrap CI "
-            f"({plots.bootstrap_reps} resamples, seed {cfg.seed}); P(`{REFERENCE}` > other) = the probability "
-            f"that a random seed of {REFERENCE} scores higher than one of the other method (ties 1/2), 95% CI. "
+            f"({plots.bootstrap_reps} resamples, seed {cfg.seed}); P(`reference` > other) = the probability "
+            f"that a random seed of the reference ({', '.join(f'`{m}`' for m in plots.improvement_references)}) "
+            f"scores higher than one of the other method (ties 1/2), 95% CI. "
             f"One seed has no CI.", "",
             f"**Rule** (learners/stats.py, `verdict`): {RULE}", ""] + ([
             f"With {cfg.rl.seeds} seeds the bootstrap's CIs are too narrow (a resample of {cfg.rl.seeds} seeds "
@@ -888,24 +890,28 @@ def results_section(cfg, table, case):
     return lines + [""]
 
 
-def improvement_section(improvement, case):
-    """P(REFERENCE > other) per other method, for each score, with the CI and what it decides."""
-    rows = improvement[improvement.case == case]
-    if rows.empty:
-        return [f"P(improvement): `{REFERENCE}` has no runs on {case} (or there is no other method).", ""]
-    headers = ["vs method"] + [f"P(>), {SCORES[s][0]} [95% CI] | decided" for s in SCORES]
-    lines = [f"Probability of improvement of `{REFERENCE}` over each method (> 0.5: {REFERENCE} tends to win; "
-             f"better / hint / undecided by the rule above).", "",
-             "| " + " | ".join(headers) + " |",
-             "|---|" + "---|---|" * len(SCORES)]
-    for other in dict.fromkeys(rows.other):
-        cells = []
-        for score in SCORES:
-            r = rows[(rows.other == other) & (rows.score == score)].iloc[0]
-            cells += [fmt_ci(r.p, r.p_lo, r.p_hi), r.decided if ":" in r.decided or r.decided == "undecided"
-                      else f"{r.decided} better"]
-        lines.append(f"| vs {other} | " + " | ".join(cells) + " |")
-    return lines + [""]
+def improvement_section(cfg, improvement, case):
+    """Per reference: P(reference > other) per other method, for each score, with the CI and what it decides."""
+    lines = []
+    for reference in cfg.plots.improvement_references:
+        rows = improvement[(improvement.case == case) & (improvement.reference == reference)]
+        if rows.empty:
+            lines += [f"P(improvement): `{reference}` has no runs on {case} (or there is no other method).", ""]
+            continue
+        headers = ["vs method"] + [f"P(>), {SCORES[s][0]} [95% CI] | decided" for s in SCORES]
+        lines += [f"Probability of improvement of `{reference}` over each method (> 0.5: {reference} tends to win; "
+                  f"better / hint / undecided by the rule above).", "",
+                  "| " + " | ".join(headers) + " |",
+                  "|---|" + "---|---|" * len(SCORES)]
+        for other in dict.fromkeys(rows.other):
+            cells = []
+            for score in SCORES:
+                r = rows[(rows.other == other) & (rows.score == score)].iloc[0]
+                cells += [fmt_ci(r.p, r.p_lo, r.p_hi), r.decided if ":" in r.decided or r.decided == "undecided"
+                          else f"{r.decided} better"]
+            lines.append(f"| vs {other} | " + " | ".join(cells) + " |")
+        lines += [""]
+    return lines
 
 
 def diagnostics_section(cfg, diagnostics, case):

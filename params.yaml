@@ -92,6 +92,7 @@ plots:
   dpi: 120                   # resolution of the saved PNGs (small files, committed under results/)
   video_every: 2             # rollout GIFs: a frame every this many env steps (12 frames/s at 24 actions/s, played in real time)
   video_width: 256           # rollout GIFs: pixels per method's panel, height 3/4 of it (4 panels a row: the maze's 11 methods 1024 x 576 px)
+  improvement_references: [mprrl_adaptive, mprrl_oracle_w_wps, spirl]  # P(ref > each other): the paper's rule; the oracle weights (how close a rule comes); the pooled prior (does it beat it)
   bootstrap_reps: 2000       # stratified-bootstrap resamples per 95% CI (IQM, P(improvement)): a 2.5% bound's own Monte-Carlo error is then ~6% of the bootstrap std (0.4-1.7 s a CI)
 
 # ==== the peg family (domains/peg/): peg-in-hole on a Franka Panda, four shapes (the paper's) ====
@@ -290,6 +291,7 @@ profiles:
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                    mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac]}  # the maze's v3 grid of 11 methods
     skills: {model_restarts: 1}  # one training per skill model
+    plots: {improvement_references: [mprrl_adaptive]}  # v3 read P(improvement) of the paper's rule alone
     maze: {artifacts_dir: artifacts_v3/maze, results_dir: results/v3/maze}
     peg:
       artifacts_dir: artifacts_v3/peg
@@ -300,6 +302,7 @@ profiles:
   v1:
     domain: peg
     skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000, model_restarts: 1}
+    plots: {improvement_references: [mprrl_adaptive]}  # v1 and v2 read P(improvement) of the paper's rule alone
     rl: {methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, spirl, spirl_oracle, sac, bc_sac], alpha_lr: 3.0e-3,
          skill_alpha_lr: 3.0e-3, max_alpha: 10.0, multi_prior_max_alpha: null, skill_time_limit_done: false, policy_min_log_std: -2.0,
          warmup_episodes: 5, skill_updates_per_step: 5, eval_period: 10, eval_episodes: 5, alpha_target: divergence}
@@ -317,6 +320,7 @@ profiles:
          methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp,
                    mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac]}  # v2's grid of 11 methods
     skills: {decoder: open_loop, prior_steps: 3000, vae_steps: 3000, model_restarts: 1}  # v2's decoder and steps, one training
+    plots: {improvement_references: [mprrl_adaptive]}  # v2 read P(improvement) of the paper's rule alone
     peg:
       artifacts_dir: artifacts_v2
       results_dir: results/v2

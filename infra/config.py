@@ -350,6 +350,7 @@ PLOTS_SCHEMA = {
     "video_every": Int(1, 1000),
     "video_width": Int(32, 1280),
     "bootstrap_reps": Int(10, 10**6),
+    "improvement_references": List(Choice(*RL_METHODS), 1, len(RL_METHODS), unique=True),
 }
 for _section, _schema in [("skills", SKILLS_SCHEMA),
                           ("discriminator", DISCRIMINATOR_SCHEMA), ("rl", RL_SCHEMA),

@@ -154,6 +154,7 @@ def test_rewriting_identical_bytes_keeps_the_file_time(tmp_path):
 RENAMED = {"demos.per_shape": "demos.per_task"}
 # Keys added after an experiment was run, with the value that reproduces it (None: read by nothing it runs).
 V2_NEW_KEYS = {"domain": "peg", "card_cases": {}, "skills.decoder": "open_loop", "plots.bootstrap_reps": None,
+               "plots.improvement_references": ["mprrl_adaptive"],
                "demos.expert": "spiral", "env.peg_mount_yaw": 0.0,
                "demos.rim_height": None, "demos.search_radius": None, "demos.descend_yaw_tolerance": None,
                "demos.rim_yaw_tolerance": None, "rl.alpha_target": "divergence", "rl.multi_prior_max_alpha": None,
@@ -195,7 +196,8 @@ def recorded_config(folder):
 
 # v3's grids predate the new weight rules and the weighted-prior start: their keys, read by methods v3 did not run.
 V3_NEW_KEYS = {"rl.residual_hidden": None, **{f"rl.{k}": None for keys in weights.RULE_KEYS.values() for k in keys},
-               "skills.model_restarts": 1, "skills.selection_episodes": None}  # one training per model
+               "skills.model_restarts": 1, "skills.selection_episodes": None,  # one training per model
+               "plots.improvement_references": ["mprrl_adaptive"]}
 
 
 @pytest.mark.parametrize("profile, domain, folder, new_keys", [

@@ -2,6 +2,7 @@
 recomputed independently from the progress CSVs; the uncertainty columns (IQM, P(improvement)) against
 scipy's trim_mean; the peg's own figures (domains/peg/figures.py) on a tiny skill model."""
 import importlib
+import itertools
 import json
 
 import matplotlib.colors
@@ -119,7 +120,8 @@ def test_results_table(stage05):
     assert sac.eval_auc_mean == 0
     markdown = (results / "results.md").read_text()
     assert "not reached" in markdown and markdown.count("| spirl_oracle |") == 2 * len(CASES)  # results + diagnostics
-    assert "ordering is undecided" in markdown and markdown.count("| vs spirl_oracle |") == len(CASES)
+    references = [m for m in CFG.plots.improvement_references if m in METHODS]  # a table each, per case
+    assert "ordering is undecided" in markdown and markdown.count("| vs spirl_oracle |") == len(CASES) * len(references)
 
 
 def test_iqm_columns_recomputed_from_eval_csvs(stage05):
@@ -138,15 +140,20 @@ def test_iqm_columns_recomputed_from_eval_csvs(stage05):
 
 
 def test_improvement_table(stage05):
-    """P(mprrl_adaptive > other) for every other method with runs, per case and score, its CI around it."""
+    """P(reference > other) for every reference with runs (plots.improvement_references) and every other method
+    with runs, per case and score, its CI around it."""
     _, results, _ = stage05
     improvement = pd.read_csv(results / "improvement.csv")
-    assert set(improvement.reference) == {"mprrl_adaptive"}
+    references = [m for m in config.load().plots.improvement_references if m in METHODS]
+    assert "mprrl_adaptive" in references and set(improvement.reference) == set(references)
     assert set(improvement.score) == {"eval_success", "eval_auc"}
-    for case in CASES:
-        others = {m for m in METHODS if m != "mprrl_adaptive" and (case, m) != MISSING_METHOD}
-        for score in ("eval_success", "eval_auc"):
-            assert set(improvement[(improvement.case == case) & (improvement.score == score)].other) == others
+    for case, reference, score in itertools.product(CASES, references, ("eval_success", "eval_auc")):
+        if (case, reference) == MISSING_METHOD:
+            continue
+        others = {m for m in METHODS if m != reference and (case, m) != MISSING_METHOD}
+        rows = improvement[(improvement.case == case) & (improvement.reference == reference)]
+        assert set(rows[rows.score == score].other) == others
+    improvement = improvement[improvement.reference == "mprrl_adaptive"]
     assert improvement.p.between(0, 1).all() and (improvement.p_lo <= improvement.p).all()
     assert (improvement.p <= improvement.p_hi).all()
     sac = improvement.set_index(["case", "score", "other"]).loc["hexagon", "eval_auc", "sac"]
@@ -176,7 +183,8 @@ def test_iqm_and_improvement_on_eight_fake_seeds():
     by_method = fake_runs({"mprrl_adaptive": adaptive, "mprrl_hardmax": adaptive,  # a copy: itself
                            "sac": [[0.0, 0.0]] * len(finals)})
     cfg = config.load(overrides={"rl.seeds": len(finals), "rl.methods": list(by_method),
-                                 "cases": {case: CASES[case]}, "plots.bootstrap_reps": REPS})
+                                 "cases": {case: CASES[case]}, "plots.bootstrap_reps": REPS,
+                                 "plots.improvement_references": ["mprrl_adaptive"]})
     runs = {(case, m): r for m, r in by_method.items()}
     curves = {"training": stage05_module.training_curves(cfg, runs),
               "evaluation": stage05_module.evaluation_curves(runs)}
@@ -202,7 +210,7 @@ def test_touching_iqm_cis_make_a_hint_not_better():
                               "spirl": [0.65, 0.80, 0.85], "spirl_oracle": [0.95, 1.0, 1.0]}
     by_method = fake_runs({m: [[0.45, f] for f in seeds] for m, seeds in finals.items()})
     cfg = config.load(overrides={"rl.methods": list(by_method), "cases": {case: CASES[case]},
-                                 "plots.bootstrap_reps": 2000})
+                                 "plots.bootstrap_reps": 2000, "plots.improvement_references": ["mprrl_adaptive", "spirl"]})
     runs = {(case, m): r for m, r in by_method.items()}
     curves = {"training": stage05_module.training_curves(cfg, runs),
               "evaluation": stage05_module.evaluation_curves(runs)}
@@ -211,12 +219,16 @@ def test_touching_iqm_cis_make_a_hint_not_better():
     assert ci.loc["mprrl_adaptive"].tolist() == pytest.approx([0.45, 0.65])
     assert ci.loc["mprrl_uniform"].tolist() == pytest.approx([0.40, 0.45])
     improvement = stage05_module.improvement_table(cfg, runs, results)
+    spirl = improvement[(improvement.reference == "spirl") & (improvement.score == "eval_success")]
+    assert spirl.set_index("other").decided.to_dict() == {"mprrl_adaptive": "hint: spirl",  # the same pair, seen from spirl
+                                                          "mprrl_uniform": "spirl", "spirl_oracle": "spirl_oracle"}
+    improvement = improvement[improvement.reference == "mprrl_adaptive"]
     final = improvement[improvement.score == "eval_success"].set_index("other")
     uniform = final.loc["mprrl_uniform"]
     assert uniform.p == pytest.approx(17 / 18) and uniform.p_lo > 0.5
     assert final.decided.to_dict() == {"mprrl_uniform": "hint: mprrl_adaptive", "spirl": "hint: spirl",
                                        "spirl_oracle": "spirl_oracle"}
-    section = "\n".join(stage05_module.improvement_section(improvement, case))
+    section = "\n".join(stage05_module.improvement_section(cfg, improvement, case))
     assert "| vs mprrl_uniform | 0.94 [0.78, 1.00] | hint: mprrl_adaptive |" in section
     assert "spirl_oracle better" in section and "mprrl_adaptive better" not in section
 
