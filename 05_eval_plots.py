@@ -892,13 +892,13 @@ def results_section(cfg, table, case):
 
 def improvement_section(cfg, improvement, case):
     """Per reference: P(reference > other) per other method, for each score, with the CI and what it decides."""
+    headers = ["vs method"] + [f"P(>), {SCORES[s][0]} [95% CI] | decided" for s in SCORES]
     lines = []
     for reference in cfg.plots.improvement_references:
         rows = improvement[(improvement.case == case) & (improvement.reference == reference)]
         if rows.empty:
             lines += [f"P(improvement): `{reference}` has no runs on {case} (or there is no other method).", ""]
             continue
-        headers = ["vs method"] + [f"P(>), {SCORES[s][0]} [95% CI] | decided" for s in SCORES]
         lines += [f"Probability of improvement of `{reference}` over each method (> 0.5: {reference} tends to win; "
                   f"better / hint / undecided by the rule above).", "",
                   "| " + " | ".join(headers) + " |",

@@ -288,7 +288,6 @@ def selection_reset_seeds(master_seed, n):
     return seeds
 
 
-
 # ---- skip what is up to date: a fingerprint of settings, inputs and code, written last ----------
 def fingerprint(settings, files=()):
     """Hash of `settings` (JSON-able), the CPU numerics (the pins, or native: other numbers) and the bytes of

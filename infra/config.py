@@ -291,10 +291,11 @@ def alpha_bound(rl, method):
     return min([math.inf] + [b for b in bounds if b is not None])
 
 
+METHOD_LIST = List(Choice(*RL_METHODS), 1, len(RL_METHODS), unique=True)  # rl.methods, plots.improvement_references
 RL_SCHEMA = {
     "seeds": Int(1, 100),
     "episodes": Int(1, 10**6),
-    "methods": List(Choice(*RL_METHODS), 1, len(RL_METHODS), unique=True),
+    "methods": METHOD_LIST,
     "gamma": Float(0.0, 1.0),
     "tau": Float(0.0, 1.0),
     "critic_lr": Float(1e-7, 1.0),
@@ -350,7 +351,7 @@ PLOTS_SCHEMA = {
     "video_every": Int(1, 1000),
     "video_width": Int(32, 1280),
     "bootstrap_reps": Int(10, 10**6),
-    "improvement_references": List(Choice(*RL_METHODS), 1, len(RL_METHODS), unique=True),
+    "improvement_references": METHOD_LIST,
 }
 for _section, _schema in [("skills", SKILLS_SCHEMA),
                           ("discriminator", DISCRIMINATOR_SCHEMA), ("rl", RL_SCHEMA),
