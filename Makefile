@@ -10,6 +10,8 @@
 #                  committed): a stored run with today's fingerprint is copied into artifacts/ and skipped, so a
 #                  grid can be finished over several sittings or machines (the models are made first: the
 #                  fingerprint hashes them)
+#                  Every pipeline goal first restores the committed input store (results/<domain>/inputs: demos,
+#                  models, discriminators) into artifacts/, and stages 01-03 save each folder they finish there
 #   make rl RUNNER=ray [RAY_ADDRESS=host:port]   the RL runs as Ray tasks, on this machine or a cluster
 #                  (installs requirements-cluster.txt; see README "Running on a cluster")
 # Choose a domain with DOMAIN=maze (default: `all` and `smoke` run every domain the profile runs, a single
@@ -127,19 +129,25 @@ RL_RUNS := $(foreach run,$(RUNS),$(ART)/rl/$(run)/summary.json)
 PLOTS   := $(RESULTS)/results.md
 PEER_RUNS := $(foreach k,$(PEER_SEEDS),$(ART)/peer/$(PEER_CASE)/sb3_sac/seed$(k)/summary.json)
 
+# The input store (infra/input_store.py, $(RESULTS)/inputs, committed): each goal first restores the stored demos,
+# models and discriminators that artifacts/ lacks (a stage still skips one only where its own fingerprint agrees),
+# and stages 01-03 save each folder they finish, so a sitting cut off mid-stage keeps every finished model.
+INPUTS = $(PY) -m infra.input_store $(1) $(STAGE_ARGS)
+
 # Each goal installs .venv, then asks a sub-make for its files by name (stage-<goal>): on a fresh clone this make
 # parsed before .venv existed, so its file lists are empty; the sub-make reads them from params.yaml.
-pipeline: $(STAMP) ; $(MAKE) --no-print-directory stage-pipeline
-demos: $(STAMP) ; $(MAKE) --no-print-directory stage-demos
-skills: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) stage-skills
-discriminator: $(STAMP) ; $(MAKE) --no-print-directory stage-discriminator
-gates: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) stage-gates
+pipeline: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory stage-pipeline
+demos: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory stage-demos
+skills: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory -j$(JOBS) stage-skills
+discriminator: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory stage-discriminator
+gates: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory -j$(JOBS) stage-gates
 ifeq ($(RUNNER),ray)
 rl: $(STAMP) $(CLUSTER)
+	$(call INPUTS,restore)
 	$(MAKE) --no-print-directory -j$(JOBS) stage-skills stage-discriminator stage-gates
 	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --launcher ray $(if $(RAY_ADDRESS),--address $(RAY_ADDRESS))
 else
-rl: $(STAMP) ; $(MAKE) --no-print-directory -j$(JOBS) stage-rl
+rl: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory -j$(JOBS) stage-rl
 endif
 stage-pipeline: $(PLOTS)
 stage-demos: $(DEMOS)
@@ -150,22 +158,26 @@ stage-rl: $(RL_RUNS)
 stage-peer: $(PEER_RUNS)
 # Stage 05 alone: it reads each run from the run store where it is there, else from artifacts_dir, so a clone
 # with a committed store rebuilds the tables and curves without rerunning anything.
-plots: $(STAMP) ; $(PY) 05_eval_plots.py $(STAGE_ARGS)
+plots: $(STAMP) ; $(call INPUTS,restore) && $(PY) 05_eval_plots.py $(STAGE_ARGS)
 peer: $(STAMP) $(VENV)/.bench-installed ; $(MAKE) --no-print-directory -j$(JOBS) stage-peer
 
 $(DEMOS): 01_collect_demos.py $(SIM_CODE)
 	$(PY) 01_collect_demos.py $(STAGE_ARGS)
+	$(call INPUTS,save)
 
 # Stage 02 one case at a time (its model and its target's oracle), so `make -j2` trains two at once; then the
 # table of every model (the stage finds them all up to date and only writes skills/metrics.csv).
 $(ART)/skills/%/fingerprint.txt: 02_train_vae_priors.py $(DEMOS) $(NET_CODE) learners/skill_fit.py
 	$(PY) 02_train_vae_priors.py $(STAGE_ARGS) --case $*
+	$(call INPUTS,save)
 
 $(SKILLS): $(SKILL_CASES)
 	$(PY) 02_train_vae_priors.py $(STAGE_ARGS)
+	$(call INPUTS,save)
 
 $(DISC): 03_train_discriminator.py learners/weights.py $(DEMOS) $(NET_CODE)
 	$(PY) 03_train_discriminator.py $(STAGE_ARGS)
+	$(call INPUTS,save)
 
 # The gates (what the family and its priors must do before any RL run): measured, then the grid.
 $(GATES): 03b_check_gates.py $(SKILLS) $(DISC) $(SIM_CODE) $(NET_CODE)

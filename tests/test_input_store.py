@@ -1,0 +1,125 @@
+"""The input store (infra/input_store.py, results_dir/inputs): stages 01-03's finished folders, committed so that a
+grid spanning sittings reads the same models. A finished folder is stored once and again only when it changed; a
+restore writes what artifacts_dir lacks, byte for byte, never over a finished folder, and nothing at all from a
+corrupt store; the stages then skip the restored models by their own fingerprints."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT, run_stage
+from infra import artifacts, config, input_store
+
+
+def cfg_of(art, results):
+    return config.load("smoke", [f"artifacts_dir={art}", f"results_dir={results}"])
+
+
+def fake_model(folder, weights=b"weights", stamp="stamp-1"):
+    """A model folder as stages 02 and 03 leave it: files with digests, a figure without, the fingerprint last."""
+    artifacts.write_checked(folder / "skill_model.pt", weights)
+    artifacts.write_bytes(folder / "losses.png", b"png")
+    artifacts.mark_complete(folder, stamp)
+
+
+def fake_artifacts(art):
+    fake_model(art / "skills/hexagon")
+    fake_model(art / "skills/oracle_hexagon", b"other weights")
+    artifacts.write_bytes(art / "skills/metrics.csv", b"model,value\n")
+    artifacts.write_checked(art / "demos/circle.npz", b"demos")
+    artifacts.write_bytes(art / "demos/summary.csv", b"task,demos\n")
+    artifacts.write_checked(art / "discriminator/hexagon/discriminator.pt", b"unfinished: no fingerprint yet")
+
+
+def tree(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()
+            and not p.name.startswith(".")}
+
+
+def test_save_stores_each_finished_folder_once_with_a_manifest(tmp_path):
+    art, cfg = tmp_path / "art", cfg_of(tmp_path / "art", tmp_path / "results")
+    fake_artifacts(art)
+    artifacts.write_bytes(art / "skills/square/skill_model.pt", b"no digest beside it yet, no fingerprint")
+    saved = input_store.save(cfg)
+    assert saved == ["demos", "skills/hexagon", "skills/oracle_hexagon", "skills"]  # models before their table
+    store = tmp_path / "results/inputs"
+    manifest = json.loads((store / "skills/hexagon/manifest.json").read_text())
+    assert manifest["folder"] == "skills/hexagon" and manifest["commit"]
+    assert set(manifest["files"]) == {"skill_model.pt", "skill_model.pt.sha256", "losses.png", "fingerprint.txt"}
+    assert (store / "skills/hexagon/skill_model.pt").read_bytes() == b"weights"
+    assert not (store / "discriminator/hexagon").exists() and not (store / "skills/square").exists()
+
+    assert input_store.save(cfg) == []  # nothing changed: nothing written
+    fake_model(art / "skills/hexagon", b"retrained", "stamp-2")
+    (art / "skills/hexagon/losses.png").unlink()
+    assert input_store.save(cfg) == ["skills/hexagon"]
+    assert (store / "skills/hexagon/skill_model.pt").read_bytes() == b"retrained"
+    assert not (store / "skills/hexagon/losses.png").exists()  # a file the folder no longer has goes
+
+    (art / "skills/oracle_hexagon/skill_model.pt").write_bytes(b"altered beside its digest")
+    assert input_store.save(cfg) == []  # a folder that fails its digests is not finished: the copy stays
+    assert (store / "skills/oracle_hexagon/skill_model.pt").read_bytes() == b"other weights"
+
+
+def test_restore_writes_what_artifacts_lack_dated_at_the_epoch_and_nothing_over_a_finished_folder(tmp_path):
+    src, dst, results = tmp_path / "src", tmp_path / "dst", tmp_path / "results"
+    fake_artifacts(src)
+    input_store.save(cfg_of(src, results))
+    fake_model(dst / "skills/oracle_hexagon", b"made here")  # finished in dst already
+    restored = input_store.restore(cfg_of(dst, results))
+    assert restored == ["demos", "skills/hexagon", "skills"]
+    for rel in ("demos", "skills/hexagon"):
+        assert tree(dst / rel) == tree(src / rel)
+        assert {os.stat(p).st_mtime for p in (dst / rel).iterdir() if p.is_file()} == {0}  # make asks the stage
+    assert (dst / "skills/oracle_hexagon/skill_model.pt").read_bytes() == b"made here"
+    assert input_store.restore(cfg_of(dst, results)) == []
+
+
+def test_a_corrupt_store_is_named_and_nothing_is_restored(tmp_path):
+    src, dst, results = tmp_path / "src", tmp_path / "dst", tmp_path / "results"
+    fake_artifacts(src)
+    input_store.save(cfg_of(src, results))
+    bad = results / "inputs/skills/oracle_hexagon/skill_model.pt"
+    bad.write_bytes(b"bit rot")
+    args = ["--profile", "smoke", f"artifacts_dir={dst}", f"results_dir={results}"]
+    proc = subprocess.run([sys.executable, "-m", "infra.input_store", "restore", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    assert f"error: {bad}: missing or does not match its digest in manifest.json" in proc.stderr
+    assert tree(dst) == {}  # not even the intact folders before it
+    proc = subprocess.run([sys.executable, "-m", "infra.input_store", "restor", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "save|restore" in proc.stderr
+
+
+def test_the_stages_skip_restored_models_by_their_own_fingerprints(smoke_chain, tmp_path):
+    """Stages 01-03's smoke outputs saved, restored into an empty artifacts dir (a fresh clone of the committed
+    store), then each stage finds every folder up to date and leaves it as restored."""
+    src = smoke_chain.upto(3)
+    results = tmp_path / "results"
+    for action, art in (("save", src), ("restore", tmp_path / "art")):
+        proc = subprocess.run([sys.executable, "-m", "infra.input_store", action, "--profile", "smoke",
+                               f"artifacts_dir={art}", f"results_dir={results}"], cwd=ROOT, capture_output=True,
+                              text=True, timeout=300, check=True)
+        assert f"input store, {action} (" in proc.stdout and "skills/hexagon" in proc.stdout
+    art = tmp_path / "art"
+    restored = tree(art)
+    assert restored == {k: v for k, v in tree(src).items() if k.split("/")[0] in input_store.STAGE_MARKERS}
+    args = ["--profile", "smoke", f"artifacts_dir={art}", f"results_dir={results}"]
+    models = [d for d in (art / "skills").iterdir() if d.is_dir()] + [d for d in (art / "discriminator").iterdir()
+                                                                      if d.is_dir()]
+    out = run_stage("02_train_vae_priors.py", *args).stdout + run_stage("03_train_discriminator.py", *args).stdout
+    for model in models:
+        assert f"[{model.name}] up to date" in out, model.name
+    models_and_tables = {k: v for k, v in restored.items() if not k.endswith("config.yaml")}  # (the stage's own run)
+    assert {k: v for k, v in tree(art).items() if k in models_and_tables} == models_and_tables
+    assert os.stat(art / "skills/hexagon/skill_model.pt").st_mtime == 0
+
+
+@pytest.mark.parametrize("goal", ["gates", "rl", "plots", "skills"])
+def test_the_makefiles_goals_restore_first(goal):
+    out = subprocess.run(["make", "-n", goal, "PROFILE=smoke"], cwd=ROOT, capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0 and "-m infra.input_store restore --profile smoke" in out.stdout, out.stdout
