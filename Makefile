@@ -131,23 +131,36 @@ PEER_RUNS := $(foreach k,$(PEER_SEEDS),$(ART)/peer/$(PEER_CASE)/sb3_sac/seed$(k)
 
 # The input store (infra/input_store.py, $(RESULTS)/inputs, committed): each goal first restores the stored demos,
 # models and discriminators that artifacts/ lacks (a stage still skips one only where its own fingerprint agrees),
-# and stages 01-03 save each folder they finish, so a sitting cut off mid-stage keeps every finished model.
+# and stages 01-03 save each folder they finish, so a sitting cut off mid-stage keeps every finished model. The
+# restore is a line of its own: a line with $(MAKE) in it runs even under `make -n`, which must write nothing.
 INPUTS = $(PY) -m infra.input_store $(1) $(STAGE_ARGS)
 
 # Each goal installs .venv, then asks a sub-make for its files by name (stage-<goal>): on a fresh clone this make
 # parsed before .venv existed, so its file lists are empty; the sub-make reads them from params.yaml.
-pipeline: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory stage-pipeline
-demos: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory stage-demos
-skills: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory -j$(JOBS) stage-skills
-discriminator: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory stage-discriminator
-gates: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory -j$(JOBS) stage-gates
+pipeline: $(STAMP)
+	$(call INPUTS,restore)
+	$(MAKE) --no-print-directory stage-pipeline
+demos: $(STAMP)
+	$(call INPUTS,restore)
+	$(MAKE) --no-print-directory stage-demos
+skills: $(STAMP)
+	$(call INPUTS,restore)
+	$(MAKE) --no-print-directory -j$(JOBS) stage-skills
+discriminator: $(STAMP)
+	$(call INPUTS,restore)
+	$(MAKE) --no-print-directory stage-discriminator
+gates: $(STAMP)
+	$(call INPUTS,restore)
+	$(MAKE) --no-print-directory -j$(JOBS) stage-gates
 ifeq ($(RUNNER),ray)
 rl: $(STAMP) $(CLUSTER)
 	$(call INPUTS,restore)
 	$(MAKE) --no-print-directory -j$(JOBS) stage-skills stage-discriminator stage-gates
 	$(PY) 04_train_mprrl.py $(STAGE_ARGS) --launcher ray $(if $(RAY_ADDRESS),--address $(RAY_ADDRESS))
 else
-rl: $(STAMP) ; $(call INPUTS,restore) && $(MAKE) --no-print-directory -j$(JOBS) stage-rl
+rl: $(STAMP)
+	$(call INPUTS,restore)
+	$(MAKE) --no-print-directory -j$(JOBS) stage-rl
 endif
 stage-pipeline: $(PLOTS)
 stage-demos: $(DEMOS)
@@ -158,7 +171,9 @@ stage-rl: $(RL_RUNS)
 stage-peer: $(PEER_RUNS)
 # Stage 05 alone: it reads each run from the run store where it is there, else from artifacts_dir, so a clone
 # with a committed store rebuilds the tables and curves without rerunning anything.
-plots: $(STAMP) ; $(call INPUTS,restore) && $(PY) 05_eval_plots.py $(STAGE_ARGS)
+plots: $(STAMP)
+	$(call INPUTS,restore)
+	$(PY) 05_eval_plots.py $(STAGE_ARGS)
 peer: $(STAMP) $(VENV)/.bench-installed ; $(MAKE) --no-print-directory -j$(JOBS) stage-peer
 
 $(DEMOS): 01_collect_demos.py $(SIM_CODE)

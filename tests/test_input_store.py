@@ -119,7 +119,11 @@ def test_the_stages_skip_restored_models_by_their_own_fingerprints(smoke_chain, 
 
 
 @pytest.mark.parametrize("goal", ["gates", "rl", "plots", "skills"])
-def test_the_makefiles_goals_restore_first(goal):
+def test_the_makefiles_goals_restore_first_and_a_dry_run_writes_nothing(goal):
+    def files():
+        return sorted(ROOT.glob("artifacts_smoke/**/*"))
+    before = files()
     out = subprocess.run(["make", "-n", goal, "PROFILE=smoke"], cwd=ROOT, capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0 and "-m infra.input_store restore --profile smoke" in out.stdout, out.stdout
+    assert files() == before
