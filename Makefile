@@ -137,21 +137,9 @@ INPUTS = $(PY) -m infra.input_store $(1) $(STAGE_ARGS)
 
 # Each goal installs .venv, then asks a sub-make for its files by name (stage-<goal>): on a fresh clone this make
 # parsed before .venv existed, so its file lists are empty; the sub-make reads them from params.yaml.
-pipeline: $(STAMP)
+pipeline demos skills discriminator gates: $(STAMP)
 	$(call INPUTS,restore)
-	$(MAKE) --no-print-directory stage-pipeline
-demos: $(STAMP)
-	$(call INPUTS,restore)
-	$(MAKE) --no-print-directory stage-demos
-skills: $(STAMP)
-	$(call INPUTS,restore)
-	$(MAKE) --no-print-directory -j$(JOBS) stage-skills
-discriminator: $(STAMP)
-	$(call INPUTS,restore)
-	$(MAKE) --no-print-directory stage-discriminator
-gates: $(STAMP)
-	$(call INPUTS,restore)
-	$(MAKE) --no-print-directory -j$(JOBS) stage-gates
+	$(MAKE) --no-print-directory -j$(JOBS) stage-$@
 ifeq ($(RUNNER),ray)
 rl: $(STAMP) $(CLUSTER)
 	$(call INPUTS,restore)
