@@ -18,14 +18,13 @@ retrained, never used). The Makefile's pipeline goals restore first, and `make g
 import contextlib
 import datetime
 import fcntl
-import hashlib
 import json
 import os
 import sys
 from pathlib import Path
 
 from infra import artifacts, config
-from infra.run_store import cpu_info, git_state
+from infra.run_store import cpu_info, git_state, sha256
 
 MANIFEST = "manifest.json"
 # The folders stage 04 and 05 read, each with the file its stage writes last: a stage folder's table, or the
@@ -62,18 +61,16 @@ def units(base):
     return found
 
 
-def sha256(data):
-    return hashlib.sha256(data).hexdigest()
-
-
 def finished_files(folder, marker):
     """{name: bytes} of a finished folder's files (not its subfolders), or None: no marker, or a file that does
     not match the digest beside it."""
     if not (folder / marker).is_file():
         return None
-    files = {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file() and not p.name.startswith(".")}
-    for name in files:
-        if name.endswith(".sha256") and sha256(files.get(name.removesuffix(".sha256"), b"")) != files[name].decode().strip():
+    files = {p.name: p.read_bytes() for p in sorted(folder.iterdir())
+             if p.is_file() and not p.name.startswith(".")}
+    for name, digest in files.items():
+        checked = name.removesuffix(".sha256")
+        if name != checked and sha256(files.get(checked, b"")) != digest.decode().strip():
             return None
     return files
 
