@@ -13,7 +13,7 @@ interrupted copy) is no stored folder.
 matching), and again only if it changed. `restore` never touches a finished folder of artifacts_dir. It writes
 the marker last and dates every restored file at the epoch, so `make` still asks each stage, and the stage
 skips the folder only where its own fingerprint of settings, inputs and code says so (a stale stored model is
-retrained, never used). The Makefile's pipeline goals restore first, and `make gates` saves last.
+retrained, never used). The Makefile's pipeline goals restore first, and each of stages 01-03 saves after it.
 """
 import contextlib
 import datetime
@@ -85,12 +85,10 @@ def read_stored(folder):
         digests = json.loads(path.read_text())["files"]
     except (ValueError, KeyError, TypeError):
         raise CorruptStoredInput(f"{path}: unreadable (not the JSON `input_store save` writes)") from None
-    files = {}
-    for name, digest in digests.items():
-        file = folder / name
-        if not file.is_file() or sha256(file.read_bytes()) != digest:
-            raise CorruptStoredInput(f"{file}: missing or does not match its digest in {MANIFEST}")
-        files[name] = file.read_bytes()
+    files = {name: (folder / name).read_bytes() if (folder / name).is_file() else None for name in digests}
+    for name, data in files.items():
+        if data is None or sha256(data) != digests[name]:
+            raise CorruptStoredInput(f"{folder / name}: missing or does not match its digest in {MANIFEST}")
     return files
 
 
@@ -129,6 +127,7 @@ def restore(cfg):
         if files is not None and finished_files(base / rel, marker) is None:
             stored.append((rel, marker, files))
     for rel, marker, files in stored:
+        (base / rel / marker).unlink(missing_ok=True)  # an unfinished folder's old marker: not finished meanwhile
         for name in sorted(files, key=lambda n: n == marker):  # the marker last
             path = artifacts.write_bytes(base / rel / name, files[name])
             os.utime(path, (0, 0))
