@@ -80,10 +80,22 @@ STYLE = {
     "sac": dict(color="#555555", linestyle=":", marker="x"),
     "bc_sac": dict(color="#8c564b", linestyle=":", marker="P"),
     "sb3_sac": dict(color="#aa4499", linestyle=":", marker="*"),
+    # v4's rows beyond the paper: a hue and marker per weight rule; the weighted-prior start (`_wps`) dark, solid,
+    # the pooled start light, long-dashed (v4's first figures gave the oracle weights the adaptive row's blue)
+    "mprrl_oracle_w": dict(color="#fb9a99", linestyle=(0, (5, 2)), marker="*"),
+    "mprrl_oracle_w_wps": dict(color="#e31a1c", linestyle="-", marker="*"),
+    "mprrl_evidence_w": dict(color="#cab2d6", linestyle=(0, (5, 2)), marker="h"),
+    "mprrl_evidence_w_wps": dict(color="#6a3d9a", linestyle="-", marker="h"),
+    "mprrl_learned_w": dict(color="#9edae5", linestyle=(0, (5, 2)), marker="d"),
+    "mprrl_learned_w_wps": dict(color="#17becf", linestyle="-", marker="d"),
+    "mprrl_bayes_w_wps": dict(color="#b15928", linestyle="-", marker="X"),
+    "mprrl_critic_w": dict(color="#b2df8a", linestyle=(0, (5, 2)), marker="<"),
+    "mprrl_critic_w_wps": dict(color="#66a61e", linestyle="-", marker="<"),
+    "aspire": dict(color="#f781bf", linestyle=(0, (5, 2)), marker=">"),
+    "aspire_wps": dict(color="#c51b7d", linestyle="-", marker=">"),
 }
 # Colours for methods STYLE does not list, handed out in the order drawn (none is STYLE's, none is black).
-EXTRA_COLOURS = ("#e31a1c", "#1f78b4", "#33a02c", "#6a3d9a", "#b15928", "#17becf", "#fb9a99", "#a6cee3",
-                 "#b2df8a", "#cab2d6", "#fdbf6f", "#bcbd22", "#ff7f00", "#8dd3c7", "#bebada", "#fb8072", "#80b1d3",
+EXTRA_COLOURS = ("#33a02c", "#a6cee3", "#fdbf6f", "#bcbd22", "#ff7f00", "#8dd3c7", "#bebada", "#fb8072", "#80b1d3",
                  "#fdb462", "#b3de69", "#fccde5", "#bc80bd", "#ccebc5", "#7f3b08", "#2d004b")
 WEIGHTING_MARKERS = {"adaptive": "o", "hardmax": "s", "uniform": "^"}
 ZOOM_TOP = 0.1  # a method whose mean eval success never exceeds this is "near 0" (plot_curves' zoomed panel)
