@@ -121,6 +121,10 @@ plots:
   dpi: 120
   video_every: 2
   video_width: 256
+  improvement_references:
+  - mprrl_adaptive
+  - mprrl_oracle_w_wps
+  - spirl
   bootstrap_reps: 2000
 artifacts_dir: artifacts/maze
 results_dir: results/maze
