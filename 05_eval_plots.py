@@ -113,12 +113,13 @@ SCORES = {
 
 class Run(NamedTuple):
     """One complete run: its seed, folder (where its checkpoint.pt is, if it has one), stage 04's progress.csv
-    (sorted by episode) and eval.csv, and its provenance.json where it is in the run store (else None)."""
+    (sorted by episode) and eval.csv, and its provenance.json and folder where it is in the run store (else None)."""
     seed: int
     dir: Path
     progress: pd.DataFrame
     evals: pd.DataFrame
     provenance: dict | None = None
+    store_dir: Path | None = None
 
 
 def main():
@@ -171,7 +172,7 @@ def write_tables(cfg, domain, runs, curves, results_dir):
 
 def write_videos(cfg, domain, runs, results_dir):
     """rollout_<case>.gif and rollouts.csv; returns {case: "drawn", or "kept" where the GIF of an earlier stage 05
-    stays because this one cannot draw it (no checkpoint.pt here: the runs came from the run store)}."""
+    stays because this one cannot draw it (no checkpoint.pt here, and no policy.pt of the runs in the run store)}."""
     rows, drawn = [], {}
     for case in cfg.cases:
         note = rollout_video(cfg, domain, case, runs, results_dir, rows)
@@ -258,12 +259,14 @@ def find_run(cfg, case, method, seed, art_dir):
 
 
 def read_run(seed, tables_dir, run_dir=None, provenance=None):
-    """A Run of the tables in tables_dir; run_dir is where its checkpoint.pt would be (default: tables_dir)."""
+    """A Run of the tables in tables_dir; run_dir is where its checkpoint.pt would be (default: tables_dir);
+    provenance: the run store's record, if tables_dir is the stored run's folder."""
     # a stored run's files were checked against its provenance's digests (run_store.stored); an artifacts run's
     # against the .sha256 beside each
     read = pd.read_csv if provenance is not None else artifacts.read_csv
     progress, evals = (read(tables_dir / name) for name in ("progress.csv", "eval.csv"))
-    return Run(seed, Path(run_dir or tables_dir), progress.sort_values("episode"), evals, provenance)
+    return Run(seed, Path(run_dir or tables_dir), progress.sort_values("episode"), evals, provenance,
+               Path(tables_dir) if provenance is not None else None)
 
 
 def peer_runs(cfg):
@@ -718,7 +721,17 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
     panels, skill_models = [], {}
     for method in cfg.rl.methods:
         run = best_seed(runs.get((case, method), []))
-        if run is None or not (run.dir / "checkpoint.pt").exists():
+        checkpoint = None if run is None else acting_checkpoint(run)
+        if checkpoint is None:
+            continue
+        if "critic" not in checkpoint["agent"] and config.METHODS[method]["weights"] in rollout.ACTS_ON_CRITIC:
+            print(f"WARNING: rollout of {case}/{method} skipped: its weights read the critic, which the run "
+                  f"store's {run_store.POLICY} does not keep (its checkpoint.pt would draw it)", file=sys.stderr)
+            continue
+        missing = [path for path in rule_inputs(cfg, domain, case, method) if not path.exists()]
+        if missing:  # e.g. the peg's yaw table in a fresh clone: stage 03b's (make gates), not in the input store
+            print(f"WARNING: rollout of {case}/{method} skipped: no {missing[0]} (made by "
+                  f"{artifacts._maker(missing[0], None)})", file=sys.stderr)
             continue
         skill_model = None
         if config.METHODS[method]["learner"] == "skill":
@@ -729,23 +742,43 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
             if path not in skill_models:
                 skill_models[path] = nets.load_skill_model(path)
             skill_model = skill_models[path]
-        frames, row = rollout_panel(cfg, env, case, method, run, skill_model)
+        frames, row = rollout_panel(cfg, env, case, method, run, checkpoint, skill_model)
         panels.append(frames)
         rows.append(dict(case=case, **row))
     env.close()
     if not panels:
-        return "no complete RL run with a checkpoint.pt"
+        return f"no complete RL run with a checkpoint.pt or a stored {run_store.POLICY}"
     duration = round(1000 * cfg.plots.video_every / env.metadata["render_fps"])
     grid = tile_panels(panels, width, width * 3 // 4)
     artifacts.write_bytes(results_dir / f"rollout_{case}.gif", gif_bytes(grid, duration))
     return None
 
 
-def rollout_panel(cfg, env, case, method, run, skill_model):
+def rule_inputs(cfg, domain, case, method):
+    """The files the weight rule of a weighted-prior-start method reads to act (of stage 04's method_inputs): its
+    discriminator, or the domain's oracle table; [] for every other method, whose actor reads no weights."""
+    spec = config.METHODS[method]
+    if spec["start"] != "weighted_prior":
+        return []
+    disc = [artifacts.discriminator_path(cfg, case, spec["discriminator"])] if spec["discriminator"] else []
+    oracle = domain.oracle_inputs(cfg, case) if spec["weights"] == "oracle" and hasattr(domain, "oracle_inputs") \
+        else []
+    return disc + oracle
+
+
+def acting_checkpoint(run):
+    """What rebuilds a run's actor: its checkpoint.pt where artifacts_dir holds it, else the run store's policy.pt
+    (infra/run_store.py: the policy and the rule's state, in the checkpoint's layout), else None."""
+    if (run.dir / "checkpoint.pt").exists():
+        return rollout.load_checkpoint(run.dir / "checkpoint.pt")
+    return None if run.provenance is None else run_store.load_policy(run.store_dir, run.provenance)
+
+
+def rollout_panel(cfg, env, case, method, run, checkpoint, skill_model):
     """One method's labelled frames of its evaluation episode, and the episode's row for rollouts.csv."""
     every, width = cfg.plots.video_every, cfg.plots.video_width
     height, reset_seed = width * 3 // 4, artifacts.eval_reset_seeds(cfg.seed, 1)[0]
-    act = rollout.deterministic_actor(rollout.load_checkpoint(run.dir / "checkpoint.pt"), method, skill_model,
+    act = rollout.deterministic_actor(checkpoint, method, skill_model,
                                       domains.weighted_prior_rule(cfg, case, method))
     shots = []
 
@@ -817,14 +850,14 @@ def results_markdown(cfg, tables, videos_drawn, domain_lines, warnings):
             lines += [f"![{case} rollouts](rollout_{case}.gif)", ""]
             if videos_drawn[case] == "kept":
                 lines += [f"(rollout_{case}.gif and its rows of rollouts.csv are kept from an earlier stage 05: "
-                          f"this one had no checkpoint.pt of the runs.)", ""]
+                          f"this one had no checkpoint.pt or stored {run_store.POLICY} of the runs.)", ""]
     if warnings:
         lines += [f"Runs not complete ({len(warnings)}): " + ", ".join(warnings), ""]
     if tables["no_checkpoint"]:
         lines += [f"{tables['no_checkpoint']} run(s) have no checkpoint.pt in artifacts_dir (read from the run store "
-                  f"alone): what is drawn from checkpoints or models and could not be remade (rollout GIFs, the "
-                  f"domain's figures, the tables of the priors and discriminators) is left as an earlier stage 05 "
-                  f"made it, or left out.", ""]
+                  f"alone): what is drawn from checkpoints or models and could not be remade (the domain's figures, "
+                  f"the tables of the priors and discriminators, and the rollout GIFs where the store has no "
+                  f"{run_store.POLICY}) is left as an earlier stage 05 made it, or left out.", ""]
     lines += provenance_section(tables["provenance"])
     return "\n".join(lines)
 

@@ -8,12 +8,14 @@ For every shape, on the gates' reset seeds (artifacts.eval_reset_seeds, gates.ep
              and the decoding cost
   mean       the shape's own prior alone at its mean skill (stage 03b's own-prior gate)
   sample     the same with z sampled from the prior (torch seed = the reset seed)
-The skill model of a shape: its oracle if it is a target (config.model_cases), else the first case that has it.
+The skill model of a shape: its oracle if it is a target (config.model_cases), else the first case that has it;
+--model NAME runs the priors of that one model instead (a case model: its prior tasks' own priors, 03b's P2 rows).
 Per policy: success, and of the failed episodes where they ended (the field expert's mode of the last
 observation: approach, descend, hold, search, insert) and the final yaw error to the nearest fit (mean, rad).
 Reads stage 01-02's artifacts; writes nothing but stdout (and --csv PATH, a table).
 
-  python bench/prior_fit_rollouts.py [--shapes hexagon,square] [--csv out.csv] [key=value ...]
+  python bench/prior_fit_rollouts.py [--shapes hexagon,square] [--model square] [--policies mean]
+                                     [--csv out.csv] [key=value ...]
 """
 import sys
 from collections import Counter
@@ -34,12 +36,14 @@ from learners import nets, rollout  # noqa: E402
 POLICIES = ("expert", "replay", "mean", "sample")
 
 
-def model_of(cfg, shape):
-    """(folder, skill model) whose prior of `shape` is that shape's own: its oracle, the family card's diagonal."""
+def model_of(cfg, shape, folder=None):
+    """(folder, skill model) whose prior of `shape` is that shape's own: its oracle, the family card's diagonal
+    (or the given model folder's)."""
     skills = Path(cfg.artifacts_dir) / "skills"
     cases = config.model_cases(cfg)
-    folder = f"oracle_{shape}" if shape in cases else next(c for c, ps in cases.items() if shape in ps)
-    return folder, nets.load_skill_model(skills / folder / "skill_model.pt")
+    if folder is None:
+        folder = f"oracle_{shape}" if shape in cases else next(c for c, ps in cases.items() if shape in ps)
+    return folder, nets.load_skill_model(artifacts.require(skills / folder / "skill_model.pt"))
 
 
 def snapshot(env):
@@ -100,9 +104,9 @@ def run(env, act, seed):
                 return bool(info["success"]), obs
 
 
-def shape_rows(cfg, domain, shape, seeds):
+def shape_rows(cfg, domain, shape, seeds, policies=POLICIES, folder=None):
     """One row per policy: success and where the failures ended."""
-    folder, model = model_of(cfg, shape)
+    folder, model = model_of(cfg, shape, folder)
     env = domain.make_env(shape, cfg.env)
     expert, generator = domain.make_expert(env, cfg.demos), torch.Generator()
     expert_actor = lambda obs, k: expert.act(obs)
@@ -110,7 +114,7 @@ def shape_rows(cfg, domain, shape, seeds):
     actors = {"expert": expert_actor, "replay": replay_actor(env, expert, model["vae"]),
               "mean": rollout.prior_actor(model, shape), "sample": sample_actor(model, shape, generator)}
     rows = []
-    for policy in POLICIES:
+    for policy in policies:
         ends, yaw_errors, wins = Counter(), [], 0
         for seed in seeds:
             expert.reset(np.random.default_rng([seed, 1]))
@@ -132,11 +136,19 @@ def shape_rows(cfg, domain, shape, seeds):
 def main():
     parser = config.make_parser(__doc__)
     parser.add_argument("--shapes", default="circle,hexagon,square,triangle", help="comma-separated shapes")
+    parser.add_argument("--model", default=None,
+                        help="the skill model (folder of artifacts_dir/skills) whose priors run; default: each "
+                             "shape's own")
+    parser.add_argument("--policies", default=",".join(POLICIES), help=f"comma-separated, of {', '.join(POLICIES)}")
     parser.add_argument("--csv", default=None, help="also write the table here")
     args, cfg = config.from_cli(parser)
+    policies = args.policies.split(",")
+    if not set(policies) <= set(POLICIES):
+        parser.error(f"--policies {args.policies}: not of {', '.join(POLICIES)}")
     torch.set_num_threads(cfg.torch_threads)
     domain, seeds = domains.get(cfg.domain), artifacts.eval_reset_seeds(cfg.seed, cfg.gates.episodes)
-    rows = [r for shape in args.shapes.split(",") for r in shape_rows(cfg, domain, shape, seeds)]
+    rows = [r for shape in args.shapes.split(",")
+            for r in shape_rows(cfg, domain, shape, seeds, policies, args.model)]
     table = pd.DataFrame(rows)
     print(table.to_string(index=False, float_format="%.2f"))
     if args.csv:

@@ -1,17 +1,22 @@
 """The committed run store: each finished RL run's small outputs and where they came from.
 
-results_dir/runs/<case>/<method>/seed<k>/ holds a copy of the run's progress.csv, eval.csv and summary.json
-(not its checkpoint) and provenance.json, written last: the run's fingerprints, its input models' digests, the
-commit, the CPU, the torch / MKL build and the numerics settings it ran with, its wall time and date, and the
-SHA-256 of each copied file. A folder without provenance.json (a copy that was interrupted) is no stored run.
+results_dir/runs/<case>/<method>/seed<k>/ holds a copy of the run's progress.csv, eval.csv and summary.json,
+its policy.pt (what acting reads of its checkpoint.pt: the policy and the weight rule's state, ~0.3 MB of ~5; not
+the critic, the replay or the optimisers) and provenance.json, written last: the run's fingerprints, its input
+models' digests, the commit, the CPU, the torch / MKL build and the numerics settings it ran with, its wall time
+and date, and the SHA-256 of each stored file. A folder without provenance.json (a copy that was interrupted) is
+no stored run. Runs stored before policy.pt existed (the maze's v4 grid) have none: their provenance lists no
+digest for it.
 
-Committed with the results, the store lets stage 05 rebuild its tables and curves without artifacts/, and
+Committed with the results, the store lets stage 05 rebuild its tables, curves and rollout GIFs (from policy.pt;
+the figures that read the replay buffer still need checkpoint.pt) without artifacts/, and
 stage 04 count a run as done when its stored fingerprint equals today's, so a grid can be finished over
 several sittings or machines. The fingerprint hashes the run's input models (artifacts); the settings and
 code part is stored beside it, so a checkout without artifacts (CI) can still tell a stale run.
 """
 import datetime
 import hashlib
+import io
 import json
 import os
 import platform
@@ -20,7 +25,8 @@ from pathlib import Path
 
 from infra import artifacts, config, numerics
 
-FILES = ("progress.csv", "eval.csv", "summary.json")  # what a stored run holds besides provenance.json
+FILES = ("progress.csv", "eval.csv", "summary.json")  # what every stored run holds besides provenance.json
+POLICY = "policy.pt"  # acting_state of the run's checkpoint.pt, where it had one when stored
 PROVENANCE = "provenance.json"
 CPU_FLAGS = ("avx", "avx2", "fma", "avx512f", "avx512bw", "avx512vl", "avx512_vnni", "avx512_bf16", "amx_tile")
 NUMERICS_ENV = ("MPRRL_NUMERICS", *numerics.PINS, "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -90,14 +96,49 @@ def provenance(cfg, run, fingerprint, settings_fingerprint, inputs, wall_time_s,
             "backfilled": backfilled, "files": files}
 
 
+# ---- what acting needs of a checkpoint ----
+def acting_state(checkpoint):
+    """The part of a stage-04 checkpoint that rebuilds the run's deterministic actor (learners/rollout.py), in the
+    checkpoint's own layout: the policy's state_dict and the weight rule's state. A rule that reads the critic
+    to act (the critic-guided one) cannot be rebuilt from it: the critic (~0.6 MB) is not kept."""
+    return {"agent": {"policy": checkpoint["agent"]["policy"]}, "rule": checkpoint["rule"]}
+
+
+def policy_bytes(checkpoint_path):
+    """policy.pt's bytes from a run's checkpoint.pt (its digest checked), or None where there is none."""
+    if not Path(checkpoint_path).exists():
+        return None
+    import torch
+    buffer = io.BytesIO()
+    torch.save(acting_state(artifacts.load_torch_checked(checkpoint_path)), buffer)
+    return buffer.getvalue()
+
+
+def load_policy(folder, record):
+    """A stored run's policy.pt (acting_state) checked against its digest in `record`, or None if it has none."""
+    if POLICY not in record["files"]:
+        return None
+    import torch
+    data = (Path(folder) / POLICY).read_bytes()
+    if sha256(data) != record["files"][POLICY]:
+        raise CorruptStoredRun(f"{Path(folder) / POLICY}: does not match its digest in {PROVENANCE}")
+    return torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)
+
+
 # ---- write, read, restore ----
 def store_run(cfg, src_dir, run, fingerprint, settings_fingerprint, inputs, wall_time_s, backfilled=False):
-    """Copy a finished run's FILES from src_dir into the store, then its provenance.json (last: until it is
-    written the stored run does not count). backfilled: the run finished before it was stored, so commit,
-    CPU and date are those at storing. Returns the stored run's folder."""
+    """Copy a finished run's FILES from src_dir into the store with its policy.pt (from its checkpoint.pt, if
+    src_dir has one), then its provenance.json (last: until it is written the stored run does not count).
+    backfilled: the run finished before it was stored, so commit, CPU and date are those at storing. Returns the
+    stored run's folder."""
     data = {name: (Path(src_dir) / name).read_bytes() for name in FILES}  # every input read before any write
+    policy = policy_bytes(Path(src_dir) / "checkpoint.pt")
+    if policy is not None:
+        data[POLICY] = policy
     dest = run_dir(cfg, *run)
     (dest / PROVENANCE).unlink(missing_ok=True)  # a store entry being replaced is no stored run meanwhile
+    if policy is None:
+        (dest / POLICY).unlink(missing_ok=True)  # the replaced entry's, of another run
     for name, content in data.items():
         artifacts.write_bytes(dest / name, content)
     record = provenance(cfg, run, fingerprint, settings_fingerprint, inputs, wall_time_s,
@@ -117,7 +158,7 @@ def read_provenance(folder):
         digests = record["files"]
     except (ValueError, KeyError, TypeError):
         raise CorruptStoredRun(f"{path}: unreadable (not the JSON stage 04 writes)") from None
-    for name in FILES:
+    for name in FILES + tuple(name for name in digests if name not in FILES):  # policy.pt where it was stored
         file = Path(folder) / name
         if not file.exists() or sha256(file.read_bytes()) != digests.get(name):
             raise CorruptStoredRun(f"{file}: missing or does not match its digest in {path.name}")

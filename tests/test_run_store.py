@@ -6,20 +6,20 @@ import json
 import re
 import shutil
 
+import pandas as pd
 import pytest
 import torch
 
-from infra import cluster, config, numerics, run_store
+from infra import artifacts, cluster, config, numerics, run_store
 from conftest import run_stage
 
 CASE = "hexagon"
 # What stage 05 computes from the runs' tables alone: rebuilt from the store byte for byte.
 TABLES = ["results.csv", "improvement.csv", "diagnostics.csv", "curves.csv", "eval_curves.csv",
           "hexagon_curves.png", "square_curves.png"]
-# What it draws from checkpoints or models (absent beside the store alone): kept as they are.
-KEPT = ["rollout_hexagon.gif", "rollout_square.gif", "rollouts.csv", "prior_rollouts.csv",
-        "discriminator_on_target.csv", "waypoints_hexagon.png", "waypoints_square.png", "waypoints.csv",
-        "weights_by_misalignment.csv"]
+# What it draws from the models (remade the same) or from the checkpoints' replay (kept as it is). Not here: the
+# waypoint figures, redrawn from the models without the adaptive policy's line (it reads checkpoint.pt only).
+KEPT = ["prior_rollouts.csv", "discriminator_on_target.csv", "weights_by_misalignment.csv"]
 
 
 @pytest.fixture(scope="module")
@@ -70,6 +70,28 @@ def test_a_stored_run_records_its_provenance_and_digests(tmp_path, monkeypatch):
         run_store.stored(cfg, CASE, "sac", 0)
     (folder / "provenance.json").unlink()
     assert run_store.stored(cfg, CASE, "sac", 0) is None
+
+
+def test_a_stored_run_keeps_what_acting_reads_of_its_checkpoint(tmp_path):
+    cfg = smoke_cfg(tmp_path)
+    src = fake_run(tmp_path / "rl" / CASE / "aspire" / "seed0")
+    policy, critic, rule = {"0.weight": torch.randn(4, 3)}, {"q1.0.weight": torch.randn(2, 5)}, {"updates": 7}
+    artifacts.save_torch_checked(src / "checkpoint.pt", {"agent": {"policy": policy, "critic": critic}, "rule": rule,
+                                                         "buffer": {"data": {"obs": torch.zeros(100, 3)}}})
+    folder = run_store.store_run(cfg, src, (CASE, "aspire", 0), "f" * 64, "s" * 64, {}, 1.0)
+    record = run_store.read_provenance(folder)
+    assert set(record["files"]) == {*run_store.FILES, run_store.POLICY}
+    kept = run_store.load_policy(folder, record)
+    assert set(kept) == {"agent", "rule"} and set(kept["agent"]) == {"policy"} and kept["rule"] == rule
+    assert torch.equal(kept["agent"]["policy"]["0.weight"], policy["0.weight"])
+    (folder / run_store.POLICY).write_bytes((folder / run_store.POLICY).read_bytes()[:-1])  # truncated
+    with pytest.raises(run_store.CorruptStoredRun, match="policy.pt: missing or does not match its digest"):
+        run_store.stored(cfg, CASE, "aspire", 0)
+    # stored again from a folder without a checkpoint (a run restored from the store): the old policy.pt goes
+    (src / "checkpoint.pt").unlink()
+    folder = run_store.store_run(cfg, src, (CASE, "aspire", 0), "f" * 64, "s" * 64, {}, 1.0)
+    assert not (folder / run_store.POLICY).exists()
+    assert run_store.load_policy(folder, run_store.read_provenance(folder)) is None
 
 
 def test_stale_stored_runs_are_told(stage04, tmp_path):
@@ -141,22 +163,38 @@ def test_stage04_skips_a_run_the_store_holds_with_todays_fingerprint(stage04, sm
 
 # ---- stage 05 from the store alone ----
 def test_stage05_rebuilds_the_tables_from_the_store_alone(smoke_chain, tmp_path):
-    """Stage 04's smoke runs -> store; stage 05 on the artifacts without the store, and on the store without
-    any artifact (after a stage 05 that had them, as in a fresh clone of the committed results)."""
+    """Stage 04's smoke runs -> store; stage 05 on the artifacts without the store, and on the store with stages
+    01-03's folders but no run (after a stage 05 that had the runs: a fresh clone of the committed results, whose
+    input store gives the demos and models)."""
     src = smoke_chain.upto(5)
     art_only, store_only = tmp_path / "art_only", tmp_path / "store_only"
     shutil.copytree(src, art_only, ignore=lambda d, names: ["runs"] if d == str(src / "results") else [])
     shutil.copytree(src / "results", store_only / "results")
+    for stage_dir in ("demos", "skills", "discriminator"):
+        shutil.copytree(src / stage_dir, store_only / stage_dir)
     assert (store_only / "results/runs").is_dir() and not (art_only / "results/runs").exists()
     committed = {name: (store_only / "results" / name).read_bytes() for name in TABLES + KEPT}
 
     stage("05_eval_plots.py", art_only)
     proc = stage("05_eval_plots.py", store_only)
-    assert "not remade" in proc.stderr
+    assert "no complete run of an adaptive-weight method with a checkpoint.pt" in proc.stderr  # a replay figure
     for name in TABLES:
         assert (store_only / "results" / name).read_bytes() == (art_only / "results" / name).read_bytes(), name
     for name in KEPT:  # nothing it cannot rebuild is deleted or changed
         assert (store_only / "results" / name).read_bytes() == committed[name], name
+    # the rollout GIFs are redrawn from the store's policy.pt: the same episodes as from the checkpoints, but for
+    # the critic-guided rule's rows (its weights read the critic, which policy.pt does not keep) and the oracle
+    # weights' with the weighted-prior start (they read the yaw table of stage 03b, not in the input store)
+    acting = lambda folder: pd.read_csv(folder / "results/rollouts.csv").set_index(["case", "method"])
+    from_checkpoints, from_store = acting(art_only), acting(store_only)
+    critic = [m for m in config.load("smoke").rl.methods if config.METHODS[m]["weights"] == "critic"]
+    assert critic and all(f"rollout of {CASE}/{m} skipped: its weights read the critic" in proc.stderr
+                          for m in critic)
+    assert f"rollout of {CASE}/mprrl_oracle_w_wps skipped: no {store_only}/gates/{CASE}/yaw_oracle.csv (made by " \
+           f"03b_check_gates.py" in proc.stderr
+    skipped = critic + ["mprrl_oracle_w_wps"]
+    assert from_store.equals(from_checkpoints.drop(index=skipped, level="method"))
+    assert "rollout_hexagon.gif not remade" not in proc.stderr
     markdown = (store_only / "results/results.md").read_text()
     assert "## Where the runs were made" in markdown and "not in the run store" not in markdown
     n = len(config.load("smoke").rl.methods)  # one group: every smoke run (1 seed), one commit and CPU
