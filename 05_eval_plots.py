@@ -721,17 +721,17 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
     panels, skill_models = [], {}
     for method in cfg.rl.methods:
         run = best_seed(runs.get((case, method), []))
-        checkpoint = None if run is None else acting_checkpoint(run)
+        missing = [path for path in rule_inputs(cfg, domain, case, method) if not path.exists()]
+        if run is not None and missing:  # e.g. the peg's yaw table in a fresh clone: 03b's, not in the input store
+            print(f"WARNING: rollout of {case}/{method} skipped: no {missing[0]} (made by "
+                  f"{artifacts._maker(missing[0], None)})", file=sys.stderr)
+            continue
+        checkpoint = None if run is None else acting_checkpoint(run)  # read only for a panel that can be drawn
         if checkpoint is None:
             continue
         if "critic" not in checkpoint["agent"] and config.METHODS[method]["weights"] in rollout.ACTS_ON_CRITIC:
             print(f"WARNING: rollout of {case}/{method} skipped: its weights read the critic, which the run "
                   f"store's {run_store.POLICY} does not keep (its checkpoint.pt would draw it)", file=sys.stderr)
-            continue
-        missing = [path for path in rule_inputs(cfg, domain, case, method) if not path.exists()]
-        if missing:  # e.g. the peg's yaw table in a fresh clone: stage 03b's (make gates), not in the input store
-            print(f"WARNING: rollout of {case}/{method} skipped: no {missing[0]} (made by "
-                  f"{artifacts._maker(missing[0], None)})", file=sys.stderr)
             continue
         skill_model = None
         if config.METHODS[method]["learner"] == "skill":
