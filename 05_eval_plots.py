@@ -60,7 +60,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 import domains
 from infra import artifacts, config, run_store
-from learners import demo_data, nets, rollout, stats
+from learners import demo_data, nets, rollout, stats, weights
 
 # One colour a method, told apart at a glance (Okabe-Ito and Paul Tol's colour-blind-safe sets); the marker
 # says the weighting (adaptive o, hard-max s, uniform ^), the line the family: MPR-RL solid (product-prior
@@ -729,9 +729,10 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
         checkpoint = None if run is None else acting_checkpoint(run)  # read only for a panel that can be drawn
         if checkpoint is None:
             continue
-        if "critic" not in checkpoint["agent"] and config.METHODS[method]["weights"] in rollout.ACTS_ON_CRITIC:
-            print(f"WARNING: rollout of {case}/{method} skipped: its weights read the critic, which the run "
-                  f"store's {run_store.POLICY} does not keep (its checkpoint.pt would draw it)", file=sys.stderr)
+        if "critic" not in checkpoint["agent"] and restores_critic(method):
+            print(f"WARNING: rollout of {case}/{method} skipped: its weight rule is restored with the run's critic, "
+                  f"which the run store's {run_store.POLICY} does not keep (its checkpoint.pt would draw it)",
+                  file=sys.stderr)
             continue
         skill_model = None
         if config.METHODS[method]["learner"] == "skill":
@@ -752,6 +753,13 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
     grid = tile_panels(panels, width, width * 3 // 4)
     artifacts.write_bytes(results_dir / f"rollout_{case}.gif", gif_bytes(grid, duration))
     return None
+
+
+def restores_critic(method):
+    """The method acts with a weight rule that rollout.restore_rule attaches the run's critic to (weights.CRITIC_RULES,
+    with the weighted-prior start: the pooled start's actor reads no weights)."""
+    spec = config.METHODS[method]
+    return spec["start"] == "weighted_prior" and spec["weights"] in weights.CRITIC_RULES
 
 
 def rule_inputs(cfg, domain, case, method):

@@ -20,8 +20,6 @@ from infra import artifacts
 from learners import nets, sac, weights
 from infra.config import METHODS
 
-ACTS_ON_CRITIC = ("critic",)  # of weights.CRITIC_RULES, those whose w(s) reads the critic to act (aspire's: its net)
-
 
 def skill_model_path(cfg, case, method):
     """The skill model whose decoder a skill-space method acts through (as stage 04's method_inputs)."""
@@ -104,10 +102,10 @@ def weighted_prior_actor(vae, policy, priors, rule):
 
 def restore_rule(checkpoint, rule, priors=None):
     """The weight rule with the state the run's checkpoint holds (what it learned across episodes: nothing, for most
-    rules); a rule that reads the critic (weights.CRITIC_RULES) gets the run's critic, where the checkpoint has one,
-    and, for acting, the priors' means at s from `priors` (the skill model's, in the rule's order)."""
+    rules); a rule that reads the critic (weights.CRITIC_RULES) gets the run's critic and, for acting, the priors'
+    means at s from `priors` (the skill model's, in the rule's order)."""
     rule.load_state_dict(checkpoint["rule"])
-    if hasattr(rule, "attach") and "critic" in checkpoint["agent"]:  # the run store's policy.pt keeps no critic
+    if hasattr(rule, "attach"):
         means = None if priors is None else (lambda obs: torch.cat([p(as_batch(obs))[0] for p in priors]))
         rule.attach(sac.twin_q_from_state(checkpoint["agent"]["critic"]), means)
     return rule

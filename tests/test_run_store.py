@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from infra import artifacts, cluster, config, numerics, run_store
+from learners import weights
 from conftest import run_stage
 
 CASE = "hexagon"
@@ -183,13 +184,14 @@ def test_stage05_rebuilds_the_tables_from_the_store_alone(smoke_chain, tmp_path)
     for name in KEPT:  # nothing it cannot rebuild is deleted or changed
         assert (store_only / "results" / name).read_bytes() == committed[name], name
     # the rollout GIFs are redrawn from the store's policy.pt: the same episodes as from the checkpoints, but for
-    # the critic-guided rule's rows (its weights read the critic, which policy.pt does not keep) and the oracle
-    # weights' with the weighted-prior start (they read the yaw table of stage 03b, not in the input store)
+    # the weighted-prior start's rows whose rule is restored with the critic (critic-guided, ASPiRe's; policy.pt
+    # keeps no critic) and the oracle weights' (they read the yaw table of stage 03b, not in the input store)
     acting = lambda folder: pd.read_csv(folder / "results/rollouts.csv").set_index(["case", "method"])
     from_checkpoints, from_store = acting(art_only), acting(store_only)
-    critic = [m for m in config.load("smoke").rl.methods if config.METHODS[m]["weights"] == "critic"]
-    assert critic and all(f"rollout of {CASE}/{m} skipped: its weights read the critic" in proc.stderr
-                          for m in critic)
+    critic = [m for m in config.load("smoke").rl.methods if config.METHODS[m]["weights"] in weights.CRITIC_RULES
+              and config.METHODS[m]["start"] == "weighted_prior"]
+    assert len(critic) == 2 and all(f"rollout of {CASE}/{m} skipped: its weight rule is restored with the run's "
+                                    "critic" in proc.stderr for m in critic)
     assert f"rollout of {CASE}/mprrl_oracle_w_wps skipped: no {store_only}/gates/{CASE}/yaw_oracle.csv (made by " \
            f"03b_check_gates.py" in proc.stderr
     skipped = critic + ["mprrl_oracle_w_wps"]
