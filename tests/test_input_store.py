@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -127,3 +128,54 @@ def test_the_makefiles_goals_restore_first_and_a_dry_run_writes_nothing(goal):
                          timeout=120)
     assert out.returncode == 0 and "-m infra.input_store restore --profile smoke" in out.stdout, out.stdout
     assert files() == before
+
+
+# ---- the committed store is what today's code would make ----
+# Runs a stage with its skip test traced: each folder it checks prints whether its fingerprint and digests agree,
+# and none is retrained (the skip test answers yes). Stage 01's demos carry their fingerprint in each task's json.
+FRESHNESS = """
+import runpy, sys
+sys.path.insert(0, sys.argv[1])
+from infra import artifacts
+real_up_to_date, real_fingerprint = artifacts.is_up_to_date, artifacts.fingerprint
+def up_to_date(folder, stamp):
+    print(f"FOLDER {folder} {real_up_to_date(folder, stamp)}")
+    return True
+def fingerprint(settings, files=()):
+    stamp = real_fingerprint(settings, files)
+    print(f"STAMP {stamp}")
+    if sys.argv[2].endswith("01_collect_demos.py"):
+        sys.exit(0)
+    return stamp
+artifacts.is_up_to_date, artifacts.fingerprint = up_to_date, fingerprint
+sys.argv = sys.argv[2:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+COMMITTED = [d for d in ("peg", "maze") if (ROOT / "results" / d / "inputs").is_dir()]
+
+
+@pytest.mark.parametrize("domain", COMMITTED)
+def test_the_committed_inputs_are_up_to_date_with_todays_code(domain, tmp_path):
+    """A code change that a model's fingerprint hashes (e.g. learners/rollout.py for the peg's restarts) makes a
+    fresh clone retrain every model the grid reads, for hours, and the committed runs then read other files: such a
+    change is made with the models remade and stored, or not at all."""
+    overrides = ["--profile", "default", f"domain={domain}", f"artifacts_dir={tmp_path}",
+                 f"results_dir={ROOT / 'results' / domain}"]
+    subprocess.run([sys.executable, "-m", "infra.input_store", "restore", *overrides], cwd=ROOT, check=True,
+                   capture_output=True, env={**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
+    stale = []
+    for stage in ("01_collect_demos.py", "02_train_vae_priors.py", "03_train_discriminator.py"):
+        proc = subprocess.run([sys.executable, "-c", FRESHNESS, str(ROOT), stage, *overrides], cwd=ROOT,
+                              capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+        lines = proc.stdout.splitlines()
+        if stage.startswith("01"):
+            stamp = next(line.split()[1] for line in lines if line.startswith("STAMP "))
+            demos = sorted((tmp_path / "demos").glob("*.json"))
+            assert demos
+            stale += [p.name for p in demos if json.loads(p.read_text())["fingerprint"] != stamp]
+            continue
+        folders = [line.split()[1:] for line in lines if line.startswith("FOLDER ")]
+        assert folders, proc.stdout[-2000:]
+        stale += [str(Path(folder).relative_to(tmp_path)) for folder, fresh in folders if fresh != "True"]
+    assert not stale, f"stale in results/{domain}/inputs under today's code: {stale}"
