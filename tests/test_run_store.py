@@ -17,9 +17,9 @@ from conftest import run_stage
 CASE = "hexagon"
 # What stage 05 computes from the runs' tables alone: rebuilt from the store byte for byte.
 TABLES = ["results.csv", "improvement.csv", "diagnostics.csv", "curves.csv", "eval_curves.csv",
-          "hexagon_curves.png", "square_curves.png"]
-# What it draws from the models (remade the same) or from the checkpoints' replay (kept as it is). Not here: the
-# waypoint figures, redrawn from the models without the adaptive policy's line (it reads checkpoint.pt only).
+          "hexagon_curves.png", "square_curves.png",
+          "waypoints.csv", "waypoints_hexagon.png", "waypoints_square.png"]  # the adaptive policy's: policy.pt
+# What it draws from the models (remade the same) or from the checkpoints' replay (kept as it is).
 KEPT = ["prior_rollouts.csv", "discriminator_on_target.csv", "weights_by_misalignment.csv"]
 
 

@@ -2,8 +2,9 @@
 
 results(cfg, runs, results_dir) is the domain's `results` (domain.py): it writes into results_dir
   waypoints_<case>.png     the H actions decoded from each prior's mean z, from the product prior and from
-                           the trained mprrl_adaptive policy, as waypoints of the commanded peg tip (xy, z,
-                           yaw) on one initial state (reset seed plots.waypoint_seed); waypoints.csv the points
+                           the trained mprrl_adaptive policy (checkpoint.pt, else the run store's policy.pt), as
+                           waypoints of the commanded peg tip (xy, z, yaw) on one initial state (reset seed
+                           plots.waypoint_seed); waypoints.csv the points
   weights_by_misalignment.csv  adaptive-weight methods' task weights against the peg's yaw misalignment
                            (from the runs' replay buffers in checkpoint.pt)
 and returns {case: markdown lines} for results.md. A figure or table whose inputs are missing is skipped with a
@@ -25,7 +26,7 @@ import torch
 
 from domains.peg import oracle, shapes as shapes_lib
 from domains.peg.env import TIP_OFFSET, YAW_OFFSET, PegInHoleEnv
-from infra import artifacts, config
+from infra import artifacts, config, run_store
 from learners import nets, rollout, sac
 
 ADAPTIVE_POLICY = "mprrl_adaptive"  # whose trained policy joins the waypoint figure
@@ -51,6 +52,18 @@ def checkpoints(runs, case, method):
     """checkpoint.pt paths of the complete runs of a method of a case that have one, in seed order."""
     return [r.dir / "checkpoint.pt" for r in sorted(runs.get((case, method), []), key=lambda r: r.seed)
             if (r.dir / "checkpoint.pt").exists()]
+
+
+def first_policy_state(runs, case, method):
+    """The policy state_dict of the method's first complete seed: its checkpoint.pt, else the run store's policy.pt
+    (a fresh clone's runs), else None."""
+    for r in sorted(runs.get((case, method), []), key=lambda r: r.seed):
+        if (r.dir / "checkpoint.pt").exists():
+            return rollout.load_checkpoint(r.dir / "checkpoint.pt")["agent"]["policy"]
+        stored = None if r.provenance is None else run_store.load_policy(r.store_dir, r.provenance)
+        if stored is not None:
+            return stored["agent"]["policy"]
+    return None
 
 
 def warn_skipped(what, why):
@@ -107,10 +120,9 @@ def decoded_skills(cfg, case, model, runs, obs):
         z["multi-prior (uniform w)"] = sac.product_prior(torch.stack([gaussians[s][0] for s in shapes], 1),
                                                          torch.stack([gaussians[s][1] for s in shapes], 1),
                                                          uniform)[0]
-        paths = checkpoints(runs, case, ADAPTIVE_POLICY)
-        if paths:
-            policy = rollout.policy_from_state(rollout.load_checkpoint(paths[0])["agent"]["policy"], flat=False)
-            z[f"{ADAPTIVE_POLICY} policy"] = policy(obs_t)[0]
+        state = first_policy_state(runs, case, ADAPTIVE_POLICY)
+        if state is not None:
+            z[f"{ADAPTIVE_POLICY} policy"] = rollout.policy_from_state(state, flat=False)(obs_t)[0]
         states = obs_t[:, None].expand(-1, model["horizon"], -1)  # closed loop: the plan at this one state
         return {name: model["vae"].decode(zz, states)[0].numpy() for name, zz in z.items()}
 
