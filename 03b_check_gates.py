@@ -248,9 +248,7 @@ def main():
     markdown = gates_markdown(cfg, table) + "\n" + "\n".join(card_markdown(cfg, card)) + "\n"
     if hasattr(domain, "gates_figures"):  # e.g. the maze's layouts with the region switch's trajectories
         markdown += "\n" + "\n".join(domain.gates_figures(cfg, results_dir)) + "\n"
-    # last, and touched even when its bytes are unchanged: it is the Makefile's target, and a committed
-    # gates.md keeps its checkout time, which would rerun this stage on every `make` after a clone
-    artifacts.write_text(results_dir / "gates.md", markdown).touch()
+    artifacts.write_text(results_dir / "gates.md", markdown)
     print("\n" + markdown)
 
 

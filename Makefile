@@ -124,7 +124,9 @@ DEMOS   := $(ART)/demos/summary.csv
 SKILLS  := $(ART)/skills/metrics.csv
 SKILL_CASES := $(foreach c,$(MODEL_CASES),$(ART)/skills/$(c)/fingerprint.txt)
 DISC    := $(ART)/discriminator/metrics.csv
-GATES   := $(RESULTS)/gates.md
+# Stage 03b's target is a stamp under artifacts/, not the committed gates.md: in a fresh clone gates.md is newer
+# than the restored models, and the tables stage 04 reads from artifacts/<domain>/gates/ would never be made.
+GATES   := $(ART)/gates/done
 RL_RUNS := $(foreach run,$(RUNS),$(ART)/rl/$(run)/summary.json)
 PLOTS   := $(RESULTS)/results.md
 PEER_RUNS := $(foreach k,$(PEER_SEEDS),$(ART)/peer/$(PEER_CASE)/sb3_sac/seed$(k)/summary.json)
@@ -185,6 +187,7 @@ $(DISC): 03_train_discriminator.py learners/weights.py $(DEMOS) $(NET_CODE)
 # The gates (what the family and its priors must do before any RL run): measured, then the grid.
 $(GATES): 03b_check_gates.py $(SKILLS) $(DISC) $(SIM_CODE) $(NET_CODE)
 	$(PY) 03b_check_gates.py $(STAGE_ARGS)
+	mkdir -p $(@D) && touch $@
 
 # One RL run per target: $* is <case>/<method>/seed<k>, so `make -j2` runs two at a time.
 # The stage itself skips a run whose fingerprint (settings, models, code) is unchanged, so touching

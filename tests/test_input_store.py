@@ -130,6 +130,32 @@ def test_the_makefiles_goals_restore_first_and_a_dry_run_writes_nothing(goal):
     assert files() == before
 
 
+
+def test_a_fresh_clones_make_runs_the_gates_though_its_committed_gates_md_is_newer(tmp_path):
+    """Stage 04 reads tables stage 03b writes under artifacts/ (the peg's yaw oracle): with every input restored
+    and up to date and the committed gates.md newest of all, make must still run 03b once in a new artifacts/."""
+    art, results = tmp_path / "art", tmp_path / "results"
+    cfg = cfg_of(art, results)
+    made = [art / "demos/summary.csv", art / "skills/metrics.csv", art / "discriminator/metrics.csv",
+            results / "gates.md"] + [art / "skills" / case / "fingerprint.txt" for case in config.model_cases(cfg)]
+    future = os.stat(ROOT / "params.yaml").st_mtime + 3600  # newer than every code file make compares
+    for path in made:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("x")
+        os.utime(path, (future, future))
+    def dry_run():
+        out = subprocess.run(["make", "--no-print-directory", "-n", "stage-gates", "PROFILE=smoke",
+                              f"ARGS=artifacts_dir={art} results_dir={results}"], cwd=ROOT, capture_output=True,
+                             text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        return out.stdout
+    assert "03b_check_gates.py" in dry_run() and "02_train_vae_priors.py" not in dry_run()
+    stamp = art / "gates/done"
+    stamp.parent.mkdir()
+    stamp.touch()
+    os.utime(stamp, (future + 1, future + 1))
+    assert "03b_check_gates.py" not in dry_run()
+
 # ---- the committed store is what today's code would make ----
 # Runs a stage with its skip test traced: each folder it checks prints whether its fingerprint and digests agree,
 # and none is retrained (the skip test answers yes). Stage 01's demos carry their fingerprint in each task's json.
