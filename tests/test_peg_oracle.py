@@ -78,3 +78,16 @@ def test_g7_weighs_each_bin_by_its_states_and_averages_the_seeds():
     assert gate.loc[("square", "m"), "agreement"] == pytest.approx(0.45) and gate.loc[("square", "m"), "seeds"] == 2
     assert not gate.loc[("square", "m"), "admitted"]
     assert g7_table(rows.assign(agreement=np.nan), 0.5).empty
+
+
+def test_g7_over_sittings_keeps_earlier_runs_and_replaces_the_ones_measured_again():
+    from domains.peg.yaw_oracle import merged
+    earlier = pd.DataFrame(dict(case="square", method=["a", "a", "b"], seed=[0, 0, 0], yaw_lo_deg=[0, 15, 0],
+                                states=[1, 2, 3], agreement=[0.1, 0.2, 0.3]))
+    fresh = pd.DataFrame(dict(case="square", method=["b", "a"], seed=[0, 1], yaw_lo_deg=[0, 0], states=[4, 5],
+                              agreement=[0.9, 0.8]))
+    rows = merged(earlier, fresh)
+    assert list(zip(rows.method, rows.seed, rows.agreement)) == [("a", 0, 0.1), ("a", 0, 0.2), ("a", 1, 0.8),
+                                                                 ("b", 0, 0.9)]
+    pd.testing.assert_frame_equal(merged(earlier, pd.DataFrame()), earlier)
+    pd.testing.assert_frame_equal(merged(pd.DataFrame(), fresh), fresh)

@@ -13,9 +13,10 @@ gates.yaw_oracle_episodes (domains/peg/oracle.py): the privileged weights of mpr
 
   python -m domains.peg.yaw_oracle artifacts_dir=DIR --weights --out FOLDER
 
-reads FOLDER/yaw_oracle.csv and every finished run with one prior per task under DIR/rl: the weights it trains with
-at the end on its replay buffer's states (rollout.replay_weights), by bin of the state's raw yaw. Writes
-weights_vs_yaw.csv (case, method, seed, bin, states, mean w per prior, agreement: the mean weight on the bin's best
+reads FOLDER/yaw_oracle.csv and every finished run with one prior per task under DIR/rl that has its checkpoint: the
+weights it trains with at the end on its replay buffer's states (rollout.replay_weights), by bin of the state's raw
+yaw. The rows of runs FOLDER/weights_vs_yaw.csv already holds and not measured now are kept (a gate over several
+sittings, each measuring its own checkpoints). Writes weights_vs_yaw.csv (case, method, seed, bin, states, mean w per prior, agreement: the mean weight on the bin's best
 prior, where there is one), weights_vs_yaw_<case>.png (each method's mean weights per bin over the bins' best) and
 g7.csv (gate G7 on the peg: each method's agreement over its replay states in bins with a best prior, admitted at
 gates.weight_agreement_min).
@@ -104,20 +105,44 @@ def weights_figure(cfg, case, rows, best, path):
     plt.close(fig)
 
 
+def measured_runs(cfg, case, best):
+    """Rows of every finished run with one prior per task under artifacts_dir/rl/<case> that has its checkpoint
+    (a run copied from the run store has none: skipped, with a warning)."""
+    found = []
+    for run_dir in sorted((Path(cfg.artifacts_dir) / "rl" / case).glob("*/seed*")):
+        method = run_dir.parent.name
+        if METHODS[method]["priors"] != "per_task" or not (run_dir / "summary.json").exists():
+            continue
+        if (run_dir / "checkpoint.pt").exists():
+            found += run_weight_rows(cfg, case, method, run_dir, best)
+        else:
+            print(f"WARNING: {run_dir} skipped: no checkpoint.pt (its replay buffer)", file=sys.stderr)
+    return pd.DataFrame(found)
+
+
+def merged(earlier, fresh):
+    """The rows of an earlier sitting's weights_vs_yaw.csv, each run's replaced by its rows measured now: a gate
+    over runs made in several sittings (each sitting's checkpoints measured where they were made)."""
+    run = ["case", "method", "seed"]
+    if fresh.empty or earlier.empty:
+        return earlier if fresh.empty else fresh
+    kept = earlier.merge(fresh[run].drop_duplicates(), on=run, how="left", indicator=True)
+    kept = kept[kept._merge == "left_only"].drop(columns="_merge")
+    return pd.concat([kept, fresh], ignore_index=True).sort_values(run + ["yaw_lo_deg"], kind="stable")
+
+
 def weights_against_yaw(cfg, out):
+    """weights_vs_yaw.csv, its figures and g7.csv in `out`, from the runs measured now and the earlier rows there."""
     table = artifacts.read_csv(out / "yaw_oracle.csv", "python -m domains.peg.yaw_oracle (without --weights)")
+    earlier = pd.read_csv(out / "weights_vs_yaw.csv") if (out / "weights_vs_yaw.csv").exists() else pd.DataFrame()
     rows = []
     for case in cfg.cases:
         best = oracle.best_by_bin(table[table.case == case])
-        found = []
-        for run_dir in sorted((Path(cfg.artifacts_dir) / "rl" / case).glob("*/seed*")):
-            method = run_dir.parent.name
-            if METHODS[method]["priors"] == "per_task" and (run_dir / "summary.json").exists():
-                found += run_weight_rows(cfg, case, method, run_dir, best)
-        if found:
-            weights_figure(cfg, case, pd.DataFrame(found), best, out / f"weights_vs_yaw_{case}.png")
-        rows += found
-    table = pd.DataFrame(rows)
+        found = merged(earlier[earlier.case == case] if len(earlier) else earlier, measured_runs(cfg, case, best))
+        if len(found):
+            weights_figure(cfg, case, found, best, out / f"weights_vs_yaw_{case}.png")
+            rows.append(found)
+    table = pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
     artifacts.save_csv(out / "weights_vs_yaw.csv", table)
     gate = g7_table(table, cfg.gates.weight_agreement_min)
     artifacts.save_csv(out / "g7.csv", gate)
