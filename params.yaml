@@ -189,8 +189,9 @@ peg:
   rl:                            # stage 04 on the peg where it differs from the shared rl section (peg v3)
     skill_updates_per_step: 2    # HL compute: the most a session's grid allows (measured at 4: skill runs ~250 s, make all ~3 h 15 min; README)
     methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, spirl, spirl_oracle, sac, bc_sac,
-              mprrl_oracle_w, mprrl_oracle_w_wps, mprrl_evidence_w, mprrl_learned_w, mprrl_critic_w, aspire]
-              # v4's peg grid: v3's 8 (SPEC's 7 + adaptive_pp); as the maze's, plus the _wps row of each rule the remade G7 admits
+              mprrl_oracle_w, mprrl_oracle_w_wps, mprrl_evidence_w, mprrl_learned_w, mprrl_critic_w, aspire,
+              mprrl_evidence_w_wps, mprrl_learned_w_wps, mprrl_bayes_w_wps]
+              # v4's peg grid: v3's 8 (SPEC's 7 + adaptive_pp); as the maze's; the _wps rows G7 admitted (results/peg/g7_v4)
   gates:                         # stage 03b: measured before any RL run (README "Gates")
     episodes: 50                 # fixed episodes per prior source: +-0.07 at a rate of 0.5
     expert_min: 0.9              # SPEC: the expert inserts in >= 90% of episodes on every shape
