@@ -130,7 +130,6 @@ def test_the_makefiles_goals_restore_first_and_a_dry_run_writes_nothing(goal):
     assert files() == before
 
 
-
 def test_a_fresh_clones_make_runs_the_gates_though_its_committed_gates_md_is_newer(tmp_path):
     """Stage 04 reads tables stage 03b writes under artifacts/ (the peg's yaw oracle): with every input restored
     and up to date and the committed gates.md newest of all, make must still run 03b once in a new artifacts/."""
@@ -149,12 +148,14 @@ def test_a_fresh_clones_make_runs_the_gates_though_its_committed_gates_md_is_new
                              text=True, timeout=120)
         assert out.returncode == 0, out.stderr
         return out.stdout
-    assert "03b_check_gates.py" in dry_run() and "02_train_vae_priors.py" not in dry_run()
+    planned = dry_run()
+    assert "03b_check_gates.py" in planned and "02_train_vae_priors.py" not in planned
     stamp = art / "gates/done"
     stamp.parent.mkdir()
     stamp.touch()
     os.utime(stamp, (future + 1, future + 1))
     assert "03b_check_gates.py" not in dry_run()
+
 
 # ---- the committed store is what today's code would make ----
 # Runs a stage with its skip test traced: each folder it checks prints whether its fingerprint and digests agree,

@@ -16,10 +16,10 @@ gates.yaw_oracle_episodes (domains/peg/oracle.py): the privileged weights of mpr
 reads FOLDER/yaw_oracle.csv and every finished run with one prior per task under DIR/rl that has its checkpoint: the
 weights it trains with at the end on its replay buffer's states (rollout.replay_weights), by bin of the state's raw
 yaw. The rows of runs FOLDER/weights_vs_yaw.csv already holds and not measured now are kept (a gate over several
-sittings, each measuring its own checkpoints). Writes weights_vs_yaw.csv (case, method, seed, bin, states, mean w per prior, agreement: the mean weight on the bin's best
-prior, where there is one), weights_vs_yaw_<case>.png (each method's mean weights per bin over the bins' best) and
-g7.csv (gate G7 on the peg: each method's agreement over its replay states in bins with a best prior, admitted at
-gates.weight_agreement_min).
+sittings, each measuring its own checkpoints). Writes weights_vs_yaw.csv (case, method, seed, bin, states, mean w
+per prior, agreement: the mean weight on the bin's best prior, where there is one), weights_vs_yaw_<case>.png
+(each method's mean weights per bin over the bins' best) and g7.csv (gate G7 on the peg: each method's agreement
+over its replay states in bins with a best prior, admitted at gates.weight_agreement_min).
 """
 import sys
 from pathlib import Path
