@@ -121,6 +121,13 @@ class Run(NamedTuple):
     provenance: dict | None = None
     store_dir: Path | None = None
 
+    def acting_checkpoint(self):
+        """What rebuilds the run's actor: its checkpoint.pt where artifacts_dir holds it, else the run store's
+        policy.pt (infra/run_store.py: the policy and the rule's state, in the checkpoint's layout), else None."""
+        if (self.dir / "checkpoint.pt").exists():
+            return rollout.load_checkpoint(self.dir / "checkpoint.pt")
+        return None if self.provenance is None else run_store.load_policy(self.store_dir, self.provenance)
+
 
 def main():
     cfg = read_config()
@@ -726,7 +733,7 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
             print(f"WARNING: rollout of {case}/{method} skipped: no {missing[0]} (made by "
                   f"{artifacts._maker(missing[0], None)})", file=sys.stderr)
             continue
-        checkpoint = None if run is None else acting_checkpoint(run)  # read only for a panel that can be drawn
+        checkpoint = None if run is None else run.acting_checkpoint()  # read only for a panel that can be drawn
         if checkpoint is None:
             continue
         if "critic" not in checkpoint["agent"] and restores_critic(method):
@@ -772,14 +779,6 @@ def rule_inputs(cfg, domain, case, method):
     oracle = domain.oracle_inputs(cfg, case) if spec["weights"] == "oracle" and hasattr(domain, "oracle_inputs") \
         else []
     return disc + oracle
-
-
-def acting_checkpoint(run):
-    """What rebuilds a run's actor: its checkpoint.pt where artifacts_dir holds it, else the run store's policy.pt
-    (infra/run_store.py: the policy and the rule's state, in the checkpoint's layout), else None."""
-    if (run.dir / "checkpoint.pt").exists():
-        return rollout.load_checkpoint(run.dir / "checkpoint.pt")
-    return None if run.provenance is None else run_store.load_policy(run.store_dir, run.provenance)
 
 
 def rollout_panel(cfg, env, case, method, run, checkpoint, skill_model):

@@ -11,8 +11,8 @@ and returns {case: markdown lines} for results.md. A figure or table whose input
 warning naming the file; nothing here stops the stage. gates_figures(cfg, results_dir), the domain's figures of
 stage 03b, draws the yaw oracle's table (oracle.py): yaw_oracle.png, yaw_oracle.csv.
 
-runs: stage 05's {(case, method): [run]} of the complete runs (run.seed, run.dir, run.progress,
-run.evals), every checkpoint.pt already checked against its digest.
+runs: stage 05's {(case, method): [Run]} of the complete runs (run.seed, run.dir, run.progress, run.evals,
+run.acting_checkpoint()), every checkpoint.pt already checked against its digest.
 """
 import sys
 from pathlib import Path
@@ -26,7 +26,7 @@ import torch
 
 from domains.peg import oracle, shapes as shapes_lib
 from domains.peg.env import TIP_OFFSET, YAW_OFFSET, PegInHoleEnv
-from infra import artifacts, config, run_store
+from infra import artifacts, config
 from learners import nets, rollout, sac
 
 ADAPTIVE_POLICY = "mprrl_adaptive"  # whose trained policy joins the waypoint figure
@@ -55,14 +55,12 @@ def checkpoints(runs, case, method):
 
 
 def first_policy_state(runs, case, method):
-    """The policy state_dict of the method's first complete seed: its checkpoint.pt, else the run store's policy.pt
-    (a fresh clone's runs), else None."""
+    """The policy state_dict of the method's first complete seed that can act (stage 05's Run.acting_checkpoint:
+    its checkpoint.pt, else the run store's policy.pt), else None."""
     for r in sorted(runs.get((case, method), []), key=lambda r: r.seed):
-        if (r.dir / "checkpoint.pt").exists():
-            return rollout.load_checkpoint(r.dir / "checkpoint.pt")["agent"]["policy"]
-        stored = None if r.provenance is None else run_store.load_policy(r.store_dir, r.provenance)
-        if stored is not None:
-            return stored["agent"]["policy"]
+        checkpoint = r.acting_checkpoint()
+        if checkpoint is not None:
+            return checkpoint["agent"]["policy"]
     return None
 
 
