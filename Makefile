@@ -11,7 +11,7 @@
 #                  grid can be finished over several sittings or machines (the models are made first: the
 #                  fingerprint hashes them)
 #                  Every pipeline goal first restores the committed input store (results/<domain>/inputs: demos,
-#                  models, discriminators) into artifacts/, and stages 01-03 save each folder they finish there
+#                  models, discriminators, gate tables) into artifacts/, and stages 01-03b save each folder they finish
 #   make rl RUNNER=ray [RAY_ADDRESS=host:port]   the RL runs as Ray tasks, on this machine or a cluster
 #                  (installs requirements-cluster.txt; see README "Running on a cluster")
 # Choose a domain with DOMAIN=maze (default: `all` and `smoke` run every domain the profile runs, a single
@@ -133,7 +133,7 @@ PEER_RUNS := $(foreach k,$(PEER_SEEDS),$(ART)/peer/$(PEER_CASE)/sb3_sac/seed$(k)
 
 # The input store (infra/input_store.py, $(RESULTS)/inputs, committed): each goal first restores the stored demos,
 # models and discriminators that artifacts/ lacks (a stage still skips one only where its own fingerprint agrees),
-# and stages 01-03 save each folder they finish, so a sitting cut off mid-stage keeps every finished model. The
+# and stages 01-03b save each folder they finish, so a sitting cut off mid-stage keeps every finished model. The
 # restore is a line of its own: a line with $(MAKE) in it runs even under `make -n`, which must write nothing.
 INPUTS = $(PY) -m infra.input_store $(1) $(STAGE_ARGS)
 
@@ -188,6 +188,7 @@ $(DISC): 03_train_discriminator.py learners/weights.py $(DEMOS) $(NET_CODE)
 $(GATES): 03b_check_gates.py $(SKILLS) $(DISC) $(SIM_CODE) $(NET_CODE)
 	$(PY) 03b_check_gates.py $(STAGE_ARGS)
 	mkdir -p $(@D) && touch $@
+	$(call INPUTS,save)
 
 # One RL run per target: $* is <case>/<method>/seed<k>, so `make -j2` runs two at a time.
 # The stage itself skips a run whose fingerprint (settings, models, code) is unchanged, so touching

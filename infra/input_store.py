@@ -1,7 +1,7 @@
-"""The committed input store: the demos, skill models and discriminators a grid's runs read, kept with the results.
+"""The committed input store: the demos, models and gate tables a grid's runs read, kept with the results.
 
 A grid that spans sittings needs the same input models in every sitting (a run's fingerprint hashes them), and
-retraining them costs a sitting's first hours on the peg. So stages 01-03's finished folders are copied into
+retraining them costs a sitting's first hours on the peg. So stages 01-03b's finished folders are copied into
 results_dir/inputs/<folder>/ (the same layout as under artifacts_dir), each with manifest.json, written last:
 the SHA-256 of every file, and the commit, CPU and date it was stored at. A folder without manifest.json (an
 interrupted copy) is no stored folder.
@@ -13,7 +13,7 @@ interrupted copy) is no stored folder.
 matching), and again only if it changed. `restore` never touches a finished folder of artifacts_dir. It writes
 the marker last and dates every restored file at the epoch, so `make` still asks each stage, and the stage
 skips the folder only where its own fingerprint of settings, inputs and code says so (a stale stored model is
-retrained, never used). The Makefile's pipeline goals restore first, and each of stages 01-03 saves after it.
+retrained, never used). The Makefile's pipeline goals restore first, and each of stages 01-03b saves after it.
 """
 import contextlib
 import datetime
@@ -28,9 +28,12 @@ from infra.run_store import cpu_info, git_state, sha256
 
 MANIFEST = "manifest.json"
 # The folders stage 04 and 05 read, each with the file its stage writes last: a stage folder's table, or the
-# fingerprint of each model folder in it.
-STAGE_MARKERS = {"demos": "summary.csv", "skills": "metrics.csv", "discriminator": "metrics.csv"}
+# fingerprint of each model folder in it. Stage 03b's folders (the tables a domain's gates leave for stage 04, e.g.
+# the peg's yaw oracle) have no fingerprint: one is finished when every file has its digest beside it, and the
+# stage's stamp `done` (make's, after 03b) is written last.
+STAGE_MARKERS = {"demos": "summary.csv", "skills": "metrics.csv", "discriminator": "metrics.csv", "gates": "done"}
 MODEL_MARKER = "fingerprint.txt"
+DIGESTED_STAGES = {"gates"}
 
 
 class CorruptStoredInput(Exception):
@@ -55,19 +58,23 @@ def units(base):
     folder (its table is written after its models, and restored after them)."""
     found = []
     for stage, marker in STAGE_MARKERS.items():
+        inner = None if stage in DIGESTED_STAGES else MODEL_MARKER
         if (base / stage).is_dir():
-            found += [(d.relative_to(base), MODEL_MARKER) for d in sorted((base / stage).iterdir()) if d.is_dir()]
+            found += [(d.relative_to(base), inner) for d in sorted((base / stage).iterdir()) if d.is_dir()]
         found.append((Path(stage), marker))
     return found
 
 
 def finished_files(folder, marker):
     """{name: bytes} of a finished folder's files (not its subfolders), or None: no marker, or a file that does
-    not match the digest beside it."""
-    if not (folder / marker).is_file():
+    not match the digest beside it. marker None: finished when it has files and each has its digest beside it."""
+    if not ((folder / marker).is_file() if marker else folder.is_dir()):
         return None
     files = {p.name: p.read_bytes() for p in sorted(folder.iterdir())
              if p.is_file() and not p.name.startswith(".")}
+    if marker is None and (not files or any(f"{name}.sha256" not in files for name in files
+                                            if not name.endswith(".sha256"))):
+        return None
     for name, digest in files.items():
         checked = name.removesuffix(".sha256")
         if name != checked and sha256(files.get(checked, b"")) != digest.decode().strip():
@@ -127,7 +134,8 @@ def restore(cfg):
         if files is not None and finished_files(base / rel, marker) is None:
             stored.append((rel, marker, files))
     for rel, marker, files in stored:
-        (base / rel / marker).unlink(missing_ok=True)  # an unfinished folder's old marker: not finished meanwhile
+        if marker:
+            (base / rel / marker).unlink(missing_ok=True)  # an unfinished folder's old marker: not finished meanwhile
         for name in sorted(files, key=lambda n: n == marker):  # the marker last
             path = artifacts.write_bytes(base / rel / name, files[name])
             os.utime(path, (0, 0))

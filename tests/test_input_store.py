@@ -78,6 +78,21 @@ def test_restore_writes_what_artifacts_lack_dated_at_the_epoch_and_nothing_over_
     assert input_store.restore(cfg_of(dst, results)) == []
 
 
+def test_stage_03bs_tables_are_stored_when_each_has_its_digest_and_restored_before_the_stamp(tmp_path):
+    """The tables stage 03b leaves for stage 04 (the peg's yaw oracle) have no fingerprint: a case folder counts as
+    finished when every file has its digest beside it, and make's stamp `done` comes after the case folders."""
+    src, dst, results = tmp_path / "src", tmp_path / "dst", tmp_path / "results"
+    artifacts.write_checked(src / "gates/square/yaw_oracle.csv", b"case,bin\n")
+    artifacts.write_bytes(src / "gates/hexagon/yaw_oracle.csv", b"no digest beside it: not finished")
+    artifacts.write_bytes(src / "gates/done", b"")
+    assert input_store.save(cfg_of(src, results)) == ["gates/square", "gates"]
+    assert input_store.restore(cfg_of(dst, results)) == ["gates/square", "gates"]
+    assert tree(dst) == {k: v for k, v in tree(src).items() if not k.startswith("gates/hexagon")}
+    assert os.stat(dst / "gates/done").st_mtime == 0  # make still runs 03b after a restore
+    (src / "gates/square/yaw_oracle.csv").write_bytes(b"altered beside its digest")
+    assert input_store.save(cfg_of(src, results)) == []
+
+
 def test_a_corrupt_store_is_named_and_nothing_is_restored(tmp_path):
     src, dst, results = tmp_path / "src", tmp_path / "dst", tmp_path / "results"
     fake_artifacts(src)
