@@ -53,6 +53,9 @@ rl:
   - mprrl_learned_w
   - mprrl_critic_w
   - aspire
+  - mprrl_evidence_w_wps
+  - mprrl_learned_w_wps
+  - mprrl_bayes_w_wps
   gamma: 0.99
   tau: 0.005
   critic_lr: 0.0003
