@@ -132,9 +132,10 @@ PLOTS   := $(RESULTS)/results.md
 PEER_RUNS := $(foreach k,$(PEER_SEEDS),$(ART)/peer/$(PEER_CASE)/sb3_sac/seed$(k)/summary.json)
 
 # The input store (infra/input_store.py, $(RESULTS)/inputs, committed): each goal first restores the stored demos,
-# models and discriminators that artifacts/ lacks (a stage still skips one only where its own fingerprint agrees),
-# and stages 01-03b save each folder they finish, so a sitting cut off mid-stage keeps every finished model. The
-# restore is a line of its own: a line with $(MAKE) in it runs even under `make -n`, which must write nothing.
+# models, discriminators and gate tables that artifacts/ lacks (a stage still skips one only where its own
+# fingerprint agrees), and stages 01-03b save each folder they finish, so a sitting cut off mid-stage keeps every
+# finished model. The restore is a line of its own: a line with $(MAKE) in it runs even under `make -n`, which must
+# write nothing.
 INPUTS = $(PY) -m infra.input_store $(1) $(STAGE_ARGS)
 
 # Each goal installs .venv, then asks a sub-make for its files by name (stage-<goal>): on a fresh clone this make
