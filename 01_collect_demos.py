@@ -20,7 +20,7 @@ same format; success is recorded, not required). Writes, under artifacts_dir/dem
 import json
 import time
 
-import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import matplotlib
 import numpy as np
 import pandas as pd
@@ -30,15 +30,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from tqdm import tqdm
 
-import domains
-from infra import artifacts, config
+from mprrl import domains
+from mprrl.infra import artifacts
+from mprrl import config
 
 parser = config.make_parser(__doc__)
 parser.add_argument("--force", action="store_true", help="recollect tasks that are already complete")
 parser.add_argument("--task", "--task", default=None, help="collect only this task (a peg task, a maze)")
 args, cfg = config.from_cli(parser)
 domain = domains.get(cfg.domain)
-TASKS = domains.domain_tasks(cfg)
+TASKS = domains.tasks(cfg)
 if args.task is not None and args.task not in TASKS:
     artifacts.fail(f"--task {args.task}: not a task of domain {cfg.domain} (tasks: {', '.join(TASKS)})")
 torch.set_num_threads(cfg.torch_threads)

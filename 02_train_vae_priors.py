@@ -10,7 +10,7 @@ For every target shape, the oracle skill model: a VAE and one prior on that shap
 
 Demos are split into train / held-out by episode (per shape, the same split as stage 03). Metrics
 on held-out episodes: reconstruction MSE against the mean-action-sequence baseline, KL, and the
-prior NLL matrix (prior of shape i on held-out windows of shape j). The priors' fit (learners/skill_fit.py)
+prior NLL matrix (prior of shape i on held-out windows of shape j). The priors' fit (mprrl/learners/skill_fit.py)
 on their training and held-out windows alike: fit_nll_<split>, the NLL of the posterior mean skill, and for
 each of the domain's optional FIT_CHANNELS {name: action index} fit_<c>_agree_<split>, the share of windows
 whose channel summed over the H actions decoded from the prior's mean has the sign of the demo's (windows
@@ -24,7 +24,7 @@ the same decoded from the posterior mean. Outputs in artifacts_dir/skills/:
   python 02_train_vae_priors.py [--profile smoke] [--case hexagon] [--force] [key=value ...]
 """
 
-import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -33,10 +33,11 @@ import pandas as pd
 import torch
 from tqdm import tqdm
 
-import domains
-from infra import artifacts, config
-from learners import demo_data, nets, rollout, skill_fit
-from learners.demo_data import (action_windows, demo_path, load_demos, split_episodes, transitions,
+from mprrl import domains
+from mprrl.infra import artifacts
+from mprrl import config
+from mprrl.learners import demo_data, nets, rollout, skill_fit
+from mprrl.learners.demo_data import (action_windows, demo_path, load_demos, split_episodes, transitions,
                                 window_ids, window_states)
 
 MADE_BY = "02_train_vae_priors.py (make skills)"
@@ -49,7 +50,7 @@ parser.add_argument("--force", action="store_true", help="retrain models whose i
 args, cfg = config.from_cli(parser)
 sk = cfg.skills
 DOMAIN = domains.get(cfg.domain)
-OBS_SCALE, TASKS = DOMAIN.obs_scale(cfg.env), domains.domain_tasks(cfg)
+OBS_SCALE, TASKS = DOMAIN.obs_scale(cfg.env), domains.tasks(cfg)
 FIT_CHANNELS = getattr(DOMAIN, "FIT_CHANNELS", {})  # {name: action index} of the fit's sign agreement
 torch.set_num_threads(cfg.torch_threads)
 MODEL_CASES = config.model_cases(cfg)  # the grid's cases and the family card's other targets
@@ -368,7 +369,7 @@ for m in dict.fromkeys(metrics["model"]) if len(metrics) else []:
                                                         for r in best.itertuples()))
     fit = t[t["metric"].str.match(r"(fit|replay)_")]
     if len(fit):
-        print("fit of the priors on their training / held-out windows (learners/skill_fit.py):")
+        print("fit of the priors on their training / held-out windows (mprrl/learners/skill_fit.py):")
         print(fit.pivot(index="prior", columns="metric", values="value").to_string(float_format="%.3f"))
     bc_part = t[t["metric"].str.startswith("bc_")]
     if len(bc_part):

@@ -25,7 +25,7 @@ Outputs in artifacts_dir/discriminator/, for <model> = <case> and <case>_dynamic
   python 03_train_discriminator.py [--profile smoke] [--case hexagon] [--force] [key=value ...]
 """
 
-import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -35,10 +35,11 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-import domains
-from infra import artifacts, config
-from learners import demo_data, nets
-from learners.demo_data import demo_path, episode_rows, load_demos, split_episodes
+from mprrl import domains
+from mprrl.infra import artifacts
+from mprrl import config
+from mprrl.learners import demo_data, nets
+from mprrl.learners.demo_data import demo_path, episode_rows, load_demos, split_episodes
 
 MADE_BY = "03_train_discriminator.py (make discriminator)"
 
@@ -49,7 +50,7 @@ parser.add_argument("--force", action="store_true", help="retrain discriminators
 args, cfg = config.from_cli(parser)
 dc = cfg.discriminator
 domain = domains.get(cfg.domain)
-OBS_SCALE, TASKS = domain.obs_scale(cfg.env), domains.domain_tasks(cfg)
+OBS_SCALE, TASKS = domain.obs_scale(cfg.env), domains.tasks(cfg)
 torch.set_num_threads(cfg.torch_threads)
 if args.case != "all" and args.case not in cfg.cases:
     artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")

@@ -17,7 +17,7 @@ shared by every source (artifacts.eval_reset_seeds: the evaluation episodes and 
                  (the exact accuracy beside it)
   the domain's   domain.gates(cfg, case, skill_model, reset_seeds) rows, if it has any (the maze: the
   own            region switch of the learned priors, and the scripted experts' checks), and its figures
-                 (domain.gates_figures(cfg, results_dir) -> markdown lines), if it has any
+                 (figures.gates_figures(cfg, results_dir) -> markdown lines), if it has any
 A gate that fails is reported, not enforced: it changes the family or the skill stage, never a method.
 
 The family card: for every target of `cases` and `card_cases`, each prior source alone on the target, on
@@ -25,7 +25,7 @@ the same seeds: each other task's prior, the pooled and the uniform product prio
 and the target's own prior (its oracle). A target tests transfer when no single other task's prior reaches
 gates.non_target_max_ratio x the own (and, if set, stays at most gates.non_target_max).
 
-Writes into results_dir (<artifacts_dir>/results for a scratch artifacts_dir, infra/config.py): gates.csv
+Writes into results_dir (<artifacts_dir>/results for a scratch artifacts_dir, mprrl/infra/config.py): gates.csv
 (gate, case, source, task, value, threshold, holds), family_card.csv (target, source, success),
 family_card.png (the heatmap) and gates.md (both tables, last: the Makefile's target), with config.yaml
 beside them.
@@ -34,16 +34,17 @@ beside them.
 """
 from pathlib import Path
 
-import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import pandas as pd
 import torch
 
-import domains
-from infra import artifacts, config
-from learners import nets, rollout
+from mprrl import domains
+from mprrl.infra import artifacts
+from mprrl import config
+from mprrl.learners import nets, rollout
 
 COLUMNS = ["gate", "case", "source", "task", "value", "threshold", "holds"]
 
@@ -144,7 +145,7 @@ def transfer_verdicts(cfg, card):
 def card_grid(cfg, card):
     """The card as a targets x sources table: a column per task (the target's own prior on the diagonal),
     then pooled and product."""
-    tasks = [t for t in domains.domain_tasks(cfg) if t in {s for s in card.source} | set(card.target)]
+    tasks = [t for t in domains.tasks(cfg) if t in {s for s in card.source} | set(card.target)]
     grid = card.assign(source=[t if s == "own" else s for t, s in zip(card.target, card.source)])
     grid = grid.pivot(index="target", columns="source", values="success")
     return grid.reindex(index=[t for t in tasks if t in grid.index], columns=tasks + ["pooled", "product"])
@@ -246,8 +247,9 @@ def main():
     card_figure(cfg, card, results_dir / "family_card.png")
     artifacts.save_config(cfg, results_dir)
     markdown = gates_markdown(cfg, table) + "\n" + "\n".join(card_markdown(cfg, card)) + "\n"
-    if hasattr(domain, "gates_figures"):  # e.g. the maze's layouts with the region switch's trajectories
-        markdown += "\n" + "\n".join(domain.gates_figures(cfg, results_dir)) + "\n"
+    figures = domains.figures(cfg.domain)
+    if hasattr(figures, "gates_figures"):  # e.g. the maze's layouts with the region switch's trajectories
+        markdown += "\n" + "\n".join(figures.gates_figures(cfg, results_dir)) + "\n"
     artifacts.write_text(results_dir / "gates.md", markdown)
     print("\n" + markdown)
 

@@ -1,7 +1,7 @@
 """Stage 04: RL on each case's target shape with every method (MPR-RL and its baselines).
 
 For each case (target shape, with its three prior shapes), method and seed. The methods are listed,
-with what each one is, in infra/config.py METHODS:
+with what each one is, in mprrl/infra/config.py METHODS:
   mprrl_*         skill-space SAC regularised towards each prior shape's skill prior with task
                   weights (adaptive softmax / hard-max one-hot of a discriminator, or uniform 1/m),
                   by the paper's weighted KL or (_pp) the KL to the weighted product prior; the
@@ -22,7 +22,7 @@ with what each one is, in infra/config.py METHODS:
                   regularised by KL(pi || pi*)
 Skill-space methods: pi(z|s) picks a skill z every H actions, the skill decoder turns it into H
 actions, the high-level reward is their sum (a skill ends early if the episode ends), and the task
-weights come from the method's weight rule (learners/weights.py): set at an episode's start, updated from
+weights come from the method's weight rule (mprrl/learners/weights.py): set at an episode's start, updated from
 each skill's transitions for the next (the paper's: uniform at the start, then the last skill's D).
 
 Outputs per run in artifacts_dir/rl/<case>/<method>/seed<k>/: progress.csv (one row per training
@@ -38,7 +38,7 @@ restarts from scratch), and summary.json last. progress.csv and eval.csv have di
 run with summary.json whose files match their digests is skipped unless --force (then it restarts from
 scratch); a finished run's files are deleted only once every input of its rerun has loaded.
 
-The run store (infra/run_store.py): a finished run's progress.csv, eval.csv and summary.json are copied, with
+The run store (mprrl/infra/run_store.py): a finished run's progress.csv, eval.csv and summary.json are copied, with
 their digests and the run's provenance.json (fingerprints, commit, CPU, torch/MKL, wall time, date), into
 results_dir/runs/<case>/<method>/seed<k>/, which is committed with the results. A run the store holds with
 today's fingerprint counts as done without --force: its tables are copied into artifacts_dir (no checkpoint.pt)
@@ -48,7 +48,7 @@ run's input models, so they must exist (make rl makes them first).
   python 04_train_mprrl.py                                   # every case, method, seed
   python 04_train_mprrl.py --case hexagon --method mprrl_adaptive --seed 0
   python 04_train_mprrl.py --list-runs                       # case/method/seedK per line (Makefile)
-  python 04_train_mprrl.py --launcher ray [--address ADDR]   # one Ray task per run (infra/cluster.py)
+  python 04_train_mprrl.py --launcher ray [--address ADDR]   # one Ray task per run (mprrl/tools/cluster.py)
 """
 import argparse
 import json
@@ -58,17 +58,19 @@ import sys
 import time
 from pathlib import Path
 
-import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl.methods import METHODS, RL_METHODS, alpha_bound, weight_rule
 import numpy as np
 import pandas as pd
 import torch
 from tqdm import tqdm
 
-import domains
-from infra import artifacts, config, run_store
-from learners import fastmlp, nets, sac, weights
+from mprrl import domains
+from mprrl.infra import artifacts, run_store
+from mprrl import config
+from mprrl.learners import fastmlp, nets, sac, weights
 
-METHODS = config.METHODS
+METHODS = METHODS
 # What each learner's update() returns that progress.csv logs (episode means over its updates).
 LEARNER_LOGS = {"skill": ("critic_loss", "q", "actor_loss", "divergence", "floor"),
                 "flat": ("critic_loss", "q", "actor_loss", "entropy")}
@@ -78,7 +80,7 @@ RULE_LOGS = ("weight_loss", "weight_lambda")  # a weight rule that learns by the
 # ---- command line ----
 parser = config.make_parser(__doc__)
 parser.add_argument("--case", default="all", help="target shape of the case to run (a key of `cases`), or all")
-parser.add_argument("--method", default="all", help=f"one of {', '.join(config.RL_METHODS)}, or all (rl.methods)")
+parser.add_argument("--method", default="all", help=f"one of {', '.join(RL_METHODS)}, or all (rl.methods)")
 parser.add_argument("--seed", default="all", help="seed index k (0..rl.seeds-1), or all")
 parser.add_argument("--list-runs", action="store_true", help="print the selected runs as case/method/seedK and exit")
 parser.add_argument("--force", action="store_true",
@@ -100,8 +102,8 @@ def select_runs(cfg, args):
         artifacts.fail(f"--seed {args.seed}: expected a seed index 0, 1, ... or all")
     if args.case != "all" and args.case not in cfg.cases:
         artifacts.fail(f"--case {args.case}: not a case of params.yaml (cases: {', '.join(cfg.cases)})")
-    if args.method != "all" and args.method not in config.RL_METHODS:
-        artifacts.fail(f"--method {args.method}: unknown (methods: {', '.join(config.RL_METHODS)})")
+    if args.method != "all" and args.method not in RL_METHODS:
+        artifacts.fail(f"--method {args.method}: unknown (methods: {', '.join(RL_METHODS)})")
     pick = lambda choice, cast=str: None if choice == "all" else [cast(choice)]
     runs = config.grid_runs(cfg, pick(args.case), pick(args.method), pick(args.seed, int))
     check_rules(cfg, dict.fromkeys(c for c, _, _ in runs), dict.fromkeys(m for _, m, _ in runs))
@@ -112,7 +114,7 @@ def check_rules(cfg, cases, methods):
     """Each method's weight rule exists, and a privileged one (oracle) has the domain's oracle_weights hook with a
     rule for every case: else a config error (exit 2) before anything is written."""
     for m in methods:
-        rule = METHODS[m]["weights"]
+        rule = METHODS[m].weights
         if rule is not None and rule not in weights.RULES:
             config_error(f"method {m}: unknown weight rule {rule!r} (rules: {', '.join(weights.RULES)})")
         if rule != "oracle":
@@ -120,7 +122,7 @@ def check_rules(cfg, cases, methods):
         domain = domains.get(cfg.domain)
         if not hasattr(domain, "oracle_weights"):
             config_error(f"method {m} needs privileged oracle weights, which domain {cfg.domain!r} does not "
-                         "define (domains/<name>/domain.py oracle_weights); leave it out of rl.methods there")
+                         "define (mprrl/domains/<name>/domain.py oracle_weights); leave it out of rl.methods there")
         for c in cases if not hasattr(domain, "oracle_inputs") else ():  # one read from artifacts: later, checked
             if domain.oracle_weights(cfg, c) is None:
                 config_error(f"method {m}: domain {cfg.domain!r} has no oracle weights for case {c} "
@@ -136,13 +138,13 @@ def config_error(message):
 def method_inputs(cfg, case, method):
     """The artifact files a method reads."""
     spec, skills = METHODS[method], Path(cfg.artifacts_dir) / "skills"
-    if spec["learner"] == "flat":
+    if spec.learner == "flat":
         return [skills / case / "bc_policy.pt"] if method == "bc_sac" else []
-    if spec["priors"] == "oracle":
+    if spec.priors == "oracle":
         return [skills / f"oracle_{case}" / "skill_model.pt"]
-    disc = [artifacts.discriminator_path(cfg, case, spec["discriminator"])] if spec["discriminator"] else []
+    disc = [artifacts.discriminator_path(cfg, case, spec.discriminator)] if spec.discriminator else []
     domain = domains.get(cfg.domain)
-    reads_oracle = spec["weights"] == "oracle" or oracle_diagnostic(domain, method)
+    reads_oracle = spec.weights == "oracle" or oracle_diagnostic(domain, method)
     oracle = domain.oracle_inputs(cfg, case) if reads_oracle and hasattr(domain, "oracle_inputs") else []
     return [skills / case / "skill_model.pt"] + disc + oracle  # oracle: e.g. the peg's yaw table (stage 03b)
 
@@ -153,17 +155,17 @@ def run_settings(cfg, case, method, k):
     rl.seeds and rl.methods only choose runs, so they are left out, and so are a weight rule's own settings
     (weights.RULE_KEYS) but for the methods with that rule; plots, skills etc. reach a run only through the model
     files, whose bytes are hashed.
-    What the method is (config.METHODS) and its alpha bound are settings too: infra/config.py, where both are
-    defined, is not hashed."""
-    rule = METHODS[method]["weights"]
+    What the method is (METHODS) and its alpha bound are settings too; mprrl/methods.py, which defines both and
+    builds the run's weight rule, is hashed as code."""
+    rule = METHODS[method].weights
     own = weights.RULE_KEYS.get(rule, ())
     others = [key for keys in weights.RULE_KEYS.values() for key in keys if key not in own]  # other rules' settings
     rl = {key: v for key, v in cfg.rl.items() if key not in ("seeds", "methods", *others)}
     settings = {"seed": cfg.seed, "case": case, "priors": cfg.cases[case], "method": method, "k": k,
-                "env": cfg.env.to_dict(), "rl": rl, "method_spec": METHODS[method],
-                "max_alpha": config.alpha_bound(cfg.rl, method)}
+                "env": cfg.env.to_dict(), "rl": rl, "method_spec": METHODS[method].as_dict(),
+                "max_alpha": alpha_bound(cfg.rl, method)}
     code = [__file__, sac.__file__, fastmlp.__file__, nets.__file__, weights.__file__,
-            domains.__file__]  # domains.weight_rule builds the run's weight rule
+            domains.__file__, sys.modules[weight_rule.__module__].__file__]  # methods.py builds the run's rule
     domain = domains.get(cfg.domain)
     # what oracle_weights runs: the oracle method's weights, and every per-task method's w_oracle_agreement column
     oracle = domain.CODE["oracle"] if rule == "oracle" or oracle_diagnostic(domain, method) else []
@@ -174,7 +176,7 @@ def run_settings(cfg, case, method, k):
 def oracle_diagnostic(domain, method):
     """progress.csv's w_oracle_agreement is logged for this method: one prior per task, on a domain with oracle_weights
     (G7's measurement of the weights on the agent's own states; the oracle is read for it only)."""
-    return METHODS[method]["priors"] == "per_task" and hasattr(domain, "oracle_weights")
+    return METHODS[method].priors == "per_task" and hasattr(domain, "oracle_weights")
 
 
 def settings_fingerprint(cfg, case, method, k):
@@ -207,7 +209,7 @@ def load_method(cfg, case, method):
             artifacts.fail(f"the BC policy has hidden sizes {actor.hidden} but rl.actor_hidden is "
                            f"{cfg.rl.actor_hidden}; they must match (skills.bc_hidden = rl.actor_hidden)")
         return {"bc_actor": actor}
-    if spec["priors"] == "oracle":  # the target shape's own skill model: the only method that sees its demos
+    if spec.priors == "oracle":  # the target shape's own skill model: the only method that sees its demos
         model = nets.load_skill_model(artifacts.require(skills / f"oracle_{case}" / "skill_model.pt"))
         return {"vae": model["vae"], "priors": [model["priors"][case]], "init_prior": model["priors"][case],
                 "horizon": model["horizon"], "latent_dim": model["latent_dim"]}
@@ -217,12 +219,12 @@ def load_method(cfg, case, method):
                        f"cases.{case} = {cfg.cases[case]}: rerun stage 02")
     out = {"vae": model["vae"], "init_prior": model["priors"]["pooled"],
            "horizon": model["horizon"], "latent_dim": model["latent_dim"]}
-    if spec["priors"] == "pooled":
+    if spec.priors == "pooled":
         out["priors"] = [model["priors"]["pooled"]]
         return out
     out["priors"] = [model["priors"][s] for s in cfg.cases[case]]
-    if spec["discriminator"]:
-        path = artifacts.discriminator_path(cfg, case, spec["discriminator"])
+    if spec.discriminator:
+        path = artifacts.discriminator_path(cfg, case, spec.discriminator)
         disc, disc_shapes = nets.load_discriminator(artifacts.require(path))
         if list(disc_shapes) != list(cfg.cases[case]):
             artifacts.fail(f"{path} has prior shapes {disc_shapes}, params.yaml cases.{case} = "
@@ -237,14 +239,14 @@ def make_agent(cfg, method, models):
     OBS_DIM = len(OBS_SCALE)  # the observation under these settings (peg: env.observe_setpoint adds 4)
     common = dict(obs_dim=OBS_DIM, critic_hidden=r.critic_hidden, in_scale=OBS_SCALE, gamma=r.gamma, tau=r.tau,
                   critic_lr=r.critic_lr, actor_lr=r.actor_lr, init_alpha=r.init_alpha)
-    if METHODS[method]["learner"] == "flat":
+    if METHODS[method].learner == "flat":
         actor = nets.SquashedGaussianActor(OBS_DIM, ACT_DIM, r.actor_hidden, in_scale=OBS_SCALE)
         if method == "bc_sac":
             actor.load_state_dict(models["bc_actor"].state_dict())
         agent = sac.FlatSAC(actor, act_dim=ACT_DIM, target_entropy=r.target_entropy, alpha_lr=r.alpha_lr, **common)
         return agent, sac.FlatSAC.buffer_fields(OBS_DIM, ACT_DIM)
     init = models["init_prior"]
-    if METHODS[method]["start"] == "weighted_prior":  # pi* of the weights and priors at s + a residual MLP (zero)
+    if METHODS[method].start == "weighted_prior":  # pi* of the weights and priors at s + a residual MLP (zero)
         policy = nets.WeightedPriorPolicy(init.in_dim, init.out_dim, r.residual_hidden, in_scale=OBS_SCALE,
                                           min_log_std=r.policy_min_log_std)
     else:  # pi(z|s) has the prior's architecture; SPiRL initialises it from the prior
@@ -254,8 +256,8 @@ def make_agent(cfg, method, models):
             policy.load_state_dict(init.state_dict())
     policy.requires_grad_(True).train()
     agent = sac.SkillSAC(policy, latent_dim=models["latent_dim"], target_divergence=r.target_divergence,
-                         max_alpha=config.alpha_bound(r, method),
-                         regularizer=METHODS[method]["regularizer"], alpha_target=r.alpha_target,
+                         max_alpha=alpha_bound(r, method),
+                         regularizer=METHODS[method].regularizer, alpha_target=r.alpha_target,
                          alpha_lr=r.skill_alpha_lr, **common)
     return agent, sac.SkillSAC.buffer_fields(OBS_DIM, models["latent_dim"], len(models["priors"]))
 
@@ -367,7 +369,7 @@ def evaluate(cfg, env, agent, method, models):
     results = []
     with weights.frozen(models.get("rule")):  # a learning rule acts but neither stores nor learns
         for reset_seed in artifacts.eval_reset_seeds(cfg.seed, cfg.rl.eval_episodes):
-            if METHODS[method]["learner"] == "flat":
+            if METHODS[method].learner == "flat":
                 results.append(flat_episode(env, agent, reset_seed, deterministic=True))
             else:
                 results.append(skill_episode(env, agent, models, reset_seed, deterministic=True))
@@ -427,11 +429,11 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     # -- models, agent, replay (seeded: network init identical for a seed across reruns) --
     artifacts.seed_everything(artifacts.derive_seed(cfg.seed, k))
     models = load_method(cfg, case, method)
-    learner, domain = METHODS[method]["learner"], domains.get(cfg.domain)
+    learner, domain = METHODS[method].learner, domains.get(cfg.domain)
     if learner == "skill":
         # the evaluation episodes run the same rule, frozen (weights.frozen: a learning rule neither stores nor
         # learns from them)
-        models["rule"] = domains.weight_rule(cfg, case, method, len(models["priors"]), models.get("discriminator"),
+        models["rule"] = weight_rule(cfg, case, method, len(models["priors"]), models.get("discriminator"),
                                              seed=artifacts.derive_seed(cfg.seed, k, "weight_net"))
     if oracle_diagnostic(domain, method):  # G7's diagnostic only (None if the case has no oracle weights)
         models["oracle_diagnostic"] = domain.oracle_weights(cfg, case)
@@ -441,7 +443,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
         artifacts.remove_checked(ckpt_path)
     artifacts.save_config(cfg, run_dir)
     agent, fields = make_agent(cfg, method, models)
-    if METHODS[method]["weights"] in weights.CRITIC_RULES:  # the rule reads the agent's critic
+    if METHODS[method].weights in weights.CRITIC_RULES:  # the rule reads the agent's critic
         models["rule"].attach(agent.critic, lambda obs: prior_stats(models, obs)[0])
     buffer = sac.ReplayBuffer(r.buffer_size, fields)
     env = domain.make_env(case, cfg.env)
@@ -461,7 +463,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
 
     updates_per = r.skill_updates_per_step if learner == "skill" else r.flat_updates_per_step
     episode_logs = []  # what the learner's updates return during the current episode (0-d tensors)
-    fresh_rule = models["rule"] if METHODS[method]["weights"] in weights.FRESH_RULES else None
+    fresh_rule = models["rule"] if METHODS[method].weights in weights.FRESH_RULES else None
     rule_learns = hasattr(models.get("rule"), "learn")  # ASPiRe's weight module: a step after each SAC update
 
     def on_step(n):  # after each stored transition: updates once warm-up is over
@@ -495,11 +497,11 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
         row = {"episode": e, "env_steps": state["env_steps"], "return": ep["return"], "success": int(ep["success"]),
                **{key: ep[key] for key in env.EPISODE_INFO}}
         for i, s in enumerate(prior_shapes):  # mean weight of each prior shape over the episode's skills
-            row[f"w_{s}"] = float(ep["w"][i]) if METHODS[method]["priors"] == "per_task" else math.nan
+            row[f"w_{s}"] = float(ep["w"][i]) if METHODS[method].priors == "per_task" else math.nan
         if hasattr(domain, "oracle_weights"):  # G7: the weights' mass on the oracle's prior (NaN but per-task)
             row["w_oracle_agreement"] = ep.get("w_oracle_agreement", math.nan)
         row["alpha"], row["kl"] = float(agent.log_alpha.detach().exp()), ep["kl"]
-        if METHODS[method]["start"] == "weighted_prior":  # how far pi has moved from its start, pi*
+        if METHODS[method].start == "weighted_prior":  # how far pi has moved from its start, pi*
             row["kl_weighted_prior"] = ep["kl_weighted_prior"]
         for key in LEARNER_LOGS[learner] + (RULE_LOGS if rule_learns else ()):  # episode means of the updates' logs
             row[key] = float(torch.stack([u[key] for u in episode_logs]).mean()) if episode_logs else math.nan
@@ -533,7 +535,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     return summary
 
 
-# ---- the run store (infra/run_store.py): finished runs' tables and provenance, committed with the results ----
+# ---- the run store (mprrl/infra/run_store.py): finished runs' tables and provenance, committed with the results ----
 def run_name(run):
     case, method, k = run
     return f"{case}/{method}/seed{k}"
@@ -612,7 +614,7 @@ def main():
     for path in dict.fromkeys(p for case, method, _ in runs for p in method_inputs(cfg, case, method)):
         artifacts.require(path)  # every run's inputs before any run writes (a failing stage writes nothing)
     if args.launcher == "ray":
-        from infra import cluster  # Ray is optional: imported only on this path
+        from mprrl.tools import cluster  # Ray is optional: imported only on this path
         sys.exit(cluster.run_grid(cfg, runs, args))
     run_all(cfg, runs, args)
 

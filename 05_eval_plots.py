@@ -2,7 +2,7 @@
 stage 04's runs.
 
 Reads every run of the configured cases, methods and seeds from the run store results_dir/runs/<case>/<method>/
-seed<k>/ (infra/run_store.py: stage 04's copy of each finished run's tables, committed with the results), else
+seed<k>/ (mprrl/infra/run_store.py: stage 04's copy of each finished run's tables, committed with the results), else
 from artifacts_dir/rl/<case>/<method>/seed<k>/. A run counts only when complete (its summary.json exists);
 missing or unfinished runs are listed as warnings, in the table (n_seeds, "missing") and in the figure legends
 ("2/3 seeds", "no runs"). Every stored file is checked against its digest, and every complete run's checkpoint.pt
@@ -15,7 +15,7 @@ models again (make skills discriminator) and the checkpoints of the runs it draw
 Headline: the deterministic policy (mean skill / mean action) on rl.eval_episodes fixed reset seeds
 every rl.eval_period training episodes (stage 04's eval.csv), mean and POPULATION std (ddof=0) over
 seeds, and beside them the interquartile mean (IQM) with its 95% stratified-bootstrap CI
-(plots.bootstrap_reps resamples, learners/stats.py: rliable) and the probability that each of
+(plots.bootstrap_reps resamples, mprrl/learners/stats.py: rliable) and the probability that each of
 plots.improvement_references improves on each other method. Beside the evaluation, the exploring policy's
 training episodes: per seed a trailing moving average over plots.smooth_episodes episodes, then mean and std
 over seeds.
@@ -27,7 +27,7 @@ Writes into results_dir:
                           [95% CI]), eval episodes to plots.success_threshold; training success and
                           episodes beside them
   improvement.csv         per case and reference: P(reference > other) of final eval success and eval AUC,
-                          95% CI, and the verdict (better / hint / undecided: learners/stats.py, verdict)
+                          95% CI, and the verdict (better / hint / undecided: mprrl/learners/stats.py, verdict)
   diagnostics.csv         per case and method: final alpha, divergence, floor c, weighted KL, Q, weights
   prior_rollouts.csv      each prior alone on the target (high-level policy fixed at its mean)
   discriminator_on_target.csv  both discriminators on the target's expert demos (evaluation only), all
@@ -36,7 +36,7 @@ Writes into results_dir:
                           the first evaluation episode's initial state, every plots.video_every-th step;
                           rollouts.csv holds each episode's seed, steps, return, success, env.EPISODE_INFO
   config.yaml             the resolved config
-  and the domain's own (domains.get(cfg.domain).results; peg, domains/peg/figures.py: waypoints_<case>.png
+  and the domain's own (domains.get(cfg.domain).results; peg, mprrl/domains/peg/figures.py: waypoints_<case>.png
   and waypoints.csv, the 10-waypoint figure; weights_by_misalignment.csv).
 The peer curve: when bench/peer_sb3.py's runs exist (artifacts_dir/peer/<case>/sb3_sac/seed<k>/, made
 by `make peer`), SB3's SAC is drawn and tabled as method `sb3_sac` beside the kit's `sac`.
@@ -48,7 +48,8 @@ import sys
 from pathlib import Path
 from typing import NamedTuple
 
-import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl.methods import METHODS, skill_model_path, weighted_prior_rule
 import matplotlib
 matplotlib.use("Agg")  # headless
 import matplotlib.pyplot as plt
@@ -58,9 +59,10 @@ import pandas as pd
 import torch
 from PIL import Image, ImageDraw, ImageFont
 
-import domains
-from infra import artifacts, config, run_store
-from learners import demo_data, nets, rollout, stats, weights
+from mprrl import domains
+from mprrl.infra import artifacts, run_store
+from mprrl import config
+from mprrl.learners import demo_data, nets, rollout, stats, weights
 
 # One colour a method, told apart at a glance (Okabe-Ito and Paul Tol's colour-blind-safe sets); the marker
 # says the weighting (adaptive o, hard-max s, uniform ^), the line the family: MPR-RL solid (product-prior
@@ -123,7 +125,7 @@ class Run(NamedTuple):
 
     def acting_checkpoint(self):
         """What rebuilds the run's actor: its checkpoint.pt where artifacts_dir holds it, else the run store's
-        policy.pt (infra/run_store.py: the policy and the rule's state, in the checkpoint's layout), else None."""
+        policy.pt (mprrl/infra/run_store.py: the policy and the rule's state, in the checkpoint's layout), else None."""
         if (self.dir / "checkpoint.pt").exists():
             return rollout.load_checkpoint(self.dir / "checkpoint.pt")
         return None if self.provenance is None else run_store.load_policy(self.store_dir, self.provenance)
@@ -139,7 +141,8 @@ def main():
     tables["no_checkpoint"] = sum(not (r.dir / "checkpoint.pt").exists() for (_, m), rs in runs.items() if m != PEER
                                   for r in rs)
     videos_drawn = write_videos(cfg, domain, runs, results_dir)
-    domain_lines = domain.results(cfg, runs, results_dir)  # the domain's own figures and tables
+    figures = domains.figures(cfg.domain)  # the domain's own figures and tables, where it has them
+    domain_lines = figures.results(cfg, runs, results_dir) if hasattr(figures, "results") else {}
     write_markdown(cfg, tables, videos_drawn, domain_lines, warnings, results_dir)
 
 
@@ -213,7 +216,7 @@ def write_markdown(cfg, tables, videos_drawn, domain_lines, warnings, results_di
 def load_runs(cfg):
     """runs[(case, method)] = [Run, ...] of the complete runs (and the peer's, where `make peer` ran), and
     warnings naming the configured runs that are missing or incomplete (exits if there is no run at all).
-    A run is read from the run store (results_dir/runs, infra/run_store.py) where it is stored, else from
+    A run is read from the run store (results_dir/runs, mprrl/infra/run_store.py) where it is stored, else from
     artifacts_dir/rl; its checkpoint.pt (videos, domain figures) is used only where artifacts_dir holds the
     same run as the store."""
     rl_dir, n_seeds = Path(cfg.artifacts_dir) / "rl", cfg.rl.seeds
@@ -742,8 +745,8 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
                   file=sys.stderr)
             continue
         skill_model = None
-        if config.METHODS[method]["learner"] == "skill":
-            path = rollout.skill_model_path(cfg, case, method)
+        if METHODS[method].learner == "skill":
+            path = skill_model_path(cfg, case, method)
             if not path.exists():
                 print(f"WARNING: rollout of {case}/{method} skipped: no {path}", file=sys.stderr)
                 continue
@@ -765,18 +768,18 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
 def restores_critic(method):
     """The method acts with a weight rule that rollout.restore_rule attaches the run's critic to (weights.CRITIC_RULES,
     with the weighted-prior start: the pooled start's actor reads no weights)."""
-    spec = config.METHODS[method]
-    return spec["start"] == "weighted_prior" and spec["weights"] in weights.CRITIC_RULES
+    spec = METHODS[method]
+    return spec.start == "weighted_prior" and spec.weights in weights.CRITIC_RULES
 
 
 def rule_inputs(cfg, domain, case, method):
     """The files the weight rule of a weighted-prior-start method reads to act (of stage 04's method_inputs): its
     discriminator, or the domain's oracle table; [] for every other method, whose actor reads no weights."""
-    spec = config.METHODS[method]
-    if spec["start"] != "weighted_prior":
+    spec = METHODS[method]
+    if spec.start != "weighted_prior":
         return []
-    disc = [artifacts.discriminator_path(cfg, case, spec["discriminator"])] if spec["discriminator"] else []
-    oracle = domain.oracle_inputs(cfg, case) if spec["weights"] == "oracle" and hasattr(domain, "oracle_inputs") \
+    disc = [artifacts.discriminator_path(cfg, case, spec.discriminator)] if spec.discriminator else []
+    oracle = domain.oracle_inputs(cfg, case) if spec.weights == "oracle" and hasattr(domain, "oracle_inputs") \
         else []
     return disc + oracle
 
@@ -785,8 +788,8 @@ def rollout_panel(cfg, env, case, method, run, checkpoint, skill_model):
     """One method's labelled frames of its evaluation episode, and the episode's row for rollouts.csv."""
     every, width = cfg.plots.video_every, cfg.plots.video_width
     height, reset_seed = width * 3 // 4, artifacts.eval_reset_seeds(cfg.seed, 1)[0]
-    act = rollout.deterministic_actor(checkpoint, method, skill_model,
-                                      domains.weighted_prior_rule(cfg, case, method))
+    act = rollout.deterministic_actor(checkpoint, METHODS[method], skill_model,
+                                      weighted_prior_rule(cfg, case, method))
     shots = []
 
     def grab(t, info):
@@ -910,13 +913,13 @@ def markdown_preamble(cfg):
             f"{thr} on the mean eval curve; eval AUC = mean over the evaluation points. Training success: the "
             f"exploring policy's last {plots.final_episodes} training episodes, and episodes to {thr} on its "
             f"moving average ({plots.smooth_episodes} episodes, window full).", "",
-            f"Uncertainty (rliable, learners/stats.py): IQM = interquartile mean over seeds (floor(n/4) seeds cut "
+            f"Uncertainty (rliable, mprrl/learners/stats.py): IQM = interquartile mean over seeds (floor(n/4) seeds cut "
             f"from each end, so with fewer than 4 seeds it is the mean) with its 95% stratified-bootstrap CI "
             f"({plots.bootstrap_reps} resamples, seed {cfg.seed}); P(`reference` > other) = the probability "
             f"that a random seed of the reference ({', '.join(f'`{m}`' for m in plots.improvement_references)}) "
             f"scores higher than one of the other method (ties 1/2), 95% CI. "
             f"One seed has no CI.", "",
-            f"**Rule** (learners/stats.py, `verdict`): {RULE}", ""] + ([
+            f"**Rule** (mprrl/learners/stats.py, `verdict`): {RULE}", ""] + ([
             f"With {cfg.rl.seeds} seeds the bootstrap's CIs are too narrow (a resample of {cfg.rl.seeds} seeds "
             f"takes few distinct values; every seed below every seed of the other gives P = 0 [0.00, 0.00]): "
             f"even a \"better\" is provisional.", ""] if 1 < cfg.rl.seeds < FEW_SEEDS else [])

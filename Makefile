@@ -45,7 +45,7 @@ export MKL_NUM_THREADS := 1
 all: $(STAMP)
 	@started=$$(date +%s); domains="$(RUN_DOMAINS)"; for d in $$domains; do \
 	  $(MAKE) --no-print-directory -j$(JOBS) pipeline PROFILE=$(PROFILE) DOMAIN=$$d || exit $$?; done; \
-	$(PY) -m infra.summary --profile $(PROFILE) --domains $$domains --started $$started $(ARGS)
+	$(PY) -m mprrl.tools.summary --profile $(PROFILE) --domains $$domains --started $$started $(ARGS)
 
 # A smoke run's RL runs take seconds, less than a launch's imports: one process per case (RL_LAUNCH=case).
 smoke: $(STAMP)
@@ -85,7 +85,7 @@ CFG_ARGS := $(if $(DOMAIN),domain=$(DOMAIN)) $(ARGS)
 ifneq ($(wildcard $(PY)),)
 # One call (the config's imports only, ~0.3 s): the resolved domain, artifacts and results folders, the cases with
 # skill models, the RL runs as <case>/<method>/seed<k>, and the domains the profile runs.
-RESOLVED := $(shell $(PY) -c 'from infra.config import grid_runs, load, model_cases, profile_domains; \
+RESOLVED := $(shell $(PY) -c 'from mprrl.config import grid_runs, load, model_cases, profile_domains; \
               c = load("$(PROFILE)", "$(CFG_ARGS)".split()); \
               print(c.domain, c.artifacts_dir, c.results_dir, ",".join(model_cases(c)), \
                     ",".join(f"{case}/{m}/seed{k}" for case, m, k in grid_runs(c)), \
@@ -101,24 +101,24 @@ DOMAINS := $(wordlist 6,99,$(RESOLVED))
 ifeq ($(strip $(RESOLVED)),)
 ifneq ($(filter all smoke pipeline demos skills discriminator gates rl plots peer stage-% %.csv %.md %.json %.txt,\
                 $(or $(MAKECMDGOALS),all)),)
-$(error config error (PROFILE=$(PROFILE) $(strip $(CFG_ARGS))): $(shell $(PY) -c 'from infra.config import load; \
-          load("$(PROFILE)", "$(CFG_ARGS)".split())' 2>&1 | tail -1 | sed 's/^infra.config.ConfigError: //'))
+$(error config error (PROFILE=$(PROFILE) $(strip $(CFG_ARGS))): $(shell $(PY) -c 'from mprrl.config import load; \
+          load("$(PROFILE)", "$(CFG_ARGS)".split())' 2>&1 | tail -1 | sed 's/^mprrl.infra.config.ConfigError: //'))
 endif
 endif
 ifneq ($(filter stage-peer,$(MAKECMDGOALS)),)
-PEER_SEEDS := $(shell $(PY) -c 'from infra.config import load; \
+PEER_SEEDS := $(shell $(PY) -c 'from mprrl.config import load; \
                 print(*range(load("$(PROFILE)", "$(CFG_ARGS)".split()).rl.seeds))' 2>/dev/null)
 endif
 endif
 STAGE_ARGS := --profile $(PROFILE) $(CFG_ARGS) $(if $(VERBOSE),--verbose)
 # The domains `all` runs; where .venv was made by this very make, params.yaml is read once it exists.
-RUN_DOMAINS = $(or $(DOMAIN),$(DOMAINS),$$($(PY) -c 'from infra.config import profile_domains as d; \
+RUN_DOMAINS = $(or $(DOMAIN),$(DOMAINS),$$($(PY) -c 'from mprrl.config import profile_domains as d; \
                                                       print(*d("$(PROFILE)"))'))
 # What each stage's code depends on (a change reruns that stage and everything after it; a stage itself
 # skips what its fingerprint says is up to date, so a change elsewhere in the domain costs only a start).
-SIM_CODE   := infra/config.py infra/artifacts.py infra/numerics.py domains/__init__.py $(wildcard domains/$(D)/*.py) \
-              $(wildcard domains/$(D)/assets/*) params.yaml
-NET_CODE   := infra/config.py infra/artifacts.py infra/numerics.py learners/nets.py learners/demo_data.py params.yaml
+SIM_CODE   := mprrl/infra/config.py mprrl/infra/artifacts.py mprrl/infra/numerics.py mprrl/domains/__init__.py $(wildcard mprrl/domains/$(D)/*.py) \
+              $(wildcard mprrl/domains/$(D)/assets/*) params.yaml
+NET_CODE   := mprrl/infra/config.py mprrl/infra/artifacts.py mprrl/infra/numerics.py mprrl/learners/nets.py mprrl/learners/demo_data.py params.yaml
 
 DEMOS   := $(ART)/demos/summary.csv
 SKILLS  := $(ART)/skills/metrics.csv
@@ -131,12 +131,12 @@ RL_RUNS := $(foreach run,$(RUNS),$(ART)/rl/$(run)/summary.json)
 PLOTS   := $(RESULTS)/results.md
 PEER_RUNS := $(foreach k,$(PEER_SEEDS),$(ART)/peer/$(PEER_CASE)/sb3_sac/seed$(k)/summary.json)
 
-# The input store (infra/input_store.py, $(RESULTS)/inputs, committed): each goal first restores the stored demos,
+# The input store (mprrl/infra/input_store.py, $(RESULTS)/inputs, committed): each goal first restores the stored demos,
 # models, discriminators and gate tables that artifacts/ lacks (a stage still skips one only where its own
 # fingerprint agrees), and stages 01-03b save each folder they finish, so a sitting cut off mid-stage keeps every
 # finished model. The restore is a line of its own: a line with $(MAKE) in it runs even under `make -n`, which must
 # write nothing.
-INPUTS = $(PY) -m infra.input_store $(1) $(STAGE_ARGS)
+INPUTS = $(PY) -m mprrl.tools.inputs $(1) $(STAGE_ARGS)
 
 # Each goal installs .venv, then asks a sub-make for its files by name (stage-<goal>): on a fresh clone this make
 # parsed before .venv existed, so its file lists are empty; the sub-make reads them from params.yaml.
@@ -173,7 +173,7 @@ $(DEMOS): 01_collect_demos.py $(SIM_CODE)
 
 # Stage 02 one case at a time (its model and its target's oracle), so `make -j2` trains two at once; then the
 # table of every model (the stage finds them all up to date and only writes skills/metrics.csv).
-$(ART)/skills/%/fingerprint.txt: 02_train_vae_priors.py $(DEMOS) $(NET_CODE) learners/skill_fit.py
+$(ART)/skills/%/fingerprint.txt: 02_train_vae_priors.py $(DEMOS) $(NET_CODE) mprrl/learners/skill_fit.py
 	$(PY) 02_train_vae_priors.py $(STAGE_ARGS) --case $*
 	$(call INPUTS,save)
 
@@ -181,7 +181,7 @@ $(SKILLS): $(SKILL_CASES)
 	$(PY) 02_train_vae_priors.py $(STAGE_ARGS)
 	$(call INPUTS,save)
 
-$(DISC): 03_train_discriminator.py learners/weights.py $(DEMOS) $(NET_CODE)
+$(DISC): 03_train_discriminator.py mprrl/learners/weights.py $(DEMOS) $(NET_CODE)
 	$(PY) 03_train_discriminator.py $(STAGE_ARGS)
 	$(call INPUTS,save)
 
@@ -195,7 +195,7 @@ $(GATES): 03b_check_gates.py $(SKILLS) $(DISC) $(SIM_CODE) $(NET_CODE)
 # The stage itself skips a run whose fingerprint (settings, models, code) is unchanged, so touching
 # params.yaml for another stage does not retrain; an incomplete run resumes from its checkpoint. A run the
 # run store holds with that fingerprint is skipped too: the stage writes its target from the store's copy.
-RL_DEPS := 04_train_mprrl.py learners/sac.py learners/weights.py $(SKILLS) $(DISC) $(GATES) $(SIM_CODE) $(NET_CODE)
+RL_DEPS := 04_train_mprrl.py mprrl/learners/sac.py mprrl/learners/weights.py $(SKILLS) $(DISC) $(GATES) $(SIM_CODE) $(NET_CODE)
 ifeq ($(RL_LAUNCH),case)
 # RL_LAUNCH=case: one launch per case, its runs one after another in one process (the same numbers: each
 # run seeds itself); a grouped target, so make runs the case's launch once for all its summary.json files.
@@ -216,7 +216,7 @@ $(ART)/peer/%/summary.json: bench/peer_sb3.py $(SIM_CODE)
 	$(PY) bench/peer_sb3.py $(STAGE_ARGS) --case $(word 1,$(subst /, ,$*)) \
 	  --seed $(patsubst seed%,%,$(word 3,$(subst /, ,$*)))
 
-$(PLOTS): 05_eval_plots.py learners/rollout.py learners/stats.py $(RL_RUNS) $(GATES) $(wildcard $(ART)/peer/*/sb3_sac/seed*/summary.json) \
+$(PLOTS): 05_eval_plots.py mprrl/learners/rollout.py mprrl/learners/stats.py $(RL_RUNS) $(GATES) $(wildcard $(ART)/peer/*/sb3_sac/seed*/summary.json) \
           $(SIM_CODE) $(NET_CODE)
 	$(PY) 05_eval_plots.py $(STAGE_ARGS)
 

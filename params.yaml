@@ -1,5 +1,5 @@
 # mprrl-kit parameters: the one source of every hyperparameter and size.
-# Types and ranges are declared in infra/config.py (SCHEMA; a domain's own keys in domains/<name>/schema.py); a bad value stops a stage before work.
+# Types and ranges are declared in mprrl/infra/config.py (SCHEMA; a domain's own keys in mprrl/domains/<name>/schema.py); a bad value stops a stage before work.
 # Override on the command line:  python 01_collect_demos.py --profile smoke demos.per_task=5 seed=7
 
 domain: peg                  # peg | maze: the family the stages run (a section below each; `make all` runs both)
@@ -33,7 +33,7 @@ discriminator:               # stage 03: task discriminator D(s, a, s') over a c
   lr: 1.0e-3                 # Adam learning rate
   held_out_fraction: 0.2     # fraction of each shape's demo episodes held out (same seed-derived split as stage 02 when equal)
 
-rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and flat SAC (learners/sac.py)
+rl:                          # stage 04: skill-space SAC (MPR-RL, SPiRL) and flat SAC (mprrl/learners/sac.py)
   seeds: 3                   # seeds per (case, method): runs seed0..seed{seeds-1}
   episodes: 400              # training episodes per run (budget, <= 40k env steps at T=100; unchanged from v1)
   methods: [mprrl_adaptive, mprrl_hardmax, mprrl_uniform, mprrl_adaptive_pp, mprrl_hardmax_pp, mprrl_uniform_pp, mprrl_adaptive_dyn, spirl, spirl_oracle, sac, bc_sac,
@@ -95,7 +95,7 @@ plots:
   improvement_references: [mprrl_adaptive, mprrl_oracle_w_wps, spirl]  # P(ref > each other): the paper's rule; the oracle weights (how close a rule comes); the pooled prior (does it beat it)
   bootstrap_reps: 2000       # stratified-bootstrap resamples per 95% CI (IQM, P(improvement)): a 2.5% bound's own Monte-Carlo error is then ~6% of the bootstrap std (0.4-1.7 s a CI)
 
-# ==== the peg family (domains/peg/): peg-in-hole on a Franka Panda, four shapes (the paper's) ====
+# ==== the peg family (mprrl/domains/peg/): peg-in-hole on a Franka Panda, four shapes (the paper's) ====
 peg:
   artifacts_dir: artifacts/peg   # where every stage writes (one folder per stage)
   results_dir: results/peg       # where stage 05 writes the figures and tables committed in the repo
@@ -207,7 +207,7 @@ peg:
   plots:
     waypoint_seed: 1           # reset seed of the target env giving the one state of the 10-waypoint figure (open: any fixed seed; this one starts the peg 8.5 mm off the hole axis and 0.21 rad off in yaw on the default env, near the mean offset of 8 mm of the 12 mm disc)
 
-# ==== the maze family (domains/maze/): a point mass in PointMaze, the positive control (SPEC section 10) ====
+# ==== the maze family (mprrl/domains/maze/): a point mass in PointMaze, the positive control (SPEC section 10) ====
 maze:
   artifacts_dir: artifacts/maze
   results_dir: results/maze

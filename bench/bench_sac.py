@@ -24,12 +24,12 @@ from collections import defaultdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from learners import fastmlp, sac  # noqa: E402
-from learners.nets import GaussianMLP, SquashedGaussianActor  # noqa: E402
+from mprrl.learners import fastmlp, sac  # noqa: E402
+from mprrl.learners.nets import GaussianMLP, SquashedGaussianActor  # noqa: E402
 from torch.utils._python_dispatch import TorchDispatchMode  # noqa: E402
 
 OBS, ACT, NZ, M, HIDDEN, BATCH = 19, 8, 10, 3, [256, 256], 256

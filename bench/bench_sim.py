@@ -20,13 +20,13 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
 import numpy as np  # noqa: E402
 import pybullet  # noqa: E402
 
-from infra import config  # noqa: E402
-from domains.peg.env import PegInHoleEnv  # noqa: E402
-from domains.peg.shapes import SHAPES  # noqa: E402
+from mprrl import config  # noqa: E402
+from mprrl.domains.peg.env import PegInHoleEnv  # noqa: E402
+from mprrl.domains.peg.shapes import SHAPES  # noqa: E402
 
 # Situations: (name, tip start relative to the rim centre, yaw, setpoint change per settling action)
 SITUATIONS = [("free", [0.0, 0.0, 0.05], 0.0, [0.0, 0.0, 0.0]),
@@ -34,7 +34,7 @@ SITUATIONS = [("free", [0.0, 0.0, 0.05], 0.0, [0.0, 0.0, 0.0]),
               ("in hole", [0.0, 0.0, -0.010], 0.0, [0.003, 0.0, -0.002])]   # pushed against a wall
 K_TRANS, K_YAW = [800.0] * 3, 15.0
 
-# ---- timing wrappers around pybullet calls (domains/peg/sim.py calls them as p.<name>) ----
+# ---- timing wrappers around pybullet calls (mprrl/domains/peg/sim.py calls them as p.<name>) ----
 _clock = time.perf_counter
 CONTROLLER_CALLS = {"getJointStates": "state read", "calculateInverseDynamics": "inv. dynamics",
                     "setJointMotorControlArray": "torque set", "calculateJacobian": "Jacobian",

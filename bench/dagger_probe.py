@@ -14,14 +14,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-import domains  # noqa: E402
-from infra import artifacts, config  # noqa: E402
-from learners import nets, rollout  # noqa: E402
-from learners.demo_data import action_windows, load_demos, split_episodes, window_states  # noqa: E402
+from mprrl import domains  # noqa: E402
+from mprrl import config  # noqa: E402
+from mprrl.infra import artifacts  # noqa: E402
+from mprrl.learners import nets, rollout  # noqa: E402
+from mprrl.learners.demo_data import action_windows, load_demos, split_episodes, window_states  # noqa: E402
 from prior_fit_rollouts import expert_window, model_of  # noqa: E402
 
 

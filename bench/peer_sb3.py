@@ -26,15 +26,16 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import torch  # noqa: E402
 
-import domains  # noqa: E402
-from infra import artifacts, config  # noqa: E402
-from domains.peg.env import ENV_ID  # noqa: E402  (importing domains.peg.env registers the ids)
+from mprrl import domains  # noqa: E402
+from mprrl import config  # noqa: E402
+from mprrl.infra import artifacts  # noqa: E402
+from mprrl.domains.peg.env import ENV_ID  # noqa: E402  (importing domains.peg.env registers the ids)
 
 try:
     import stable_baselines3

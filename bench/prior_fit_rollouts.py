@@ -22,16 +22,17 @@ from collections import Counter
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pybullet as p  # noqa: E402
 import torch  # noqa: E402
 
-import domains  # noqa: E402
-from domains.peg.expert import field_mode, nearest_symmetric_yaw  # noqa: E402
-from infra import artifacts, config  # noqa: E402
-from learners import nets, rollout  # noqa: E402
+from mprrl import domains  # noqa: E402
+from mprrl.domains.peg.expert import field_mode, nearest_symmetric_yaw  # noqa: E402
+from mprrl import config  # noqa: E402
+from mprrl.infra import artifacts  # noqa: E402
+from mprrl.learners import nets, rollout  # noqa: E402
 
 POLICIES = ("expert", "replay", "mean", "sample")
 

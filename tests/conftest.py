@@ -8,17 +8,25 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-import infra  # noqa: E402, F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import infra  # noqa: E402, F401  (first: pins the CPU numerics before numpy and torch load)
 import numpy as np
 import pytest
 import torch
 from filelock import FileLock
 
-from infra.artifacts import load_npz, save_npz
+from mprrl.infra.artifacts import load_npz, save_npz
 
 
 STAGES = {1: "01_collect_demos.py", 2: "02_train_vae_priors.py", 3: "03_train_discriminator.py",
           3.5: "03b_check_gates.py", 4: "04_train_mprrl.py", 5: "05_eval_plots.py"}
+
+
+def store_record(domain):
+    """The commit whose code made results/<domain>'s run and input stores, where they are declared a record that
+    today's code would remake (results/<domain>/record.json), else None."""
+    import json
+    path = ROOT / "results" / domain / "record.json"
+    return json.loads(path.read_text())["commit"] if path.is_file() else None
 
 
 def saved_tensors(path):

@@ -4,7 +4,9 @@ import importlib.util
 
 import pytest
 
-from infra import artifacts, config
+from mprrl.infra import artifacts
+
+from mprrl import config
 from conftest import ROOT, STAGES, run_stage
 
 

@@ -1,4 +1,4 @@
-"""Stage 04 through Ray (`--launcher ray`, infra/cluster.py) on the smoke profile: the runs' files are
+"""Stage 04 through Ray (`--launcher ray`, mprrl/tools/cluster.py) on the smoke profile: the runs' files are
 byte-identical to the stage run directly, a worker killed with SIGKILL is retried and its run resumes to
 the same numbers, a second submission runs nothing, a failed run is listed with its rerun command; and a
 corrupt or truncated checkpoint is reported and its run restarted from scratch, never resumed.
@@ -15,7 +15,9 @@ import time
 import pytest
 import torch
 
-from infra import artifacts, cluster
+from mprrl.infra import artifacts
+
+from mprrl.tools import cluster
 from conftest import ROOT, isolated_artifacts, run_stage, stage04
 
 CASE = "hexagon"

@@ -6,9 +6,14 @@ from pathlib import Path
 import pytest
 import yaml
 
-from domains import DOMAINS
-from infra import artifacts, cluster, config, run_store
-from learners import weights
+from conftest import store_record
+from mprrl.domains import DOMAINS
+from mprrl.methods import METHODS, RL_METHODS, alpha_bound
+from mprrl.infra import artifacts, run_store
+from mprrl.tools import cluster
+from mprrl import config
+from mprrl.infra import config as machinery
+from mprrl.learners import weights
 from conftest import ROOT, STAGES, run_stage
 
 
@@ -57,8 +62,10 @@ def test_float_accepts_exponent_strings_and_rejects_words():
 def test_every_schema_key_is_in_params_and_vice_versa(domain):
     raw = yaml.safe_load((ROOT / "params.yaml").read_text())
     raw.pop("profiles")
-    shared, sections = config._split_domains(raw, "params.yaml")
-    assert set(config._flatten(shared) | config._flatten(sections[domain])) == set(config.schema_for(domain))
+    shared, sections = machinery._split_domains(raw, "params.yaml", DOMAINS)
+    leaves = config.LEAF_MAPPINGS
+    assert set(machinery._flatten(shared, leaves) | machinery._flatten(sections[domain], leaves)) == \
+        set(config.keys_of(domain))
 
 
 def test_domain_picks_its_section_and_an_unknown_one_is_refused():
@@ -84,7 +91,7 @@ def test_a_domain_prefixed_override_applies_to_that_domain_only():
 def test_every_profile_resolves_for_each_domain_it_runs(profile):
     resolved = [config.load(profile, [f"domain={d}"]) for d in config.profile_domains(profile)]
     assert len({c.artifacts_dir for c in resolved}) == len(resolved)  # domains never share a folder
-    assert config.profile_domains("v1") == ["peg"] and config.profile_domains("smoke") == list(DOMAINS)
+    assert config.profile_domains("v1") == ["peg"] and config.profile_domains("smoke") == ["peg", "maze"]  # params.yaml's order
 
 
 def test_unknown_profile_and_bad_profile_key(tmp_path):
@@ -168,7 +175,7 @@ V1_NEW_KEYS = {"env.hole_estimate_error": 0.0, "demos.probe_episodes": None, "pl
                "rl.skill_alpha_lr": 3.0e-3, "plots.video_every": None, "plots.video_width": None, **V2_NEW_KEYS}
 
 
-# Keys no stage reads (gate G7's admission rule: domains/maze/health.py, on development runs): new since a committed
+# Keys no stage reads (gate G7's admission rule: mprrl/domains/maze/health.py, on development runs): new since a committed
 # folder, they change none of its results.
 NO_STAGE_READS = {"gates.weight_agreement_min"}
 # Keys of diagnostics added since a committed folder: it lacks their rows, and no number it holds depends on them
@@ -182,16 +189,16 @@ WHERE = ("profile", "artifacts_dir", "results_dir")  # keys that say where a run
 # Keys that only one method reads (stage 04 leaves them out of every other run's fingerprint): new since a committed
 # grid without that method, they change none of its results.
 # Settings only some methods read: {key: those methods}. A grid without them may predate the key.
-_WPS = {m for m, spec in config.METHODS.items() if spec["start"] == "weighted_prior"}
+_WPS = {m for m, spec in METHODS.items() if spec.start == "weighted_prior"}
 METHOD_ONLY_KEYS = {"rl.residual_hidden": _WPS,
-                    **{f"rl.{k}": {m for m, spec in config.METHODS.items()
-                                   if k in weights.RULE_KEYS.get(spec["weights"], ())}
+                    **{f"rl.{k}": {m for m, spec in METHODS.items()
+                                   if k in weights.RULE_KEYS.get(spec.weights, ())}
                        for keys in weights.RULE_KEYS.values() for k in keys}}
 
 
 def recorded_config(folder):
     """The flattened config.yaml a committed results folder (relative to the repo) was made with."""
-    return config._flatten(yaml.safe_load((config.ROOT / folder / "config.yaml").read_text()))
+    return machinery._flatten(yaml.safe_load((config.ROOT / folder / "config.yaml").read_text()), config.LEAF_MAPPINGS)
 
 
 # v3's grids predate the new weight rules and the weighted-prior start: their keys, read by methods v3 did not run.
@@ -208,7 +215,7 @@ def test_a_recorded_profile_resolves_to_the_config_its_results_were_made_with(pr
     config.yaml (but where it writes) resolves to the recorded value, and each newer key to its neutral value."""
     overrides = [f"domain={domain}"] if domain else []
     recorded = {RENAMED.get(k, k): v for k, v in recorded_config(folder).items()}
-    resolved = config._flatten(config.load(profile, overrides).to_dict())
+    resolved = machinery._flatten(config.load(profile, overrides).to_dict(), config.LEAF_MAPPINGS)
     assert {k: v for k, v in resolved.items() if k in recorded and k not in WHERE} == \
            {k: v for k, v in recorded.items() if k not in WHERE}
     added = set(resolved) - set(recorded) - set(WHERE)
@@ -226,17 +233,17 @@ def test_v1_runs_the_v1_methods():
 
 
 def test_every_method_is_described_once():
-    assert set(config.RL_METHODS) == set(config.METHODS) >= set(config.load().rl.methods)
-    for name, spec in config.METHODS.items():
-        assert spec["learner"] in ("skill", "flat") and spec["what"], name
-        if spec["weights"] in ("adaptive", "hardmax"):
-            assert spec["discriminator"] in ("demos", "dynamics"), name
+    assert set(RL_METHODS) == set(METHODS) >= set(config.load().rl.methods)
+    for name, spec in METHODS.items():
+        assert spec.learner in ("skill", "flat") and spec.what, name
+        if spec.weights in ("adaptive", "hardmax"):
+            assert spec.discriminator in ("demos", "dynamics"), name
 
 
 # The committed results of today's defaults, and the overrides each was made with (beyond where it writes).
 CURRENT_RESULTS = [("default", "maze", "results/maze", []),
                    ("v3", "peg", "results/v3/peg/yaw60", ["peg.env.init_yaw_range=1.047"])]
-RUN_STORES = [("peg", "results/peg"), ("maze", "results/maze")]  # the default profile's (infra/run_store.py)
+RUN_STORES = [("peg", "results/peg"), ("maze", "results/maze")]  # the default profile's (mprrl/infra/run_store.py)
 
 
 @pytest.mark.parametrize("profile, domain, folder, overrides", CURRENT_RESULTS)
@@ -245,7 +252,7 @@ def test_committed_results_of_the_defaults_are_not_stale(profile, domain, folder
     setting means remaking it. Gates-only folders (no grid's results.md yet) skip rl.* and plots.*, which the
     gates do not read."""
     recorded = recorded_config(folder)
-    resolved = config._flatten(config.load(profile, [f"domain={domain}", *overrides]).to_dict())
+    resolved = machinery._flatten(config.load(profile, [f"domain={domain}", *overrides]).to_dict(), config.LEAF_MAPPINGS)
     skip = WHERE
     if not (config.ROOT / folder / "results.md").exists():
         skip += ("rl.", "plots.")
@@ -260,12 +267,17 @@ def test_committed_results_of_the_defaults_are_not_stale(profile, domain, folder
 
 @pytest.mark.parametrize("domain, folder", RUN_STORES)
 def test_committed_run_store_of_the_defaults_is_not_stale(domain, folder):
-    """Every run in a committed run store (<folder>/runs, infra/run_store.py) was made by today's code and
+    """Every run in a committed run store (<folder>/runs, mprrl/infra/run_store.py) was made by today's code and
     params.yaml: its stored settings-and-code fingerprint equals today's. The models' half of the fingerprint
-    needs artifacts CI does not have; stage 04 checks the whole one before it counts a stored run as done."""
+    needs artifacts CI does not have; stage 04 checks the whole one before it counts a stored run as done.
+    A store declared a record of an earlier commit (results/<domain>/record.json) is stale as a whole: no run of it
+    counts as today's, so a grid never mixes the two."""
     stage = cluster.load_stage()
     cfg = config.load(overrides=[f"domain={domain}", f"results_dir={ROOT / folder}"])
-    stale = run_store.stale_runs(cfg, stage.settings_fingerprint)
+    stale = run_store.stale_runs(cfg, stage.settings_fingerprint, RL_METHODS)
+    if store_record(domain):
+        assert len(stale) == len(run_store.stored_runs(cfg)) > 0, f"{folder}/runs: some runs are today's"
+        return
     assert not stale, f"{len(stale)} stored run(s) of {folder}/runs are stale (rerun them): {stale[:5]}"
 
 
@@ -274,20 +286,20 @@ def test_the_alpha_bound_binds_the_multi_prior_methods_only():
     SPiRL's unbounded alpha (or max_alpha, which bounds every skill-space method, as v1's 10)."""
     rl = config.load().rl
     assert rl.max_alpha is None and rl.multi_prior_max_alpha == 1.0
-    bounded = {m for m in config.RL_METHODS if config.METHODS[m]["learner"] == "skill"
-               and config.alpha_bound(rl, m) < math.inf}
-    assert bounded == {m for m in config.RL_METHODS if config.METHODS[m]["priors"] == "per_task"}
-    assert config.alpha_bound(rl, "mprrl_hardmax_pp") == 1.0 and config.alpha_bound(rl, "spirl") == math.inf
+    bounded = {m for m in RL_METHODS if METHODS[m].learner == "skill"
+               and alpha_bound(rl, m) < math.inf}
+    assert bounded == {m for m in RL_METHODS if METHODS[m].priors == "per_task"}
+    assert alpha_bound(rl, "mprrl_hardmax_pp") == 1.0 and alpha_bound(rl, "spirl") == math.inf
     v1 = config.load("v1").rl
-    assert {config.alpha_bound(v1, m) for m in v1.methods if config.METHODS[m]["learner"] == "skill"} == {10.0}
-    assert config.alpha_bound(config.load(overrides=["rl.max_alpha=0.5"]).rl, "mprrl_adaptive") == 0.5
+    assert {alpha_bound(v1, m) for m in v1.methods if METHODS[m].learner == "skill"} == {10.0}
+    assert alpha_bound(config.load(overrides=["rl.max_alpha=0.5"]).rl, "mprrl_adaptive") == 0.5
 
 
 def test_a_privileged_method_in_a_domain_without_oracle_weights_is_a_config_error(monkeypatch):
     """Caught where the config resolves (so the Makefile's guard stops before any stage), and each domain's schema
     says truly whether its domain.py has the hook (both have it: the peg is patched to lack it)."""
-    import domains
-    import domains.peg.schema
+    from mprrl import domains
+    import mprrl.domains.peg.schema
     methods = ["domain=peg", "rl.methods=[mprrl_adaptive, mprrl_oracle_w_wps]"]
     assert "mprrl_oracle_w_wps" in config.load("default", methods).rl.methods
     monkeypatch.setattr(domains.peg.schema, "ORACLE_WEIGHTS", False)
@@ -295,4 +307,4 @@ def test_a_privileged_method_in_a_domain_without_oracle_weights_is_a_config_erro
         config.load("default", methods)
     monkeypatch.undo()
     for name in DOMAINS:
-        assert domains.domain_has_oracle_weights(name) == hasattr(domains.get(name), "oracle_weights"), name
+        assert domains.has_oracle_weights(name) == hasattr(domains.get(name), "oracle_weights"), name

@@ -7,7 +7,9 @@ import pandas as pd
 import pytest
 
 from conftest import ROOT
-from infra import artifacts, config
+from mprrl.infra import artifacts
+from mprrl import methods
+from mprrl import config
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -74,7 +76,7 @@ def test_adaptive_weights_by_misalignment(smoke_chain, smoke_results):
     cfg = config.load("smoke")
     table = pd.read_csv(smoke_results / "weights_by_misalignment.csv")
     assert set(table["case"]) == set(cfg.cases)
-    adaptive = {m for m in cfg.rl.methods if config.METHODS[m]["weights"] == "adaptive"}
+    adaptive = {m for m in cfg.rl.methods if methods.METHODS[m].weights == "adaptive"}
     assert set(table["group"]) == adaptive  # one table per adaptive-weight method
     for (case, _), rows in table.groupby(["case", "group"]):
         priors = cfg.cases[case]
@@ -97,14 +99,14 @@ def test_prior_rollouts(smoke_results):
         assert rows["success_rate"].between(0, 1).all() and (rows["mean_return"] < cfg.env.success_bonus).all()
 
 
-# ---- the development tool behind a peg oracle (domains/peg/yaw_oracle.py) ----
+# ---- the development tool behind a peg oracle (mprrl/domains/peg/yaw_oracle.py) ----
 def test_yaw_oracle_bins_each_prior_alone_and_reads_the_runs_weights_by_yaw(smoke_chain, smoke_results, tmp_path):
     """Each source alone per 15-degree bin of the initial raw yaw: every episode in one bin, the bin's best the
     argmax of the non-target priors ("" where none succeeds); then the runs' weights by bin: uniform weights are
     1/m in every bin with states, so their agreement with any bin's best is exactly 1/m."""
     cfg = config.load("smoke")
     args = ["--profile", "smoke", f"artifacts_dir={smoke_chain.dir}", "--out", str(tmp_path)]
-    subprocess.run([sys.executable, "-m", "domains.peg.yaw_oracle", "--episodes", "4", *args], cwd=ROOT, check=True,
+    subprocess.run([sys.executable, "-m", "mprrl.domains.peg.yaw_oracle", "--episodes", "4", *args], cwd=ROOT, check=True,
                    timeout=900)
     table = pd.read_csv(tmp_path / "yaw_oracle.csv")
     for case, priors in cfg.cases.items():
@@ -119,7 +121,7 @@ def test_yaw_oracle_bins_each_prior_alone_and_reads_the_runs_weights_by_yaw(smok
         stage = artifacts.read_csv(smoke_chain.dir / "gates" / case / "yaw_oracle.csv")
         as_read = lambda t: t.astype({"best": object})  # a case where no bin has a best reads back as floats (NaN)
         pd.testing.assert_frame_equal(as_read(stage), as_read(rows[rows.source != "own"].reset_index(drop=True)))
-    subprocess.run([sys.executable, "-m", "domains.peg.yaw_oracle", "--weights", *args], cwd=ROOT, check=True,
+    subprocess.run([sys.executable, "-m", "mprrl.domains.peg.yaw_oracle", "--weights", *args], cwd=ROOT, check=True,
                    timeout=900)
     found = pd.read_csv(tmp_path / "weights_vs_yaw.csv")
     for case, priors in cfg.cases.items():

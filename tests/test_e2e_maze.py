@@ -10,7 +10,8 @@ import pytest
 import torch
 
 from conftest import ROOT, identical, poison_demos, run_stage
-from infra import config
+from mprrl import config
+from mprrl import methods
 
 CFG = config.load("smoke", ["domain=maze"])
 CASE = "T"  # the case the leak test reruns alone; T is also a prior of case C, so its demos are not unused
@@ -139,16 +140,16 @@ def test_target_demos_reach_only_its_oracle(maze, tmp_path):
     assert proc.returncode != 0 and f"{CASE}.npz" in proc.stderr + proc.stdout  # only the oracle needs it
 
 
-# ---- the development tool: learner health and gate G7 (domains/maze/health.py) ----
+# ---- the development tool: learner health and gate G7 (mprrl/domains/maze/health.py) ----
 def test_health_scores_the_oracle_at_one_and_every_rule_between_zero_and_one(maze, tmp_path):
     """On the smoke chain's _wps runs: the privileged oracle agrees with itself on every replay and evaluation state
     (exactly 1), each rule's agreement is a weight in [0, 1], the G7 table admits by gates.weight_agreement_min, and
     the figures are drawn."""
     out = tmp_path / "health.csv"
-    subprocess.run([sys.executable, "-m", "domains.maze.health", "--profile", "smoke", f"artifacts_dir={maze}",
+    subprocess.run([sys.executable, "-m", "mprrl.domains.maze.health", "--profile", "smoke", f"artifacts_dir={maze}",
                     "--out", str(out), "--figures", str(tmp_path)], cwd=ROOT, check=True, timeout=900)
     table, gate = pd.read_csv(out), pd.read_csv(tmp_path / "g7.csv")
-    wps = {m for m in CFG.rl.methods if config.METHODS[m]["start"] == "weighted_prior"}
+    wps = {m for m in CFG.rl.methods if methods.METHODS[m].start == "weighted_prior"}
     assert set(table["method"]) == wps and set(table["case"]) == set(CFG.cases)
     oracle = table[table.method == "mprrl_oracle_w_wps"]
     np.testing.assert_allclose(oracle[["agreement_replay", "agreement_eval"]], 1.0, atol=1e-6)
@@ -160,12 +161,12 @@ def test_health_scores_the_oracle_at_one_and_every_rule_between_zero_and_one(maz
         assert_image(tmp_path / f"weight_map_{case}.png")
 
 
-# ---- the development tool: which evidence gives the right weights (domains/maze/evidence_check.py) ----
+# ---- the development tool: which evidence gives the right weights (mprrl/domains/maze/evidence_check.py) ----
 def test_evidence_check_regenerates_the_runs_episodes_and_scores_each_target(maze, tmp_path):
     """On the smoke chain's evidence-to-go runs: every skill of the replay buffer is replayed to the state it was
     stored with (else the tool stops), and each source x target's agreement with the oracle is a weight in [0, 1]."""
     out = tmp_path / "evidence.csv"
-    subprocess.run([sys.executable, "-m", "domains.maze.evidence_check", "--profile", "smoke", f"artifacts_dir={maze}",
+    subprocess.run([sys.executable, "-m", "mprrl.domains.maze.evidence_check", "--profile", "smoke", f"artifacts_dir={maze}",
                     "--out", str(out)], cwd=ROOT, check=True, timeout=900)
     table = pd.read_csv(out)
     assert set(table.method) == {"mprrl_evidence_w", "mprrl_evidence_w_wps"} and set(table.case) == set(CFG.cases)
@@ -174,7 +175,7 @@ def test_evidence_check_regenerates_the_runs_episodes_and_scores_each_target(maz
 
 
 def test_exact_evidence_is_zero_where_the_mazes_agree_and_first_visit_sums_one_place():
-    from domains.maze import evidence_check as ec
+    from mprrl.domains.maze import evidence_check as ec
     consistent = np.array([[True, True, True], [True, False, False], [False, True, True], [False, False, False]])
     llr = ec.exact_llr(consistent, 0.05)
     np.testing.assert_allclose(llr[0], 0.0, atol=1e-12)  # alike in every maze: no evidence

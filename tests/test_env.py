@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from infra import config
-from domains.peg import shapes
-from domains.peg.env import ACT_DIM, OBS_DIM, OBS_SCALE, PegInHoleEnv
+from mprrl import config
+from mprrl.domains.peg import shapes
+from mprrl.domains.peg.env import ACT_DIM, OBS_DIM, OBS_SCALE, PegInHoleEnv
 
 CFG = config.load()
 

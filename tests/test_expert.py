@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from infra import config
-from domains.peg import domain, shapes
-from domains.peg.env import PegInHoleEnv
-from domains.peg.expert import (FieldExpert, ScriptedExpert, field_action, field_mode, nearest_symmetric_yaw,
+from mprrl import config
+from mprrl.domains.peg import domain, shapes
+from mprrl.domains.peg.env import PegInHoleEnv
+from mprrl.domains.peg.expert import (FieldExpert, ScriptedExpert, field_action, field_mode, nearest_symmetric_yaw,
                                spiral_field)
 
 CFG = config.load()

@@ -8,10 +8,11 @@ import pandas as pd
 import pytest
 import torch
 
-import domains
-from domains.peg.expert import nearest_symmetric_yaw
-from infra import artifacts, config
-from learners import nets, rollout
+from mprrl import domains
+from mprrl.domains.peg.expert import nearest_symmetric_yaw
+from mprrl.infra import artifacts
+from mprrl import config
+from mprrl.learners import nets, rollout
 
 CFG = config.load("smoke")
 gates_stage = importlib.import_module("03b_check_gates")  # tests/conftest.py puts the repo root on sys.path

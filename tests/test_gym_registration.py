@@ -11,10 +11,10 @@ import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 
-from infra import config
-from learners import nets
-from domains.peg import shapes
-from domains.peg.env import ENV_ID, OBS_DIM, OBS_SCALE, SHAPE_IDS, PegInHoleEnv
+from mprrl import config
+from mprrl.learners import nets
+from mprrl.domains.peg import shapes
+from mprrl.domains.peg.env import ENV_ID, OBS_DIM, OBS_SCALE, SHAPE_IDS, PegInHoleEnv
 from conftest import ROOT
 
 CFG = config.load()
@@ -105,7 +105,7 @@ def read_only_checkout(event, args):  # any write below the repository fails, as
 sys.addaudithook(read_only_checkout)
 sys.path.insert(0, root)
 import numpy as np
-from domains.peg.env import PegInHoleEnv
+from mprrl.domains.peg.env import PegInHoleEnv
 for shape, overrides in [("hexagon", {}), ("square", {"clearance": 0.0005})]:
     env = PegInHoleEnv(shape, **overrides)
     env.reset(seed=0)

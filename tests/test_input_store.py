@@ -1,4 +1,4 @@
-"""The input store (infra/input_store.py, results_dir/inputs): stages 01-03's finished folders, committed so that a
+"""The input store (mprrl/infra/input_store.py, results_dir/inputs): stages 01-03's finished folders, committed so that a
 grid spanning sittings reads the same models. A finished folder is stored once and again only when it changed; a
 restore writes what artifacts_dir lacks, byte for byte, never over a finished folder, and nothing at all from a
 corrupt store; the stages then skip the restored models by their own fingerprints."""
@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, run_stage
-from infra import artifacts, config, input_store
+from conftest import ROOT, run_stage, store_record
+from mprrl.infra import artifacts, input_store
+from mprrl import config
 
 
 def cfg_of(art, results):
@@ -100,12 +101,12 @@ def test_a_corrupt_store_is_named_and_nothing_is_restored(tmp_path):
     bad = results / "inputs/skills/oracle_hexagon/skill_model.pt"
     bad.write_bytes(b"bit rot")
     args = ["--profile", "smoke", f"artifacts_dir={dst}", f"results_dir={results}"]
-    proc = subprocess.run([sys.executable, "-m", "infra.input_store", "restore", *args], cwd=ROOT,
+    proc = subprocess.run([sys.executable, "-m", "mprrl.tools.inputs", "restore", *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1
     assert f"error: {bad}: missing or does not match its digest in manifest.json" in proc.stderr
     assert tree(dst) == {}  # not even the intact folders before it
-    proc = subprocess.run([sys.executable, "-m", "infra.input_store", "restor", *args], cwd=ROOT,
+    proc = subprocess.run([sys.executable, "-m", "mprrl.tools.inputs", "restor", *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "save|restore" in proc.stderr
 
@@ -116,7 +117,7 @@ def test_the_stages_skip_restored_models_by_their_own_fingerprints(smoke_chain, 
     src = smoke_chain.upto(3)
     results = tmp_path / "results"
     for action, art in (("save", src), ("restore", tmp_path / "art")):
-        proc = subprocess.run([sys.executable, "-m", "infra.input_store", action, "--profile", "smoke",
+        proc = subprocess.run([sys.executable, "-m", "mprrl.tools.inputs", action, "--profile", "smoke",
                                f"artifacts_dir={art}", f"results_dir={results}"], cwd=ROOT, capture_output=True,
                               text=True, timeout=300, check=True)
         assert f"input store, {action} (" in proc.stdout and "skills/hexagon" in proc.stdout
@@ -141,7 +142,7 @@ def test_the_makefiles_goals_restore_first_and_a_dry_run_writes_nothing(goal):
     before = files()
     out = subprocess.run(["make", "-n", goal, "PROFILE=smoke"], cwd=ROOT, capture_output=True, text=True,
                          timeout=120)
-    assert out.returncode == 0 and "-m infra.input_store restore --profile smoke" in out.stdout, out.stdout
+    assert out.returncode == 0 and "-m mprrl.tools.inputs restore --profile smoke" in out.stdout, out.stdout
     assert files() == before
 
 
@@ -178,7 +179,7 @@ def test_a_fresh_clones_make_runs_the_gates_though_its_committed_gates_md_is_new
 FRESHNESS = """
 import runpy, sys
 sys.path.insert(0, sys.argv[1])
-from infra import artifacts
+from mprrl.infra import artifacts
 real_up_to_date, real_fingerprint = artifacts.is_up_to_date, artifacts.fingerprint
 def up_to_date(folder, stamp):
     print(f"FOLDER {folder} {real_up_to_date(folder, stamp)}")
@@ -198,14 +199,15 @@ COMMITTED = [d for d in ("peg", "maze") if (ROOT / "results" / d / "inputs").is_
 
 @pytest.mark.parametrize("domain", COMMITTED)
 def test_the_committed_inputs_are_up_to_date_with_todays_code(domain, tmp_path):
-    """A code change that a model's fingerprint hashes (e.g. learners/rollout.py for the peg's restarts) makes a
+    """A code change that a model's fingerprint hashes (e.g. mprrl/learners/rollout.py for the peg's restarts) makes a
     fresh clone retrain every model the grid reads, for hours, and the committed runs then read other files: such a
-    change is made with the models remade and stored, or not at all."""
+    change is made with the models remade and stored, or not at all; or the store is declared a record of the
+    commit that made it (results/<domain>/record.json), and then every folder of it is stale."""
     overrides = ["--profile", "default", f"domain={domain}", f"artifacts_dir={tmp_path}",
                  f"results_dir={ROOT / 'results' / domain}"]
-    subprocess.run([sys.executable, "-m", "infra.input_store", "restore", *overrides], cwd=ROOT, check=True,
+    subprocess.run([sys.executable, "-m", "mprrl.tools.inputs", "restore", *overrides], cwd=ROOT, check=True,
                    capture_output=True, env={**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
-    stale = []
+    stale, checked = [], 0
     for stage in ("01_collect_demos.py", "02_train_vae_priors.py", "03_train_discriminator.py"):
         proc = subprocess.run([sys.executable, "-c", FRESHNESS, str(ROOT), stage, *overrides], cwd=ROOT,
                               capture_output=True, text=True, timeout=600)
@@ -215,9 +217,14 @@ def test_the_committed_inputs_are_up_to_date_with_todays_code(domain, tmp_path):
             stamp = next(line.split()[1] for line in lines if line.startswith("STAMP "))
             demos = sorted((tmp_path / "demos").glob("*.json"))
             assert demos
+            checked += len(demos)
             stale += [p.name for p in demos if json.loads(p.read_text())["fingerprint"] != stamp]
             continue
         folders = [line.split()[1:] for line in lines if line.startswith("FOLDER ")]
         assert folders, proc.stdout[-2000:]
+        checked += len(folders)
         stale += [str(Path(folder).relative_to(tmp_path)) for folder, fresh in folders if fresh != "True"]
+    if store_record(domain):  # a record of an earlier commit (results/<domain>/record.json): stale as a whole
+        assert len(stale) == checked > 0, f"results/{domain}/inputs: some folders are today's"
+        return
     assert not stale, f"stale in results/{domain}/inputs under today's code: {stale}"

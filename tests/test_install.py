@@ -9,7 +9,7 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
-import domains.maze.env  # noqa: F401 (registers the maze ids)
+import mprrl.domains.maze.env  # noqa: F401 (registers the maze ids)
 from conftest import ROOT
 
 
@@ -19,7 +19,7 @@ def kit_location():
         importlib.metadata.distribution("mprrl-kit")
     except importlib.metadata.PackageNotFoundError:
         return None
-    proc = subprocess.run([sys.executable, "-c", "import infra; print(infra.__file__)"], cwd="/",
+    proc = subprocess.run([sys.executable, "-c", "import mprrl; print(mprrl.__file__)"], cwd="/",
                           capture_output=True, text=True)
     return Path(proc.stdout.strip()).resolve().parent.parent if proc.returncode == 0 else None
 
@@ -40,7 +40,7 @@ def require_installed_kit():
 OUTSIDE = r"""
 import gymnasium as gym
 import numpy as np
-import domains.maze.env, domains.peg.env  # importing a domain's env module registers its ids
+import mprrl.domains.maze.env, mprrl.domains.peg.env  # importing a domain's env module registers its ids
 
 peg = gym.make("mprrl/PegInHoleHexagon-v0", friction=0.7, scaled_obs=True)
 obs, _ = peg.reset(seed=0)
@@ -50,7 +50,7 @@ maze = gym.make("mprrl/PointMazeT-v0", goal_cell=[1, 9])
 maze.reset(seed=0)
 maze.step(np.zeros(2, np.float32))
 assert maze.unwrapped.goal_cell == (1, 9)
-print("ok", domains.peg.env.__file__)
+print("ok", mprrl.domains.peg.env.__file__)
 """
 
 

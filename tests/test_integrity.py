@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import domains
-from infra import artifacts, config
+from mprrl import domains
+from mprrl.infra import artifacts
+from mprrl import config
 from conftest import ROOT, STAGES, identical, run_stage
 
 
@@ -228,7 +229,7 @@ except ImportError:
     stub["stable_baselines3"].__version__, stub["stable_baselines3"].SAC = "absent", None
     stub["stable_baselines3.common.callbacks"].BaseCallback = object
     sys.modules.update(stub)
-from infra import artifacts
+from mprrl.infra import artifacts
 real = artifacts.fingerprint
 def traced(settings, files=()):
     files = [str(f) for f in files]
@@ -258,7 +259,7 @@ def test_every_script_that_fingerprints_is_traced():
 def test_every_file_a_fingerprint_hashes_exists(tmp_path, script, domain):
     overrides = [f"domain={domain}", f"artifacts_dir={tmp_path}"]
     cfg = config.load("smoke", overrides)
-    for task in domains.domain_tasks(cfg):  # stand-in demos: stages 02 and 03 check them before their fingerprint
+    for task in domains.tasks(cfg):  # stand-in demos: stages 02 and 03 check them before their fingerprint
         for name in (task, f"probe_{task}"):
             artifacts.save_npz(tmp_path / "demos" / f"{name}.npz", x=np.zeros(1))
     case = ["--case", next(iter(cfg.cases))] if script in (STAGES[4], "bench/peer_sb3.py") else []

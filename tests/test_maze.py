@@ -5,10 +5,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from domains.maze import layouts
-from domains.maze import expert as ex
-from infra import config
-from domains.maze.env import ENV_ID, MazeEnv, maze_ids, register_envs
+from mprrl.domains.maze import layouts
+from mprrl.domains.maze import expert as ex
+from mprrl import config
+from mprrl.domains.maze.env import ENV_ID, MazeEnv, maze_ids, register_envs
 
 MAZES = ("A", "B", "C", "T")
 
@@ -231,7 +231,7 @@ def test_gymnasium_ids():
 
 # ---- where the dynamics differ: D's split (domain.py), by replaying (s, a) in each prior maze ----
 def test_split_replays_each_transition_in_every_prior_maze():
-    from domains.maze import domain
+    from mprrl.domains.maze import domain
     c = types.SimpleNamespace(env=cfg())
     priors = ["A", "B", "C"]                        # U1 (cell (2, 4)) open in A only
     at_u1 = [-1.65, 1.0, 2.0, 0.0]                  # 5 cm west of column 4's face, moving east in row 2
@@ -255,7 +255,7 @@ def test_oracle_weights_follow_the_room_boundary(case, west, east):
     """One-hot on the prior whose maze has the target's west wall column while the ball is west of the middle
     room (column 5; its west face at x = 5 - 11/2 = -0.5 m), on the east one from there on, wherever y is; the
     cell the env itself (PointMaze) puts a position in decides the side."""
-    from domains.maze import domain
+    from mprrl.domains.maze import domain
     c = types.SimpleNamespace(env=cfg(), cases=MAZE.cases)
     priors = list(MAZE.cases[case])
     weights_of = domain.oracle_weights(c, case)

@@ -5,8 +5,8 @@ import pytest
 import torch
 from torch.distributions import Independent, Normal, TanhTransform, TransformedDistribution, kl_divergence
 
-from learners import nets
-from infra.artifacts import save_torch
+from mprrl.learners import nets
+from mprrl.infra.artifacts import save_torch
 
 
 def gaussians(*shape, seed=0):

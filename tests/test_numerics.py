@@ -1,4 +1,4 @@
-"""The pinned CPU numerics (infra/numerics.py): in effect in every stage, refused when too late, and the same
+"""The pinned CPU numerics (mprrl/infra/numerics.py): in effect in every stage, refused when too late, and the same
 bytes whichever code path the CPU would choose."""
 import os
 import platform
@@ -9,7 +9,7 @@ import sys
 import pytest
 from conftest import ROOT, STAGES, identical
 
-from infra import numerics
+from mprrl.infra import numerics
 
 x86 = pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="the pins cover x86-64 only")
 UNPINNED = {k: v for k, v in os.environ.items() if k not in numerics.PINS and k != "MPRRL_NUMERICS"}
@@ -23,7 +23,7 @@ def python(code, **env):
 
 @x86
 def test_importing_infra_pins_torch_and_numpy_in_a_fresh_process():
-    rc, out, err = python("import infra, os, torch, numpy; "
+    rc, out, err = python("import mprrl.infra as infra, os, torch, numpy; "
                           "print(torch.backends.cpu.get_cpu_capability(), os.environ['MKL_CBWR'], "
                           "os.environ['OPENBLAS_CORETYPE'])")
     assert rc == 0, err
@@ -32,7 +32,7 @@ def test_importing_infra_pins_torch_and_numpy_in_a_fresh_process():
 
 @x86
 def test_native_mode_leaves_the_libraries_alone():
-    rc, out, err = python("import infra, os; print(infra.numerics.mode(), os.environ.get('MKL_CBWR'))",
+    rc, out, err = python("import mprrl.infra as infra, os; print(infra.numerics.mode(), os.environ.get('MKL_CBWR'))",
                           MPRRL_NUMERICS="native")
     assert (rc, out) == (0, "native None"), err
 
@@ -49,7 +49,7 @@ def test_a_stage_refuses_to_run_when_numpy_loaded_before_the_pins(tmp_path):
 
 @x86
 def test_fingerprints_differ_between_pinned_and_native():
-    code = "import infra.artifacts as a; print(a.fingerprint({'x': 1}))"
+    code = "import mprrl.infra.artifacts as a; print(a.fingerprint({'x': 1}))"
     pinned, native = python(code)[1], python(code, MPRRL_NUMERICS="native")[1]
     assert pinned and native and pinned != native
 
@@ -58,7 +58,7 @@ def test_fingerprints_differ_between_pinned_and_native():
 # default and AVX-512 paths, and ATen's AVX-512 one, each give other bytes than the pins), and a batch of
 # 9x9 inverses through numpy's OpenBLAS (its SkylakeX kernel gives other bytes than Haswell's).
 FIT = """
-import infra, hashlib, numpy as np, torch
+import mprrl.infra as infra, hashlib, numpy as np, torch
 torch.set_num_threads(1); torch.manual_seed(0)
 net = torch.nn.Sequential(torch.nn.Linear(19, 256), torch.nn.ReLU(), torch.nn.Linear(256, 256), torch.nn.Tanh(),
                           torch.nn.Linear(256, 10))

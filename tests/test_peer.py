@@ -9,8 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from infra import artifacts, config
-from domains.peg.env import ENV_ID
+from mprrl.infra import artifacts
+
+from mprrl import config
+from mprrl.domains.peg.env import ENV_ID
 from conftest import ROOT, run_stage
 
 sb3 = pytest.importorskip("stable_baselines3")

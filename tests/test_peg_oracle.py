@@ -1,12 +1,13 @@
-"""The peg's privileged oracle weights (domains/peg/oracle.py) against hand-built tables: the bin of the current raw
+"""The peg's privileged oracle weights (mprrl/domains/peg/oracle.py) against hand-built tables: the bin of the current raw
 yaw picks its best prior, one-hot; uniform where the bin has none or lies outside the measured range."""
 import numpy as np
 import pandas as pd
 import pytest
 
-from domains.peg import oracle
-from domains.peg.env import OBS_DIM, YAW_OFFSET
-from infra import artifacts, config
+from mprrl.domains.peg import oracle
+from mprrl.domains.peg.env import OBS_DIM, YAW_OFFSET
+from mprrl.infra import artifacts
+from mprrl import config
 
 PRIORS = ["circle", "hexagon", "triangle"]
 
@@ -70,7 +71,7 @@ def test_a_yaw_table_of_other_priors_stops_the_oracle_naming_stage_03b(monkeypat
 
 
 def test_g7_weighs_each_bin_by_its_states_and_averages_the_seeds():
-    from domains.peg.yaw_oracle import g7_table
+    from mprrl.domains.peg.yaw_oracle import g7_table
     rows = pd.DataFrame(dict(case="square", method="m", seed=[0, 0, 0, 1], yaw_lo_deg=[0, 15, 60, 0],
                              states=[30, 10, 5, 10], agreement=[0.8, 0.4, np.nan, 0.2]))
     gate = g7_table(rows, 0.5).set_index(["case", "method"])
@@ -81,7 +82,7 @@ def test_g7_weighs_each_bin_by_its_states_and_averages_the_seeds():
 
 
 def test_g7_over_sittings_keeps_earlier_runs_and_replaces_the_ones_measured_again():
-    from domains.peg.yaw_oracle import merged
+    from mprrl.domains.peg.yaw_oracle import merged
     earlier = pd.DataFrame(dict(case="square", method=["a", "a", "b"], seed=[0, 0, 0], yaw_lo_deg=[0, 15, 0],
                                 states=[1, 2, 3], agreement=[0.1, 0.2, 0.3]))
     fresh = pd.DataFrame(dict(case="square", method=["b", "a"], seed=[0, 1], yaw_lo_deg=[0, 0], states=[4, 5],

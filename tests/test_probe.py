@@ -1,4 +1,4 @@
-"""The sweep probe (domains/peg/probe.py): a policy shared by all shapes, so the dynamics discriminator's
+"""The sweep probe (mprrl/domains/peg/probe.py): a policy shared by all shapes, so the dynamics discriminator's
 probe episodes differ only through the contact dynamics; v1 and v2 keep the spiral probe.
 
 How well its episodes tell the shapes apart is measured by stage 03 (metrics.csv), not here.
@@ -6,11 +6,11 @@ How well its episodes tell the shapes apart is measured by stage 03 (metrics.csv
 import numpy as np
 import pytest
 
-from infra import config
-from domains.peg import domain, shapes
-from domains.peg.env import FORCE_Z, PegInHoleEnv
-from domains.peg.expert import ScriptedExpert
-from domains.peg.probe import SweepProbe, triangle_wave
+from mprrl import config
+from mprrl.domains.peg import domain, shapes
+from mprrl.domains.peg.env import FORCE_Z, PegInHoleEnv
+from mprrl.domains.peg.expert import ScriptedExpert
+from mprrl.domains.peg.probe import SweepProbe, triangle_wave
 
 CFG = config.load()
 CONTACT = CFG.discriminator.contact_threshold

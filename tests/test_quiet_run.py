@@ -7,14 +7,16 @@ import textwrap
 
 import pandas as pd
 
-from infra import config, summary
-from infra.quiet import import_quietly
+from mprrl.tools import summary
+
+from mprrl import config
+from mprrl.infra.quiet import import_quietly
 from conftest import ROOT, run_stage
 
 
 def test_importing_the_domains_writes_nothing_to_stderr():
     """pybullet's build-time line and Gymnasium-Robotics' Adroit notice are dropped where the kit imports them."""
-    proc = subprocess.run([sys.executable, "-c", "import domains.peg.domain, domains.maze.domain"], cwd=ROOT,
+    proc = subprocess.run([sys.executable, "-c", "import mprrl.domains.peg.domain, mprrl.domains.maze.domain"], cwd=ROOT,
                           capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr[-2000:]
 

@@ -1,4 +1,4 @@
-"""The run store (infra/run_store.py, results_dir/runs): each finished run's tables and provenance, committed with
+"""The run store (mprrl/infra/run_store.py, results_dir/runs): each finished run's tables and provenance, committed with
 the results. Stage 05 rebuilds its tables from the store alone byte for byte; stage 04 counts a stored run with
 today's fingerprint as done; a stale or altered stored run is told."""
 import datetime
@@ -10,8 +10,13 @@ import pandas as pd
 import pytest
 import torch
 
-from infra import artifacts, cluster, config, numerics, run_store
-from learners import weights
+from mprrl.infra import artifacts, numerics, run_store
+
+from mprrl.tools import cluster
+from mprrl import methods
+
+from mprrl import config
+from mprrl.learners import weights
 from conftest import run_stage
 
 CASE = "hexagon"
@@ -97,25 +102,25 @@ def test_a_stored_run_keeps_what_acting_reads_of_its_checkpoint(tmp_path):
 
 def test_stale_stored_runs_are_told(stage04, tmp_path):
     cfg = config.load(overrides=[f"results_dir={tmp_path}"])
-    assert run_store.stale_runs(cfg, stage04.settings_fingerprint) == []  # an empty store
+    assert run_store.stale_runs(cfg, stage04.settings_fingerprint, methods.RL_METHODS) == []  # an empty store
     src = fake_run(tmp_path / "src")
     for method in ("sac", "spirl"):  # made by today's settings and code
         run_store.store_run(cfg, src, (CASE, method, 0), "f" * 64, stage04.settings_fingerprint(cfg, CASE, method, 0),
                             {}, 1.0)
-    assert run_store.stale_runs(cfg, stage04.settings_fingerprint) == []
+    assert run_store.stale_runs(cfg, stage04.settings_fingerprint, methods.RL_METHODS) == []
     run_store.store_run(cfg, src, (CASE, "bc_sac", 1), "f" * 64, "0" * 64, {}, 1.0)  # other settings or code
     run_store.store_run(cfg, src, ("moon", "sac", 0), "f" * 64, "0" * 64, {}, 1.0)  # no longer a case
-    assert run_store.stale_runs(cfg, stage04.settings_fingerprint) == [
+    assert run_store.stale_runs(cfg, stage04.settings_fingerprint, methods.RL_METHODS) == [
         (f"{CASE}/bc_sac/seed1", "made with other settings or code (settings_code_fingerprint differs)"),
         ("moon/sac/seed0", "not a run of today's params.yaml (case, method or seed unknown)")]
     changed = config.load(overrides=[f"results_dir={tmp_path}", "rl.tau=0.01"])  # a run's own setting
-    assert {name for name, _ in run_store.stale_runs(changed, stage04.settings_fingerprint)} == \
+    assert {name for name, _ in run_store.stale_runs(changed, stage04.settings_fingerprint, methods.RL_METHODS)} == \
            {f"{CASE}/sac/seed0", f"{CASE}/spirl/seed0", f"{CASE}/bc_sac/seed1", "moon/sac/seed0"}
     not_a_run = config.load(overrides=[f"results_dir={tmp_path}", "plots.dpi=50", "rl.seeds=7"])
-    assert len(run_store.stale_runs(not_a_run, stage04.settings_fingerprint)) == 2
+    assert len(run_store.stale_runs(not_a_run, stage04.settings_fingerprint, methods.RL_METHODS)) == 2
     (tmp_path / "runs" / CASE / "sac" / "seed0" / "progress.csv").write_text("episode\n0\n")
     assert (f"{CASE}/sac/seed0", f"{tmp_path}/runs/{CASE}/sac/seed0/progress.csv: missing or does not match its "
-            f"digest in provenance.json") in run_store.stale_runs(cfg, stage04.settings_fingerprint)
+            f"digest in provenance.json") in run_store.stale_runs(cfg, stage04.settings_fingerprint, methods.RL_METHODS)
 
 
 # ---- stage 04: a stored run with today's fingerprint is done ----
@@ -188,8 +193,8 @@ def test_stage05_rebuilds_the_tables_from_the_store_alone(smoke_chain, tmp_path)
     # keeps no critic) and the oracle weights' (they read the yaw table of stage 03b, not in the input store)
     acting = lambda folder: pd.read_csv(folder / "results/rollouts.csv").set_index(["case", "method"])
     from_checkpoints, from_store = acting(art_only), acting(store_only)
-    critic = [m for m in config.load("smoke").rl.methods if config.METHODS[m]["weights"] in weights.CRITIC_RULES
-              and config.METHODS[m]["start"] == "weighted_prior"]
+    critic = [m for m in config.load("smoke").rl.methods if methods.METHODS[m].weights in weights.CRITIC_RULES
+              and methods.METHODS[m].start == "weighted_prior"]
     assert len(critic) == 2 and all(f"rollout of {CASE}/{m} skipped: its weight rule is restored with the run's "
                                     "critic" in proc.stderr for m in critic)
     assert f"rollout of {CASE}/mprrl_oracle_w_wps skipped: no {store_only}/gates/{CASE}/yaw_oracle.csv (made by " \

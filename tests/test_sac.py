@@ -1,6 +1,6 @@
-"""learners/sac.py: the regularisers (pi*, c and the identity against torch.distributions), losses by
+"""mprrl/learners/sac.py: the regularisers (pi*, c and the identity against torch.distributions), losses by
 hand on tiny tensors, the replay buffer, the batched twin critic against separate MLPs, Polyak, and
-the fast update (hand-written backward, learners/fastmlp.py) against a plain reference written here:
+the fast update (hand-written backward, mprrl/learners/fastmlp.py) against a plain reference written here:
 autograd through nn.Linear layers with the textbook losses, three separate Adam steps."""
 import copy
 import math
@@ -9,7 +9,7 @@ import pytest
 import torch
 from torch.distributions import Independent, Normal, TanhTransform, kl_divergence
 
-from learners import fastmlp, nets, sac
+from mprrl.learners import fastmlp, nets, sac
 
 
 def normal(mean, log_std):
@@ -653,7 +653,7 @@ def test_flat_sac_update_from_the_buffer_moves_every_network():
 
 
 def test_flat_actor_size_equals_bc_policy_size_in_every_profile():
-    from infra import config
+    from mprrl import config
     for profile in ["default", "smoke"]:
         cfg = config.load(profile)
         assert cfg.rl.actor_hidden == cfg.skills.bc_hidden, profile  # bc_sac loads the BC weights unchanged

@@ -10,10 +10,10 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from infra import config
-from domains.peg import shapes, sim
-from domains.peg.env import PegInHoleEnv
-from domains.peg.expert import ScriptedExpert, nearest_symmetric_yaw
+from mprrl import config
+from mprrl.domains.peg import shapes, sim
+from mprrl.domains.peg.env import PegInHoleEnv
+from mprrl.domains.peg.expert import ScriptedExpert, nearest_symmetric_yaw
 
 CFG = config.load()
 PRESS = np.array([0, 0, -1, 0, 1, 1, 1, 1], np.float32)    # push down, maximum stiffness
@@ -317,7 +317,7 @@ def test_wrist_force_reading_matches_contact_forces(envs):
 # Until issue 9 every physics step read the tip pose by forward kinematics and computed the exact
 # pose error to the interpolated setpoint (J and M were held for the control step, as now). That
 # computation is kept here, written with impedance_torque and the general orientation_error, to bound
-# what the once-per-control-step linearisation (domains/peg/sim.py: control_terms) changes.
+# what the once-per-control-step linearisation (mprrl/domains/peg/sim.py: control_terms) changes.
 def _clamped(s, target_pos, target_yaw):
     w = CFG.env.workspace_yaw
     return np.clip(target_pos, s.ws_low, s.ws_high), min(max(float(target_yaw), -w), w)

@@ -5,9 +5,9 @@ import shutil
 import numpy as np
 import pandas as pd
 
-from infra import config
-from infra.artifacts import load_npz
-from domains.peg.shapes import SHAPES
+from mprrl import config
+from mprrl.infra.artifacts import load_npz
+from mprrl.domains.peg.shapes import SHAPES
 from conftest import run_stage
 
 SMOKE = config.load("smoke")

@@ -9,12 +9,13 @@ import pandas as pd
 import pytest
 import torch
 
-import domains
-from infra import artifacts, config
-from learners import nets, skill_fit
-from infra.artifacts import load_npz
-from learners.demo_data import split_episodes
-from learners.weights import next_skill_weights
+from mprrl import domains
+from mprrl.infra import artifacts
+from mprrl import config
+from mprrl.learners import nets, skill_fit
+from mprrl.infra.artifacts import load_npz
+from mprrl.learners.demo_data import split_episodes
+from mprrl.learners.weights import next_skill_weights
 from conftest import identical, poison_demos, run_stage
 
 CFG = config.load("smoke")
@@ -99,7 +100,7 @@ def test_prior_fit_is_measured_on_training_and_held_out_episodes(smoke):
         for shape in shapes:
             demo = load_npz(smoke / "demos" / f"{shape}.npz")
             train_eps, held_eps = split_episodes(demo, CFG.skills.held_out_fraction, CFG.seed, shape,
-                                               domains.domain_tasks(CFG))
+                                               domains.tasks(CFG))
             rows = fit[(fit["prior"] == shape) & (fit["task"] == shape)]
             held, train = set(rows[rows.split == "held"]["episode"]), set(rows[rows.split == "train"]["episode"])
             assert held and train and not held & train

@@ -15,9 +15,12 @@ import pandas as pd
 import pytest
 import torch
 
-import domains
-from infra import artifacts, cluster, config
-from learners import nets, rollout
+from mprrl import domains
+from mprrl import methods as registry
+from mprrl.infra import artifacts
+from mprrl.tools import cluster
+from mprrl import config
+from mprrl.learners import nets, rollout
 from conftest import ROOT, isolated_artifacts, run_stage, stage04
 
 CASE = "hexagon"  # one case keeps the suite fast; --list-runs covers both
@@ -57,7 +60,7 @@ ALLOWED = {
     "mprrl_critic_w_wps": [SKILLS, YAW_TABLE],
     "aspire_wps": [SKILLS, YAW_TABLE],
 }
-WPS = [m for m in METHODS if config.METHODS[m]["start"] == "weighted_prior"]  # log kl_weighted_prior too
+WPS = [m for m in METHODS if registry.METHODS[m].start == "weighted_prior"]  # log kl_weighted_prior too
 def progress_columns(method):
     """progress.csv's columns before the learner's: the weights (NaN but per-task) and, the peg having oracle weights,
     their agreement with the oracle's (NaN but per-task); the weighted-prior start its distance to pi*."""
@@ -68,7 +71,7 @@ LEARNER_COLUMNS = {"skill": ["critic_loss", "q", "actor_loss", "divergence", "fl
 
 
 def test_the_smoke_grids_are_every_method():
-    assert sorted(METHODS) == sorted(config.RL_METHODS) == sorted(ALLOWED)
+    assert sorted(METHODS) == sorted(registry.RL_METHODS) == sorted(ALLOWED)
     assert config.load("smoke", ["domain=maze"]).rl.methods == METHODS
 
 
@@ -101,8 +104,8 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
     for name in ["progress.csv", "eval.csv", "config.yaml", "checkpoint.pt", "summary.json"]:
         assert (run / name).exists(), name
     progress = pd.read_csv(run / "progress.csv")
-    learner = config.METHODS[method]["learner"]
-    learns = config.METHODS[method]["weights"] == "aspire"  # the weight module's own loss and lambda_t
+    learner = registry.METHODS[method].learner
+    learns = registry.METHODS[method].weights == "aspire"  # the weight module's own loss and lambda_t
     assert list(progress.columns) == progress_columns(method) + LEARNER_COLUMNS[learner] + \
         (["weight_loss", "weight_lambda"] if learns else [])
     updated = progress["episode"] >= 1  # smoke: warm-up 1 episode, then updates in every episode
@@ -115,7 +118,7 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
     assert progress.loc[~updated, LEARNER_COLUMNS[learner]].isna().all().all()
     if learner == "skill":
         assert (progress.loc[updated, "floor"] >= -1e-5).all()
-        if config.METHODS[method]["priors"] != "per_task":  # one prior: no floor
+        if registry.METHODS[method].priors != "per_task":  # one prior: no floor
             np.testing.assert_allclose(progress.loc[updated, "floor"], 0.0, atol=1e-5)
     summary = json.loads((run / "summary.json").read_text())
     assert len(progress) == summary["episodes"] > 0
@@ -128,7 +131,7 @@ def test_every_method_runs_with_only_its_allowed_artifacts(method_runs, method):
     assert len(evals) >= 1 and evals["eval_success_rate"].between(0, 1).all()
     assert summary["final_eval_success_rate"] == evals["eval_success_rate"].iloc[-1]
     w = progress[[f"w_{s}" for s in PRIORS]]
-    if config.METHODS[method]["priors"] == "per_task":
+    if registry.METHODS[method].priors == "per_task":
         np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-5)
         assert progress["kl"].notna().all() and progress["w_oracle_agreement"].between(0, 1).all()
     else:
@@ -173,16 +176,16 @@ def test_stage05s_actor_of_the_weighted_prior_start_is_stage04s_evaluation(metho
     run = method_runs[method]
     cfg = config.load("smoke", [f"artifacts_dir={run.parents[3]}"])
     skill_model = nets.load_skill_model(run.parents[3] / SKILLS)
-    act = rollout.deterministic_actor(rollout.load_checkpoint(run / "checkpoint.pt"), method, skill_model,
-                                      domains.weighted_prior_rule(cfg, CASE, method))
+    act = rollout.deterministic_actor(rollout.load_checkpoint(run / "checkpoint.pt"), METHODS[method], skill_model,
+                                      registry.weighted_prior_rule(cfg, CASE, method))
     env = domains.get(cfg.domain).make_env(CASE, cfg.env)
     ep = rollout.episode(env, act, artifacts.eval_reset_seeds(cfg.seed, 1)[0])
     last = pd.read_csv(run / "eval.csv").iloc[-1]
     assert ep["return"] == pytest.approx(last["eval_return"], abs=1e-9) and ep["success"] == last["eval_success_rate"]
-    assert domains.weighted_prior_rule(cfg, CASE, "mprrl_adaptive") is None  # a prior-copy start needs no weights
+    assert registry.weighted_prior_rule(cfg, CASE, "mprrl_adaptive") is None  # a prior-copy start needs no weights
 
 
-@pytest.mark.parametrize("method", [m for m in METHODS if config.METHODS[m]["weights"]])
+@pytest.mark.parametrize("method", [m for m in METHODS if registry.METHODS[m].weights])
 def test_weights_stored_in_replay(method_runs, method):
     """Every stored weight vector sums to 1; hardmax is one-hot (uniform only at an episode's start)."""
     buf = torch.load(method_runs[method] / "checkpoint.pt", weights_only=False)["buffer"]["data"]
@@ -192,12 +195,12 @@ def test_weights_stored_in_replay(method_runs, method):
     np.testing.assert_allclose(next_w.sum(1), 1.0, atol=1e-5)
     is_uniform = lambda x: np.all(np.abs(x - 1 / 3) < 1e-6, axis=1)
     is_onehot = lambda x: np.all((np.abs(x) < 1e-6) | (np.abs(x - 1) < 1e-6), axis=1) & (np.abs(x.sum(1) - 1) < 1e-6)
-    if config.METHODS[method]["weights"] == "hardmax":
+    if registry.METHODS[method].weights == "hardmax":
         assert is_onehot(next_w).all()
         assert (is_onehot(w) | is_uniform(w)).all() and is_onehot(w).any()
-    elif config.METHODS[method]["weights"] == "uniform":
+    elif registry.METHODS[method].weights == "uniform":
         assert is_uniform(w).all() and is_uniform(next_w).all()
-    elif config.METHODS[method]["weights"] == "oracle":  # the yaw table's choice at each stored state
+    elif registry.METHODS[method].weights == "oracle":  # the yaw table's choice at each stored state
         cfg = config.load("smoke", [f"artifacts_dir={method_runs[method].parents[3]}"])
         weights_of = domains.get("peg").oracle_weights(cfg, CASE)
         np.testing.assert_array_equal(next_w, np.stack([weights_of(o) for o in buf["next_obs"].numpy()]))
@@ -233,9 +236,9 @@ def patched_stage04(patch, art, *args):
 def test_a_privileged_or_unknown_weight_rule_is_a_config_error_and_writes_nothing(tmp_path):
     """In a domain without oracle_weights (the peg with its hook taken out), mprrl_oracle_w stops with exit 2 (from
     --method or rl.methods, and on --list-runs) before anything is written; so does a method whose weight rule
-    learners/weights.py lacks."""
+    mprrl/learners/weights.py lacks."""
     art = tmp_path / "art"
-    no_oracle = ("import domains.peg.domain as d, domains.peg.schema as s; del d.oracle_weights, d.oracle_inputs; "
+    no_oracle = ("import mprrl.domains.peg.domain as d, mprrl.domains.peg.schema as s; del d.oracle_weights, d.oracle_inputs; "
                  "s.ORACLE_WEIGHTS = False")
     for extra in [["--case", CASE, "--method", "mprrl_oracle_w"], ["rl.methods=[mprrl_adaptive, mprrl_oracle_w]"],
                   ["--list-runs", "--method", "mprrl_oracle_w"]]:
@@ -244,7 +247,8 @@ def test_a_privileged_or_unknown_weight_rule_is_a_config_error_and_writes_nothin
         assert "config error" in proc.stderr and "oracle" in proc.stderr and "peg" in proc.stderr
         assert not art.exists()
     # an unknown rule: a method whose spec names one (patched into METHODS before the stage runs)
-    proc = patched_stage04("from infra import config; config.METHODS['mprrl_bayes_w']['weights'] = 'bayse'", art,
+    proc = patched_stage04("import dataclasses; from mprrl.methods import METHODS as M; "
+                           "M['mprrl_bayes_w'] = dataclasses.replace(M['mprrl_bayes_w'], weights='bayse')", art,
                            "--case", CASE, "--method", "mprrl_bayes_w")
     assert proc.returncode == 2, proc.stderr
     assert "config error" in proc.stderr and "unknown weight rule 'bayse'" in proc.stderr
@@ -390,7 +394,7 @@ def test_resume_with_the_maze_oracle_weights_equals_uninterrupted_run(maze_resum
 def test_a_learning_rules_batches_get_todays_weights_and_the_papers_keep_theirs():
     """stage 04's replay_batch: with a learning rule a batch's w and next_w are the rule's w(s), w(s') now; without
     one the stored weights; the same rows either way (one draw of torch's RNG)."""
-    from learners import sac, weights
+    from mprrl.learners import sac, weights
     stage = cluster.load_stage()
     disc = nets.Discriminator(4, 2, 3, [8])
     rule = weights.make_rule("evidence", 3, discriminator=disc, net=weights.net_settings(

@@ -1,6 +1,6 @@
 """Stage 05 on a synthetic artifacts dir: figures, tables, missing runs, and the plotted numbers
 recomputed independently from the progress CSVs; the uncertainty columns (IQM, P(improvement)) against
-scipy's trim_mean; the peg's own figures (domains/peg/figures.py) on a tiny skill model."""
+scipy's trim_mean; the peg's own figures (mprrl/domains/peg/figures.py) on a tiny skill model."""
 import importlib
 import itertools
 import json
@@ -12,7 +12,10 @@ import pandas as pd
 import pytest
 from scipy.stats import trim_mean
 
-from infra import artifacts, config
+from mprrl.infra import artifacts
+from mprrl import methods as registry
+
+from mprrl import config
 from conftest import run_stage
 
 stage05_module = importlib.import_module("05_eval_plots")  # tests/conftest.py puts the repo root on sys.path
@@ -45,9 +48,9 @@ def write_run(run_dir, case, method, seed, complete=True):
                              "success": success.astype(bool), "insertion_depth": 0.025 * success})
     weights = rng.dirichlet(np.ones(len(CASES[case])), EPISODES)  # varying, so a mean is checked
     for i, shape in enumerate(CASES[case]):
-        progress[f"w_{shape}"] = weights[:, i] if config.METHODS[method]["priors"] == "per_task" else np.nan
+        progress[f"w_{shape}"] = weights[:, i] if registry.METHODS[method].priors == "per_task" else np.nan
     progress["alpha"] = rng.uniform(0.05, 10.0, EPISODES)
-    skill = config.METHODS[method]["learner"] == "skill"
+    skill = registry.METHODS[method].learner == "skill"
     progress["kl"] = rng.uniform(0.0, 20.0, EPISODES) if skill else np.nan
     for key in ("critic_loss", "q", "actor_loss") + (("divergence", "floor") if skill else ("entropy",)):
         progress[key] = rng.uniform(0.0, 9.0, EPISODES)
@@ -237,7 +240,7 @@ def test_every_method_gets_its_own_style():
     """Each method of the kit, the peer and any unknown mprrl_* row: a colour of its own (never black), and a
     product-prior (`_pp`) row a dash-dot line with a hollow marker of its weighting's shape."""
     unknown = ["mprrl_adaptive_new", "mprrl_hardmax_new_pp", "mprrl_other"]
-    methods = list(config.METHODS) + [stage05_module.PEER] + unknown
+    methods = list(METHODS) + [stage05_module.PEER] + unknown
     styles = stage05_module.style_of(methods)
     colours = [matplotlib.colors.to_hex(styles[m]["color"]) for m in methods]
     assert len(set(colours)) == len(methods) and "#000000" not in colours
@@ -333,7 +336,7 @@ def test_no_runs_fails_naming_stage04(tmp_path):
 
 def test_corrupt_checkpoint_fails_naming_the_run_and_writes_nothing(tmp_path):
     """05 reads complete runs' checkpoints (videos, weights): a truncated one is found before any write."""
-    from infra import artifacts
+    from mprrl.infra import artifacts
     run = tmp_path / "rl" / "hexagon" / "spirl" / "seed1"
     write_run(run, "hexagon", "spirl", 1)
     artifacts.save_torch_checked(run / "checkpoint.pt", {"agent": {}})
@@ -346,10 +349,10 @@ def test_corrupt_checkpoint_fails_naming_the_run_and_writes_nothing(tmp_path):
 
 
 def test_product_prior_minimises_the_weighted_kl():
-    """The waypoint figure's multi-prior (learners/sac.product_prior) is argmin_q sum_i w_i KL(q || p_i)."""
+    """The waypoint figure's multi-prior (mprrl/learners/sac.product_prior) is argmin_q sum_i w_i KL(q || p_i)."""
     import torch
-    from learners.nets import gaussian_kl
-    from learners.sac import product_prior
+    from mprrl.learners.nets import gaussian_kl
+    from mprrl.learners.sac import product_prior
     torch.manual_seed(0)
     means, log_stds = torch.randn(3, 4, 10), 0.5 * torch.randn(3, 4, 10)
     weights = torch.tensor([0.2, 0.5, 0.3])
@@ -371,14 +374,14 @@ def test_product_prior_minimises_the_weighted_kl():
 
 
 def test_peg_figures(tmp_path):
-    """domains/peg/figures.results (the peg's `results`): the waypoint figure and the weights against
+    """mprrl/domains/peg/figures.results (the peg's `results`): the waypoint figure and the weights against
     yaw misalignment, from a tiny skill model in the loader's format and a fake adaptive checkpoint on
     the real env."""
     import torch
-    from infra import artifacts
-    from learners import nets
-    from domains.peg import figures
-    from domains.peg.env import OBS_DIM, OBS_SCALE, PegInHoleEnv
+    from mprrl.infra import artifacts
+    from mprrl.learners import nets
+    from mprrl.domains.peg import figures
+    from mprrl.domains.peg.env import OBS_DIM, OBS_SCALE, PegInHoleEnv
     case = "hexagon"
     prior_shapes = CASES[case]
     torch.manual_seed(0)
@@ -443,7 +446,7 @@ def waypoint_points(case, yaw_turns, xyz_offsets_mm):
 def test_waypoints_show_yaw_first_and_one_path_where_the_sources_agree(monkeypatch, tmp_path):
     """The sources' xyz agree (as the peg's decoded skills do, within 0.4 mm): the top view and the height draw
     one path; the yaw comes first, each source's turn in the legend. Where they differ, one path a source."""
-    from domains.peg import figures
+    from mprrl.domains.peg import figures
     case, turns = "square", {"circle": -3.6, "hexagon": 13.1, "multi-prior (uniform w)": 6.2}
     cfg = config.load(overrides={"cases": {case: CASES[case]}})
     drawn = captured_figures(monkeypatch, figures)
@@ -478,7 +481,7 @@ def test_diagnostics_recomputed_from_progress_csvs(stage05):
         critic = [np.nanmean(p.critic_loss.to_numpy()[-FINAL:]) for p in progress]
         assert row.final_critic_loss_mean == pytest.approx(np.mean(critic))
         for shape in CASES[case]:
-            expected = np.mean([p[f"w_{shape}"].mean() for p in progress]) if config.METHODS[method]["priors"] == "per_task" else np.nan
+            expected = np.mean([p[f"w_{shape}"].mean() for p in progress]) if registry.METHODS[method].priors == "per_task" else np.nan
             np.testing.assert_allclose(row[f"w_{shape}"], expected, rtol=1e-9)
     assert "| method | alpha | D | floor c | weighted KL | Q |" in (results / "results.md").read_text()
 
@@ -523,7 +526,7 @@ def test_rollout_gifs_on_the_smoke_chain(smoke_chain):
     """Per case one animated GIF, a panel per method, a frame every plots.video_every steps and the last;
     each rollout is stage 04's final evaluation episode (smoke: one evaluation episode, the first seed)."""
     from PIL import Image
-    from infra import artifacts
+    from mprrl.infra import artifacts
     cfg = config.load("smoke")
     assert cfg.rl.eval_episodes == 1  # so the run's last eval_return is the return of this one episode
     results = smoke_chain.upto(5) / "results"

@@ -1,4 +1,4 @@
-"""learners/stats.py against references that are not rliable: scipy's trim_mean and hand-computed IQMs,
+"""mprrl/learners/stats.py against references that are not rliable: scipy's trim_mean and hand-computed IQMs,
 a double loop for P(X > Y), a hand-written bootstrap for the intervals; plus seeding and small n."""
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.stats import trim_mean
 
-from learners.stats import (decides, improvement_table, iqm_table, iqm_with_ci, probability_of_improvement,
+from mprrl.learners.stats import (decides, improvement_table, iqm_table, iqm_with_ci, probability_of_improvement,
                             verdict)
 
 REPS = 300

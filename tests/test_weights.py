@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from learners import nets, weights
-from learners.weights import MODES, RULES, make_rule, next_skill_weights, task_weights, uniform_weights
+from mprrl.learners import nets, weights
+from mprrl.learners.weights import MODES, RULES, make_rule, next_skill_weights, task_weights, uniform_weights
 
 
 class FixedLogits(torch.nn.Module):
@@ -165,7 +165,7 @@ def test_bayes_filter_with_no_floor_and_no_decay_is_the_product_of_the_softmaxes
 
 def test_rule_state_round_trips_through_a_checkpoint(tmp_path):
     """A rule restored from its state_dict (saved and loaded as stage 04 saves checkpoints) goes on identically."""
-    from infra import artifacts
+    from mprrl.infra import artifacts
     disc = FixedLogits([[0.5, -0.2, 0.1]] * 3)
     make = lambda: make_rule("bayes", 3, discriminator=disc, bayes_decay=0.9, bayes_floor=0.05)
     rule, obs, act = make(), np.zeros((3, 4), np.float32), np.zeros((3, 2), np.float32)
@@ -273,7 +273,7 @@ def test_a_learning_rule_reads_the_domains_features_and_leaves_the_global_rng_al
 @pytest.mark.parametrize("kind", weights.LEARNING_RULES)
 def test_a_learning_rules_state_round_trips_through_a_checkpoint(tmp_path, kind):
     """Net, Adam, its RNG, the data and the running episode: a restored rule goes on with the same numbers."""
-    from infra import artifacts
+    from mprrl.infra import artifacts
     disc, rng = FixedLogits(np.random.default_rng(1).normal(size=(10, 3))), np.random.default_rng(0)
     rule = net_rule(kind, disc)
     skills = [random_skill(rng) for _ in range(4)]
@@ -297,7 +297,7 @@ def test_a_learning_rules_state_round_trips_through_a_checkpoint(tmp_path, kind)
 
 # ---- weights read from the agent's critic (CRITIC_RULES) ----
 def tiny_critic(obs_dim=4, nz=2, seed=0):
-    from learners import sac
+    from mprrl.learners import sac
     torch.manual_seed(seed)
     return sac.TwinQ(obs_dim, nz, [8], in_scale=torch.full((obs_dim,), 2.0))
 
@@ -384,7 +384,7 @@ def test_aspire_moves_its_weights_towards_the_prior_the_critic_values_and_leaves
 
 @pytest.mark.parametrize("kind", weights.CRITIC_RULES)
 def test_a_critic_rules_state_round_trips_through_a_checkpoint(tmp_path, kind):
-    from infra import artifacts
+    from mprrl.infra import artifacts
     rng, critic = np.random.default_rng(3), tiny_critic()
     rule = aspire_rule() if kind == "aspire" else make_rule("critic", 3, critic_temperature=1.0)
     rule.attach(critic, lambda obs: torch.zeros(3, 2))

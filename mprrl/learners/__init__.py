@@ -1,0 +1,1 @@
+from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
