@@ -11,7 +11,6 @@ Every key is declared below (shared) or in its domain's schema.py with its type 
 reads and checks them is mprrl/infra/config.py. This module imports nothing heavy: a stage resolves its config
 before it imports torch or a simulator, so a bad override fails in about a second.
 """
-import math
 
 from mprrl import domains
 from mprrl.infra.config import (PARAMS_PATH, ROOT, Bool, Cases, Choice, Config, ConfigError, Float,  # noqa: F401

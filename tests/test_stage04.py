@@ -176,7 +176,7 @@ def test_stage05s_actor_of_the_weighted_prior_start_is_stage04s_evaluation(metho
     run = method_runs[method]
     cfg = config.load("smoke", [f"artifacts_dir={run.parents[3]}"])
     skill_model = nets.load_skill_model(run.parents[3] / SKILLS)
-    act = rollout.deterministic_actor(rollout.load_checkpoint(run / "checkpoint.pt"), METHODS[method], skill_model,
+    act = rollout.deterministic_actor(rollout.load_checkpoint(run / "checkpoint.pt"), registry.METHODS[method], skill_model,
                                       registry.weighted_prior_rule(cfg, CASE, method))
     env = domains.get(cfg.domain).make_env(CASE, cfg.env)
     ep = rollout.episode(env, act, artifacts.eval_reset_seeds(cfg.seed, 1)[0])

@@ -34,7 +34,7 @@ from mprrl.domains.peg import figures, oracle
 from mprrl.domains.peg.env import YAW_OFFSET
 from mprrl.infra import artifacts
 from mprrl import config
-from mprrl.methods import METHODS
+from mprrl.methods import METHODS, method_rule
 from mprrl.learners import nets, rollout, weights
 
 def case_rows(cfg, case, reset_seeds):
@@ -56,7 +56,7 @@ def trained_rule(cfg, case, method, checkpoint):
     None (the replay buffer's stored weights are the ones it trained with)."""
     if METHODS[method].weights not in weights.FRESH_RULES:
         return None
-    return rollout.restore_rule(checkpoint, methods.method_rule(cfg, case, method)[1])
+    return rollout.restore_rule(checkpoint, method_rule(cfg, case, method)[1])
 
 
 def run_weight_rows(cfg, case, method, run_dir, best):
