@@ -210,7 +210,7 @@ def main():
                          "(made by 04_train_mprrl.py domain=maze --method <row>_wps)")
     if args.figures:
         for case in panels:  # the privileged oracle's panel first: the others are read beside it
-            order = sorted(panels[case], key=lambda p: (METHODS[p[0]]["weights"] != "oracle", p[0]))
+            order = sorted(panels[case], key=lambda p: (METHODS[p[0]].weights != "oracle", p[0]))
             weights_along(cfg, case, order, args.figures)
             if case in maps:
                 weight_map(cfg, case, maps[case], skill_models[methods.skill_model_path(cfg, case, maps[case][0][0])],
