@@ -59,7 +59,8 @@ import time
 from pathlib import Path
 
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
-from mprrl.methods import METHODS, RL_METHODS, alpha_bound, weight_rule
+from mprrl.methods import (METHODS, RL_METHODS, alpha_bound, diagnostic_inputs, method_inputs,
+                           oracle_diagnostic, weight_rule)
 import numpy as np
 import pandas as pd
 import torch
@@ -135,20 +136,6 @@ def config_error(message):
 
 
 # ---- what each method loads (and only that: SPEC section 1's data-use table) ----
-def method_inputs(cfg, case, method):
-    """The artifact files a method reads."""
-    spec, skills = METHODS[method], Path(cfg.artifacts_dir) / "skills"
-    if spec.learner == "flat":
-        return [skills / case / "bc_policy.pt"] if method == "bc_sac" else []
-    if spec.priors == "oracle":
-        return [skills / f"oracle_{case}" / "skill_model.pt"]
-    disc = [artifacts.discriminator_path(cfg, case, spec.discriminator)] if spec.discriminator else []
-    domain = domains.get(cfg.domain)
-    reads_oracle = spec.weights == "oracle" or oracle_diagnostic(domain, method)
-    oracle = domain.oracle_inputs(cfg, case) if reads_oracle and hasattr(domain, "oracle_inputs") else []
-    return [skills / case / "skill_model.pt"] + disc + oracle  # oracle: e.g. the peg's yaw table (stage 03b)
-
-
 def run_settings(cfg, case, method, k):
     """What a run's numbers depend on besides its input models: (settings, code files).
 
@@ -173,28 +160,28 @@ def run_settings(cfg, case, method, k):
     return settings, code + domain.CODE["env"] + list(dict.fromkeys(oracle + features))
 
 
-def oracle_diagnostic(domain, method):
-    """progress.csv's w_oracle_agreement is logged for this method: one prior per task, on a domain with oracle_weights
-    (G7's measurement of the weights on the agent's own states; the oracle is read for it only)."""
-    return METHODS[method].priors == "per_task" and hasattr(domain, "oracle_weights")
-
-
 def settings_fingerprint(cfg, case, method, k):
     """The settings-and-code half of a run's fingerprint: computable without artifacts (the run store keeps it,
     so a checkout without the models can still tell a stale stored run)."""
     return artifacts.fingerprint(*run_settings(cfg, case, method, k))
 
 
+def run_inputs(cfg, case, method):
+    """The files a run reads: the method's inputs (each must exist), and those of its diagnostics that do."""
+    optional = [p for p in diagnostic_inputs(cfg, case, method) if Path(p).exists()]
+    return [artifacts.require(p) for p in method_inputs(cfg, case, method)] + optional
+
+
 def run_fingerprint(cfg, case, method, k):
     """Hash of what a run's numbers depend on: settings, the models it reads, the code."""
     settings, code = run_settings(cfg, case, method, k)
-    return artifacts.fingerprint(settings, code + [artifacts.require(p) for p in method_inputs(cfg, case, method)])
+    return artifacts.fingerprint(settings, code + run_inputs(cfg, case, method))
 
 
 def input_digests(cfg, case, method):
     """{path under artifacts_dir: SHA-256} of the models a run reads (for its provenance)."""
     return {str(p.relative_to(cfg.artifacts_dir)): run_store.sha256(p.read_bytes())
-            for p in method_inputs(cfg, case, method)}
+            for p in run_inputs(cfg, case, method)}
 
 
 def load_method(cfg, case, method):
@@ -436,7 +423,11 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
         models["rule"] = weight_rule(cfg, case, method, len(models["priors"]), models.get("discriminator"),
                                              seed=artifacts.derive_seed(cfg.seed, k, "weight_net"))
     if oracle_diagnostic(domain, method):  # G7's diagnostic only (None if the case has no oracle weights)
-        models["oracle_diagnostic"] = domain.oracle_weights(cfg, case)
+        missing = [str(p) for p in diagnostic_inputs(cfg, case, method) if not Path(p).exists()]
+        if missing:
+            print(f"[{case}/{method}/seed{k}] w_oracle_agreement is logged as missing: its oracle table "
+                  f"{', '.join(missing)} is absent (made by 03b_check_gates.py, make gates); the run acts the same")
+        models["oracle_diagnostic"] = None if missing else domain.oracle_weights(cfg, case)
     if summary_path.exists():  # forced, or made with other settings, models or code (or a file of it is corrupt):
         # start afresh, only now that every input has loaded (summary first, so no stale target)
         summary_path.unlink()

@@ -119,6 +119,42 @@ def alpha_bound(rl, method):
     return min([math.inf] + [b for b in bounds if b is not None])
 
 
+# ---- the artifacts a method reads ----
+def oracle_diagnostic(domain, method):
+    """progress.csv's w_oracle_agreement is logged for this method: one prior per task, on a domain with
+    oracle_weights (G7's measurement of the weights on the agent's own states; the oracle is read for it only)."""
+    return METHODS[method].priors == "per_task" and hasattr(domain, "oracle_weights")
+
+
+def rule_inputs(cfg, case, method):
+    """The files a method's weight rule reads to act: its discriminator, and the domain's oracle tables for the
+    privileged oracle rule (e.g. the peg's yaw table, stage 03b's)."""
+    from mprrl.infra import artifacts
+    spec, domain = METHODS[method], domains.get(cfg.domain)
+    disc = [artifacts.discriminator_path(cfg, case, spec.discriminator)] if spec.discriminator else []
+    reads_oracle = spec.weights == "oracle" and hasattr(domain, "oracle_inputs")
+    return disc + (domain.oracle_inputs(cfg, case) if reads_oracle else [])
+
+
+def method_inputs(cfg, case, method):
+    """The artifact files a method needs to act and learn: a run without one of them does not start."""
+    spec, skills = METHODS[method], Path(cfg.artifacts_dir) / "skills"
+    if spec.learner == "flat":
+        return [skills / case / "bc_policy.pt"] if method == "bc_sac" else []
+    if spec.priors == "oracle":
+        return [skills / f"oracle_{case}" / "skill_model.pt"]
+    return [skills / case / "skill_model.pt"] + rule_inputs(cfg, case, method)
+
+
+def diagnostic_inputs(cfg, case, method):
+    """The files only a logged diagnostic reads (the oracle's tables behind w_oracle_agreement), beyond
+    method_inputs: optional, a run without them logs the diagnostic as missing and acts the same."""
+    domain = domains.get(cfg.domain)
+    if METHODS[method].weights == "oracle" or not oracle_diagnostic(domain, method):
+        return []
+    return domain.oracle_inputs(cfg, case) if hasattr(domain, "oracle_inputs") else []
+
+
 def skill_model_path(cfg, case, method):
     """The skill model whose decoder a skill-space method acts through (as stage 04's method_inputs)."""
     folder = f"oracle_{case}" if METHODS[method].priors == "oracle" else case

@@ -1,7 +1,6 @@
 """Stage 05 on a synthetic artifacts dir: figures, tables, missing runs, and the plotted numbers
 recomputed independently from the progress CSVs; the uncertainty columns (IQM, P(improvement)) against
 scipy's trim_mean; the peg's own figures (mprrl/domains/peg/figures.py) on a tiny skill model."""
-import importlib
 import itertools
 import json
 
@@ -18,7 +17,8 @@ from mprrl import methods as registry
 from mprrl import config
 from conftest import run_stage
 
-stage05_module = importlib.import_module("05_eval_plots")  # tests/conftest.py puts the repo root on sys.path
+import mprrl.report.curves, mprrl.report.markdown, mprrl.report.runs, mprrl.report.style, mprrl.report.tables
+from mprrl import report
 
 EPISODES, SMOOTH, FINAL, REPS = 40, 5, 8, 200  # REPS: bootstrap resamples, few so the tests stay quick
 CFG = config.load()
@@ -174,7 +174,7 @@ def fake_runs(per_seed_evals):
             episodes = 10 * np.arange(1, len(rates) + 1) - 1
             progress = pd.DataFrame({"episode": np.arange(episodes[-1] + 1), "return": -1.0, "success": False})
             evals = pd.DataFrame({"episode": episodes, "eval_success_rate": rates, "eval_return": -1.0})
-            runs[method].append(stage05_module.Run(seed, None, progress, evals))
+            runs[method].append(report.runs.Run(seed, None, progress, evals))
     return runs
 
 
@@ -189,16 +189,16 @@ def test_iqm_and_improvement_on_eight_fake_seeds():
                                  "cases": {case: CASES[case]}, "plots.bootstrap_reps": REPS,
                                  "plots.improvement_references": ["mprrl_adaptive"]})
     runs = {(case, m): r for m, r in by_method.items()}
-    curves = {"training": stage05_module.training_curves(cfg, runs),
-              "evaluation": stage05_module.evaluation_curves(runs)}
-    results = stage05_module.results_table(cfg, runs, curves)
+    curves = {"training": report.curves.training_curves(cfg, runs),
+              "evaluation": report.curves.evaluation_curves(runs)}
+    results = report.tables.results_table(cfg, runs, curves)
     row = results.set_index("method").loc["mprrl_adaptive"]
     assert row.eval_success_iqm == pytest.approx(trim_mean(finals, 0.25)) == pytest.approx(np.mean(finals[2:6]))
     assert row.eval_success_iqm != pytest.approx(np.mean(finals))  # trimming mattered
     assert row.eval_auc_iqm == pytest.approx(trim_mean([f / 2 for f in finals], 0.25))
     for score in ("eval_success", "eval_auc"):
         assert row[f"{score}_iqm_lo"] < row[f"{score}_iqm"] < row[f"{score}_iqm_hi"]
-    improvement = stage05_module.improvement_table(cfg, runs, results).set_index(["score", "other"])
+    improvement = report.tables.improvement_table(cfg, runs, results).set_index(["score", "other"])
     for score in ("eval_success", "eval_auc"):
         itself = improvement.loc[score, "mprrl_hardmax"]
         assert itself.p == 0.5 and itself.p_lo <= 0.5 <= itself.p_hi and itself.decided == "undecided"
@@ -215,13 +215,13 @@ def test_touching_iqm_cis_make_a_hint_not_better():
     cfg = config.load(overrides={"rl.methods": list(by_method), "cases": {case: CASES[case]},
                                  "plots.bootstrap_reps": 2000, "plots.improvement_references": ["mprrl_adaptive", "spirl"]})
     runs = {(case, m): r for m, r in by_method.items()}
-    curves = {"training": stage05_module.training_curves(cfg, runs),
-              "evaluation": stage05_module.evaluation_curves(runs)}
-    results = stage05_module.results_table(cfg, runs, curves)
+    curves = {"training": report.curves.training_curves(cfg, runs),
+              "evaluation": report.curves.evaluation_curves(runs)}
+    results = report.tables.results_table(cfg, runs, curves)
     ci = results.set_index("method")[["eval_success_iqm_lo", "eval_success_iqm_hi"]]
     assert ci.loc["mprrl_adaptive"].tolist() == pytest.approx([0.45, 0.65])
     assert ci.loc["mprrl_uniform"].tolist() == pytest.approx([0.40, 0.45])
-    improvement = stage05_module.improvement_table(cfg, runs, results)
+    improvement = report.tables.improvement_table(cfg, runs, results)
     spirl = improvement[(improvement.reference == "spirl") & (improvement.score == "eval_success")]
     assert spirl.set_index("other").decided.to_dict() == {"mprrl_adaptive": "hint: spirl",  # the same pair, seen from spirl
                                                           "mprrl_uniform": "spirl", "spirl_oracle": "spirl_oracle"}
@@ -231,7 +231,7 @@ def test_touching_iqm_cis_make_a_hint_not_better():
     assert uniform.p == pytest.approx(17 / 18) and uniform.p_lo > 0.5
     assert final.decided.to_dict() == {"mprrl_uniform": "hint: mprrl_adaptive", "spirl": "hint: spirl",
                                        "spirl_oracle": "spirl_oracle"}
-    section = "\n".join(stage05_module.improvement_section(cfg, improvement, case))
+    section = "\n".join(report.markdown.improvement_section(cfg, improvement, case))
     assert "| vs mprrl_uniform | 0.94 [0.78, 1.00] | hint: mprrl_adaptive |" in section
     assert "spirl_oracle better" in section and "mprrl_adaptive better" not in section
 
@@ -240,8 +240,8 @@ def test_every_method_gets_its_own_style():
     """Each method of the kit, the peer and any unknown mprrl_* row: a colour of its own (never black), and a
     product-prior (`_pp`) row a dash-dot line with a hollow marker of its weighting's shape."""
     unknown = ["mprrl_adaptive_new", "mprrl_hardmax_new_pp", "mprrl_other"]
-    methods = list(METHODS) + [stage05_module.PEER] + unknown
-    styles = stage05_module.style_of(methods)
+    methods = list(METHODS) + [report.runs.PEER] + unknown
+    styles = report.style.style_of(methods)
     colours = [matplotlib.colors.to_hex(styles[m]["color"]) for m in methods]
     assert len(set(colours)) == len(methods) and "#000000" not in colours
     for method in methods:
@@ -266,22 +266,22 @@ def test_curves_legend_and_zoom_when_most_methods_sit_at_0(monkeypatch, tmp_path
                            "mprrl_hardmax": [[0.0, 0.05], [0.0, 0.0], [0.0, 0.1]], "spirl_oracle": [[1.0, 1.0]] * 3})
     cfg = config.load(overrides={"rl.methods": list(by_method), "cases": {case: CASES[case]}})
     runs = {(case, m): r for m, r in by_method.items()}
-    curves = {"training": stage05_module.training_curves(cfg, runs),
-              "evaluation": stage05_module.evaluation_curves(runs)}
-    figures = captured_figures(monkeypatch, stage05_module)
-    stage05_module.plot_curves(cfg, case, runs, curves, tmp_path)
+    curves = {"training": report.curves.training_curves(cfg, runs),
+              "evaluation": report.curves.evaluation_curves(runs)}
+    figures = captured_figures(monkeypatch, report.curves)
+    report.curves.plot_curves(cfg, case, runs, curves, tmp_path)
     (path, fig), = figures
     assert path.name == f"{case}_curves.png" and len(fig.axes) == 4  # eval, zoom, training success, return
     legend = [t.get_text() for t in fig.axes[-1].get_legend().get_texts()]
     assert legend == ["mprrl_adaptive: 0.00 ± 0.00", "sac: 0.00 ± 0.00", "mprrl_hardmax: 0.05 ± 0.04",
                       "spirl_oracle: 1.00 ± 0.00", f"success threshold {cfg.plots.success_threshold:g}"]
     zoom = fig.axes[1]
-    assert [line.get_color() for line in zoom.get_lines()] == [stage05_module.STYLE["mprrl_hardmax"]["color"]]
+    assert [line.get_color() for line in zoom.get_lines()] == [report.style.STYLE["mprrl_hardmax"]["color"]]
     assert "mprrl_adaptive, sac" in " ".join(t.get_text() for t in zoom.texts)
     for kept, panels, box in ((["mprrl_hardmax", "spirl_oracle"], 3, None),  # one of two near 0: not most
                               (["mprrl_adaptive", "sac", "spirl_oracle"], 3, 0)):  # nothing to zoom: box on eval
         cfg = config.load(overrides={"rl.methods": kept, "cases": {case: CASES[case]}})
-        stage05_module.plot_curves(cfg, case, {(case, m): runs[case, m] for m in kept}, curves, tmp_path)
+        report.curves.plot_curves(cfg, case, {(case, m): runs[case, m] for m in kept}, curves, tmp_path)
         fig = figures[-1][1]
         boxed = [i for i, ax in enumerate(fig.axes) if ax.texts]
         assert len(fig.axes) == panels and boxed == ([] if box is None else [box])
@@ -400,7 +400,7 @@ def test_peg_figures(tmp_path):
     checkpoint = {"agent": {"policy": policy.state_dict()}, "buffer": {"data": {"obs": obs, "w": w}}, "episode": 3}
     artifacts.save_torch_checked(run_dir / "checkpoint.pt", checkpoint)
     cfg = config.load(overrides={"artifacts_dir": str(tmp_path), "cases": {case: prior_shapes}})
-    runs = {(case, "mprrl_adaptive"): [stage05_module.read_run(0, run_dir)]}
+    runs = {(case, "mprrl_adaptive"): [report.runs.read_run(0, run_dir)]}
     lines = figures.results(cfg, runs, tmp_path / "results")
 
     assert set(lines) == {case}

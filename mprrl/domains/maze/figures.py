@@ -34,6 +34,7 @@ from mprrl.domains.maze.env import SUCCESS_RADIUS, MazeEnv
 from mprrl.infra import artifacts
 from mprrl.methods import METHODS
 from mprrl.learners import nets, rollout, weights
+from mprrl.report.runs import best_seed
 
 FAMILY_EPISODES = 3            # episodes per source in family.png: the first fixed evaluation reset seeds
 WEIGHTS_METHOD = "mprrl_adaptive"  # whose weights along the way weights_<case>.png shows
@@ -197,13 +198,6 @@ def results(cfg, runs, results_dir):
             for case in cfg.cases}
 
 
-def best_run(seed_runs):
-    """The run with the best last evaluation (success rate, then return); ties: the lowest seed (05's rule)."""
-    evaluated = [r for r in seed_runs if len(r.evals)]
-    key = lambda r: (-r.evals["eval_success_rate"].iloc[-1], -r.evals["eval_return"].iloc[-1], r.seed)
-    return min(evaluated, key=key) if evaluated else None
-
-
 def method_actor(cfg, case, method, run, skill_models):
     """The deterministic policy of a run (stage 04's evaluation policy), rebuilt from its checkpoint.pt; or a
     string naming the missing file. skill_models caches the skill models by path (several methods share one)."""
@@ -226,7 +220,7 @@ def method_paths(cfg, case, runs, env, reset_seed):
     """[(method, seed, points, episode stats)] of every configured method with a usable best run."""
     found, skill_models = [], {}
     for method in cfg.rl.methods:
-        run = best_run(runs.get((case, method), []))
+        run = best_seed(runs.get((case, method), []))
         if run is None:  # stage 05 lists the missing runs already
             continue
         act = method_actor(cfg, case, method, run, skill_models)
@@ -315,7 +309,7 @@ def weighted_episode(env, act, discriminator, m, reset_seed):
 
 def weighted_trajectory(cfg, case, runs, reset_seed):
     """(seed, rows, success) of WEIGHTS_METHOD's best run on the first evaluation episode, or what is missing."""
-    run = best_run(runs.get((case, WEIGHTS_METHOD), []))
+    run = best_seed(runs.get((case, WEIGHTS_METHOD), []))
     if run is None:
         return f"no complete, evaluated {WEIGHTS_METHOD} run of {case}"
     disc_path = artifacts.discriminator_path(cfg, case, METHODS[WEIGHTS_METHOD].discriminator)
