@@ -68,3 +68,26 @@ def test_the_python_snippet_of_the_readme_runs_from_outside_the_repository(tmp_p
     out = subprocess.run([sys.executable, "-c", snippet + "\nprint('ran')"], cwd=tmp_path, capture_output=True,
                          text=True, timeout=300)
     assert out.returncode == 0 and out.stdout.strip().endswith("ran"), out.stderr[-3000:]
+
+
+# ---- the numbers the README shows come from committed tables ----
+HEADLINE = [("maze", "T"), ("maze", "C"), ("peg", "hexagon"), ("peg", "square")]  # its v4 table's columns
+
+
+def test_the_headline_table_is_the_committed_results():
+    """Each cell of the README's v4 table is the IQM [95% CI] of final success in results/<domain>/results.csv."""
+    import pandas as pd
+    tables = {d: pd.read_csv(ROOT / "results" / d / "results.csv").set_index(["case", "method"]) for d in ("maze", "peg")}
+    header = "| method | " + " | ".join(f"{d} {c}" for d, c in HEADLINE) + " |"
+    assert header in README
+    rows = README.split(header, 1)[1].split("\n\n", 1)[0].strip().splitlines()[1:]
+    assert len(rows) == len({m for _, m in tables["maze"].index}), "one row per method of the maze grid"
+    for row in rows:
+        method, *cells = [c.strip() for c in row.strip("|").split("|")]
+        for (domain, case), text in zip(HEADLINE, cells, strict=True):
+            key = (case, method.strip("`"))
+            if key not in tables[domain].index:
+                assert text == "not run", (key, text)
+                continue
+            r = tables[domain].loc[key]
+            assert text == f"{r.eval_success_iqm:.2f} [{r.eval_success_iqm_lo:.2f}, {r.eval_success_iqm_hi:.2f}]", key
