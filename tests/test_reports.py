@@ -1,0 +1,51 @@
+"""The numbers a report writes by hand are those of the committed tables they come from: a remade table whose
+report was not updated fails here, not a reader."""
+import re
+
+import pandas as pd
+
+from conftest import ROOT
+
+
+def table_rows(text, first_cell):
+    """{first cell: [other cells]} of the markdown table whose rows start with `first_cell` prefixes."""
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("|") and cells[0].startswith(first_cell):
+            rows[cells[0]] = cells[1:]
+    return rows
+
+
+def numbers(cell):
+    return [float(x) for x in re.findall(r"\d+\.\d+", cell)]
+
+
+def test_the_maze_reports_gates_table_is_gates_csv():
+    """results/maze/README.md's gates table: G2, G3, G4 (learned priors), G5 and the demos discriminator, case by
+    case, against gates.csv and the discriminators' metrics.csv (accuracy where the mazes are alike)."""
+    text = (ROOT / "results/maze/README.md").read_text()
+    gates = pd.read_csv(ROOT / "results/maze/gates.csv")
+    metrics = pd.read_csv(ROOT / "results/maze/inputs/discriminator/metrics.csv")
+    rows = table_rows(text, "G")
+    rows |= table_rows(text, "demos D where")
+    for i, case in enumerate(("T", "C")):
+        g = gates[gates.case == case]
+        value = lambda gate, source: float(g[(g.gate == gate) & g.source.str.startswith(source)].value.iloc[0])
+        alike = lambda model: float(metrics[(metrics.model == model) & (metrics.metric == "accuracy")
+                                            & (metrics.data == "alike")].value.iloc[0])
+        own = g[g.gate == "own prior"]
+        assert numbers(rows["G2 own prior alone on its own maze"][i]) == [round(v, 2) for v in own.value]
+        non_target = g[g.gate == "non-target prior"].value
+        assert numbers(rows["G3 each non-target prior alone on the target; pooled"][i]) == \
+            [round(v, 2) for v in non_target]
+        assert numbers(rows["G4 region switch, learned priors"][i]) == [round(value("region switch (priors)", ""), 2)]
+        dyn = g[(g.gate == "discriminator (differ)") & g.source.str.contains("_dynamics")].iloc[0]
+        exact = float(re.search(r"exact (\d\.\d+)", dyn.source).group(1))
+        assert numbers(rows["G5 dynamics D where s' differs, up to mazes alike (exact)"][i]) == \
+            [round(dyn.value, 3), exact]
+        assert numbers(rows["G5 dynamics D elsewhere (chance 0.33)"][i]) == [round(alike(f"{case}_dynamics"), 2)]
+        demos = g[(g.gate == "discriminator (differ)") & ~g.source.str.contains("_dynamics")].iloc[0]
+        exact = float(re.search(r"exact (\d\.\d+)", demos.source).group(1))
+        assert numbers(rows["demos D where s' differs, up to mazes alike (exact); elsewhere"][i]) == \
+            [round(demos.value, 2), exact, round(alike(case), 2)]
