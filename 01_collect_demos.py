@@ -21,6 +21,11 @@ import json
 import time
 
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import config
+
+if __name__ == "__main__":
+    config.check_cli()  # a bad setting exits 2 here, in about a second, before torch and the simulators load
+
 import matplotlib
 import numpy as np
 import pandas as pd
@@ -32,7 +37,6 @@ from tqdm import tqdm
 
 from mprrl import domains
 from mprrl.infra import artifacts
-from mprrl import config
 
 parser = config.make_parser(__doc__)
 parser.add_argument("--force", action="store_true", help="recollect tasks that are already complete")

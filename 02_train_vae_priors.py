@@ -25,6 +25,11 @@ the same decoded from the posterior mean. Outputs in artifacts_dir/skills/:
 """
 
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import config
+
+if __name__ == "__main__":
+    config.check_cli()  # a bad setting exits 2 here, in about a second, before torch and the simulators load
+
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -35,7 +40,6 @@ from tqdm import tqdm
 
 from mprrl import domains
 from mprrl.infra import artifacts
-from mprrl import config
 from mprrl.learners import demo_data, nets, rollout, skill_fit
 from mprrl.learners.demo_data import (action_windows, demo_path, load_demos, split_episodes, transitions,
                                 window_ids, window_states)

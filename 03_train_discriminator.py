@@ -26,6 +26,11 @@ Outputs in artifacts_dir/discriminator/, for <model> = <case> and <case>_dynamic
 """
 
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import config
+
+if __name__ == "__main__":
+    config.check_cli()  # a bad setting exits 2 here, in about a second, before torch and the simulators load
+
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -37,7 +42,6 @@ from tqdm import tqdm
 
 from mprrl import domains
 from mprrl.infra import artifacts
-from mprrl import config
 from mprrl.learners import demo_data, nets
 from mprrl.learners.demo_data import demo_path, episode_rows, load_demos, split_episodes
 

@@ -35,6 +35,11 @@ beside them.
 from pathlib import Path
 
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import config
+
+if __name__ == "__main__":
+    config.check_cli()  # a bad setting exits 2 here, in about a second, before torch and the simulators load
+
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -43,7 +48,6 @@ import torch
 
 from mprrl import domains
 from mprrl.infra import artifacts
-from mprrl import config
 from mprrl.learners import nets, rollout
 
 COLUMNS = ["gate", "case", "source", "task", "value", "threshold", "holds"]

@@ -59,6 +59,11 @@ import time
 from pathlib import Path
 
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import config
+
+if __name__ == "__main__":
+    config.check_cli()  # a bad setting exits 2 here, in about a second, before torch and the simulators load
+
 from mprrl.methods import (METHODS, RL_METHODS, alpha_bound, diagnostic_inputs, method_inputs,
                            oracle_diagnostic, weight_rule)
 import numpy as np
@@ -68,7 +73,6 @@ from tqdm import tqdm
 
 from mprrl import domains
 from mprrl.infra import artifacts, run_store
-from mprrl import config
 from mprrl.learners import fastmlp, nets, sac, weights
 
 METHODS = METHODS

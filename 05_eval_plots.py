@@ -42,6 +42,11 @@ The peer curve: when bench/peer_sb3.py's runs exist (artifacts_dir/peer/<case>/s
 by `make peer`), SB3's SAC is drawn and tabled as method `sb3_sac` beside the kit's `sac`.
 """
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import config
+
+if __name__ == "__main__":
+    config.check_cli()  # a bad setting exits 2 here, in about a second, before torch and the simulators load
+
 import sys
 from pathlib import Path
 

@@ -11,6 +11,7 @@ Every key is declared below (shared) or in its domain's schema.py with its type 
 reads and checks them is mprrl/infra/config.py. This module imports nothing heavy: a stage resolves its config
 before it imports torch or a simulator, so a bad override fails in about a second.
 """
+import sys
 
 from mprrl import domains
 from mprrl.infra.config import (PARAMS_PATH, ROOT, Bool, Cases, Choice, Config, ConfigError, Float,  # noqa: F401
@@ -187,6 +188,24 @@ def load(profile="default", overrides=(), params_path=PARAMS_PATH):
 def from_cli(parser, argv=None):
     """Parse a stage's command line and resolve its config; on a bad value print it and exit 2."""
     return _machinery.from_cli(KIT, parser, argv)
+
+
+def check_cli(argv=None):
+    """Resolve the config a stage's command line asks for (--profile, --params, its dotted overrides) and exit 2
+    with the config error if it is bad. A stage calls it first, before torch and the simulators load, so a bad
+    override fails in about a second; from_cli parses the whole command line later."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    options = {"--profile": "default", "--params": str(PARAMS_PATH)}
+    for i, token in enumerate(argv):
+        name, eq, value = token.partition("=")
+        if name in options:
+            options[name] = value if eq else (argv[i + 1] if i + 1 < len(argv) else options[name])
+    overrides = [t for t in argv if "=" in t and not t.startswith("-") and t not in options.values()]
+    try:
+        load(options["--profile"], overrides, options["--params"])
+    except ConfigError as e:
+        print(f"config error: {e}", file=sys.stderr)
+        sys.exit(2)
 
 
 def profile_domains(profile="default", params_path=PARAMS_PATH):

@@ -1,6 +1,8 @@
 """The command line of every stage: dotted overrides anywhere among the options, and a stage that
 fails on a missing input writes nothing."""
 import importlib.util
+import subprocess
+import sys
 
 import pytest
 
@@ -81,3 +83,15 @@ def test_a_stage_names_its_config_file_in_one_line_and_prints_it_whole_with_verb
     assert config.dump(cfg) in capsys.readouterr().out
     artifacts.save_config(cfg, tmp_path / "skills" / "hexagon", announce=False)  # a copy beside one model
     assert capsys.readouterr().out == ""
+
+
+@pytest.mark.parametrize("stage", ["01_collect_demos.py", "02_train_vae_priors.py", "03_train_discriminator.py",
+                                   "03b_check_gates.py", "04_train_mprrl.py", "05_eval_plots.py"])
+def test_a_bad_override_is_refused_before_torch_or_a_simulator_loads(stage):
+    """The stage checks its config first: with torch, pybullet, mujoco and matplotlib made unimportable, a bad
+    override still gets its config error and exit 2 (an import before the check would fail otherwise)."""
+    blocked = "torch pybullet mujoco gymnasium_robotics matplotlib".split()
+    code = (f"import runpy, sys; sys.modules.update(dict.fromkeys({blocked!r})); "
+            f"sys.argv = [{stage!r}, 'demos.nonsense=1']; runpy.run_path({str(ROOT / stage)!r}, run_name='__main__')")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "config error: " in proc.stderr and "demos.nonsense" in proc.stderr, proc.stderr
