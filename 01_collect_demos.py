@@ -38,30 +38,27 @@ from tqdm import tqdm
 from mprrl import domains
 from mprrl.infra import artifacts
 
-parser = config.make_parser(__doc__)
-parser.add_argument("--force", action="store_true", help="recollect tasks that are already complete")
-parser.add_argument("--task", "--task", default=None, help="collect only this task (a peg task, a maze)")
-args, cfg = config.from_cli(parser)
-domain = domains.get(cfg.domain)
-TASKS = domains.tasks(cfg)
-if args.task is not None and args.task not in TASKS:
-    artifacts.fail(f"--task {args.task}: not a task of domain {cfg.domain} (tasks: {', '.join(TASKS)})")
-torch.set_num_threads(cfg.torch_threads)
-artifacts.seed_everything(cfg.seed)
-out = artifacts.stage_dir(cfg, "demos")
-artifacts.save_config(cfg, out)
-# What a task's demos depend on (settings and simulation code): if any changed, a rerun recollects.
-code = [__file__] + domain.CODE["env"] + domain.CODE["expert"]
-settings = {"seed": cfg.seed, "env": cfg.env.to_dict(), "demos": cfg.demos.to_dict()}
-fingerprint = artifacts.fingerprint(settings, code)
+def parse_args(argv=None):
+    parser = config.make_parser(__doc__)
+    parser.add_argument("--force", action="store_true", help="recollect tasks that are already complete")
+    parser.add_argument("--task", default=None, help="collect only this task (a peg task, a maze)")
+    return config.from_cli(parser, argv)
 
 
-def is_complete(name):
+def demos_fingerprint(cfg, domain):
+    """(settings, fingerprint) of what a task's demos depend on (settings and simulation code): if any changed, a
+    rerun recollects."""
+    code = [__file__] + domain.CODE["env"] + domain.CODE["expert"]
+    settings = {"seed": cfg.seed, "env": cfg.env.to_dict(), "demos": cfg.demos.to_dict()}
+    return settings, artifacts.fingerprint(settings, code)
+
+
+def is_complete(out, name, stamp):
     """The task's npz and stats json match their digests, and the json was made with these settings and code."""
     stats_path, npz_path = out / f"{name}.json", out / f"{name}.npz"
     if not (artifacts.is_intact(stats_path) and artifacts.is_intact(npz_path)):
         return False
-    return json.loads(stats_path.read_text()).get("fingerprint") == fingerprint
+    return json.loads(stats_path.read_text()).get("fingerprint") == stamp
 
 
 def run_episode(env, expert, seed):
@@ -81,8 +78,8 @@ def run_episode(env, expert, seed):
     return rec, bool(info["success"])
 
 
-def collect(task, probe):
-    """(kept episodes, their seeds, attempts, failures) of the expert (probe=False) or the probe."""
+def collect(cfg, domain, task, probe):
+    """(kept episodes, their seeds, attempts, failures, the env) of the expert (probe=False) or the probe."""
     env = domain.make_env(task, cfg.env, starts="probe" if probe else "demos")
     expert = domain.make_expert(env, cfg.demos, probe=probe)
     wanted = cfg.demos.probe_episodes if probe else cfg.demos.per_task
@@ -103,27 +100,30 @@ def collect(task, probe):
     if len(kept) < wanted:
         artifacts.fail(f"[{task}] only {len(kept)} of {wanted} demos succeeded in "
                        f"{attempts} attempts (demos.max_attempts); the expert is failing on this task")
-    if not probe:  # picture of the scene at the start of the first demo
-        env.reset(seed=seeds[0])
-        fig, ax = plt.subplots(figsize=(4, 3))
-        ax.imshow(env.render())
-        ax.set_title(f"{task}: the start of demo 0")
-        ax.axis("off")
-        artifacts.save_figure(out / f"{task}.png", fig)
-        plt.close(fig)
-    env.close()
-    return kept, seeds, attempts, failed
+    return kept, seeds, attempts, failed, env
 
 
-def save_episodes(name, task, kept, seeds, attempts, failed, seconds):
+def save_start_picture(env, task, seed, out):
+    """The scene at the start of the task's first demo."""
+    env.reset(seed=seed)
+    fig, ax = plt.subplots(figsize=(4, 3))
+    ax.imshow(env.render())
+    ax.set_title(f"{task}: the start of demo 0")
+    ax.axis("off")
+    artifacts.save_figure(out / f"{task}.png", fig)
+    plt.close(fig)
+
+
+def save_episodes(out, name, task, found, seconds, settings, stamp):
     """One npz per task and kind in the shared format, then its stats json (the completion marker)."""
+    kept, seeds, attempts, failed = found
     artifacts.remove_checked(out / f"{name}.json")    # incomplete until the new npz is in place
     lengths = np.array([len(r["rewards"]) for r in kept], dtype=np.int32)
     cat = lambda key, dtype: np.concatenate([np.asarray(r[key], dtype=dtype) for r in kept])
     stats = {"task": task, "demos": len(kept), "attempts": attempts, "failed": failed,
              "success_rate": (attempts - failed) / attempts, "mean_length": float(lengths.mean()),
              "max_length": int(lengths.max()), "seconds": round(seconds, 1),
-             "settings": settings, "fingerprint": fingerprint}
+             "settings": settings, "fingerprint": stamp}
     artifacts.save_npz(
         out / f"{name}.npz",
         obs=cat("obs", np.float32), next_obs=cat("next_obs", np.float32),
@@ -141,29 +141,51 @@ def save_episodes(name, task, kept, seeds, attempts, failed, seconds):
     print(f"[{name}] {what}, mean length {lengths.mean():.1f}, {stats['seconds']} s")
 
 
-# ---- collect, task by task: the expert's demos, then the shared probe's episodes ----
-requested = [args.task] if args.task else list(TASKS)
-jobs = [(name, task, probe) for task in requested for name, probe in ((task, False), (f"probe_{task}", True))]
-todo = [job for job in jobs if args.force or not is_complete(job[0])]
-for name, _, _ in jobs:
-    if not any(name == t[0] for t in todo):
-        print(f"[{name}] complete, skipped (use --force to recollect)")
-if todo:   # the summary stands for all tasks: it is rewritten at the end once they are complete
-    (out / "summary.csv").unlink(missing_ok=True)
-for name, task, probe in todo:
-    start = time.time()
-    save_episodes(name, task, *collect(task, probe), time.time() - start)
+def write_summary(out, tasks, stamp):
+    """summary.csv, last and only when every task is complete, as make takes it for the whole stage."""
+    names = [n for s in tasks for n in (s, f"probe_{s}")]
+    rows = [artifacts.read_json(out / f"{n}.json") | {"kind": "probe" if n.startswith("probe_") else "demos"}
+            for n in names if is_complete(out, n, stamp)]
+    table = pd.DataFrame(rows, columns=["task", "kind", "demos", "attempts", "failed", "success_rate",
+                                        "mean_length", "max_length"])
+    print(table.to_string(index=False))
+    missing = [n for n in names if not is_complete(out, n, stamp)]
+    if missing:
+        print(f"summary.csv not written: tasks still to collect: {', '.join(missing)}")
+    else:
+        artifacts.save_csv(out / "summary.csv", table)
+        print(f"wrote {out / 'summary.csv'}")
 
-# ---- summary (last; only when every task is complete, as make takes it for the whole stage) ----
-names = [n for s in TASKS for n in (s, f"probe_{s}")]
-rows = [artifacts.read_json(out / f"{n}.json") | {"kind": "probe" if n.startswith("probe_") else "demos"}
-        for n in names if is_complete(n)]
-table = pd.DataFrame(rows, columns=["task", "kind", "demos", "attempts", "failed", "success_rate",
-                                    "mean_length", "max_length"])
-print(table.to_string(index=False))
-missing = [n for n in names if not is_complete(n)]
-if missing:
-    print(f"summary.csv not written: tasks still to collect: {', '.join(missing)}")
-else:
-    artifacts.save_csv(out / "summary.csv", table)
-    print(f"wrote {out / 'summary.csv'}")
+
+def main(cfg, args):
+    domain, tasks = domains.get(cfg.domain), domains.tasks(cfg)
+    if args.task is not None and args.task not in tasks:
+        artifacts.fail(f"--task {args.task}: not a task of domain {cfg.domain} (tasks: {', '.join(tasks)})")
+    torch.set_num_threads(cfg.torch_threads)
+    artifacts.seed_everything(cfg.seed)
+    out = artifacts.stage_dir(cfg, "demos")
+    artifacts.save_config(cfg, out)
+    settings, stamp = demos_fingerprint(cfg, domain)
+
+    # collect, task by task: the expert's demos, then the shared probe's episodes
+    requested = [args.task] if args.task else list(tasks)
+    jobs = [(name, task, probe) for task in requested for name, probe in ((task, False), (f"probe_{task}", True))]
+    todo = [job for job in jobs if args.force or not is_complete(out, job[0], stamp)]
+    for name, _, _ in jobs:
+        if not any(name == t[0] for t in todo):
+            print(f"[{name}] complete, skipped (use --force to recollect)")
+    if todo:   # the summary stands for all tasks: it is rewritten at the end once they are complete
+        (out / "summary.csv").unlink(missing_ok=True)
+    for name, task, probe in todo:
+        start = time.time()
+        *found, env = collect(cfg, domain, task, probe)
+        if not probe:
+            save_start_picture(env, task, found[1][0], out)
+        env.close()
+        save_episodes(out, name, task, found, time.time() - start, settings, stamp)
+    write_summary(out, tasks, stamp)
+
+
+if __name__ == "__main__":
+    args, cfg = parse_args()
+    main(cfg, args)

@@ -179,6 +179,7 @@ def test_a_fresh_clones_make_runs_the_gates_though_its_committed_gates_md_is_new
 FRESHNESS = """
 import runpy, sys
 sys.path.insert(0, sys.argv[1])
+STAGE = sys.argv[2]
 from mprrl.infra import artifacts
 real_up_to_date, real_fingerprint = artifacts.is_up_to_date, artifacts.fingerprint
 def up_to_date(folder, stamp):
@@ -187,7 +188,7 @@ def up_to_date(folder, stamp):
 def fingerprint(settings, files=()):
     stamp = real_fingerprint(settings, files)
     print(f"STAMP {stamp}")
-    if sys.argv[2].endswith("01_collect_demos.py"):
+    if STAGE.endswith("01_collect_demos.py"):  # its stamp is all this test reads: collect nothing
         sys.exit(0)
     return stamp
 artifacts.is_up_to_date, artifacts.fingerprint = up_to_date, fingerprint
