@@ -404,130 +404,175 @@ def write_tables(run_dir, progress, evals):
 
 # ---- one run ----
 def train_run(cfg, case, method, k, force=False, stop_after=None):
-    r = cfg.rl
-    run_dir = Path(cfg.artifacts_dir) / "rl" / case / method / f"seed{k}"  # made by its first write, after the inputs
-    summary_path, ckpt_path = run_dir / "summary.json", run_dir / "checkpoint.pt"
+    """One run: skipped where it is complete (in artifacts_dir or in the run store with today's fingerprint), else
+    trained from its checkpoint or from scratch. Its summary.json is written last, then its copy in the run store.
+    Returns the summary, or None if it stopped early (stop_after episodes)."""
+    run, run_dir = (case, method, k), Path(cfg.artifacts_dir) / "rl" / case / method / f"seed{k}"
     stamp = run_fingerprint(cfg, case, method, k)  # checks its inputs' digests: a corrupt one stops the stage here
-    if not force and (summary := from_store(cfg, (case, method, k), stamp, run_dir)) is not None:
+    if not force and (summary := finished_run(cfg, run, stamp, run_dir)) is not None:
         return summary
-    if summary_path.exists() and not force and artifacts.is_up_to_date(run_dir, stamp):
-        summary = json.loads(summary_path.read_text())
-        if stored_run(cfg, (case, method, k), stamp) is None:  # finished before it could be stored
-            store_run(cfg, run_dir, (case, method, k), stamp, summary["wall_time_s"], backfilled=True)
-        print(f"[{case}/{method}/seed{k}] complete and up to date; skipped (--force to rerun)")
-        return summary
+    artifacts.seed_everything(artifacts.derive_seed(cfg.seed, k))  # network init identical for a seed across reruns
+    models = run_models(cfg, case, method, k)
+    clear_finished(run_dir)  # forced or stale: only now that every input has loaded
+    artifacts.save_config(cfg, run_dir)
+    agent, fields = make_agent(cfg, method, models)
+    if METHODS[method].weights in weights.CRITIC_RULES:  # the rule reads the agent's critic
+        models["rule"].attach(agent.critic, lambda obs: prior_stats(models, obs)[0])
+    buffer = sac.ReplayBuffer(cfg.rl.buffer_size, fields)
+    env = domains.get(cfg.domain).make_env(case, cfg.env)
+    state = resume(run_dir / "checkpoint.pt", stamp, agent, buffer, models.get("rule"), run_name(run))
+    t0 = time.perf_counter() - state["wall_time"]
+    finished = train_episodes(cfg, run, env, (agent, buffer, models), state, (stamp, run_dir, t0), stop_after)
+    env.close()
+    if not finished:
+        return None
+    summary = artifacts.finish_run(run_dir, stamp, run, pd.DataFrame(state["progress"]), state["evals"],
+                                   time.perf_counter() - t0, updates=state["updates"])
+    store_run(cfg, run_dir, run, stamp, summary["wall_time_s"])
+    return summary
 
-    # -- models, agent, replay (seeded: network init identical for a seed across reruns) --
-    artifacts.seed_everything(artifacts.derive_seed(cfg.seed, k))
-    models = load_method(cfg, case, method)
-    learner, domain = METHODS[method].learner, domains.get(cfg.domain)
-    if learner == "skill":
-        # the evaluation episodes run the same rule, frozen (weights.frozen: a learning rule neither stores nor
-        # learns from them)
+
+def finished_run(cfg, run, stamp, run_dir):
+    """The summary of a run that needs no training: in the run store with today's fingerprint (its tables are
+    copied into run_dir), or complete and up to date in run_dir (stored now if it was not). Else None."""
+    if (summary := from_store(cfg, run, stamp, run_dir)) is not None:
+        return summary
+    summary_path = run_dir / "summary.json"
+    if not (summary_path.exists() and artifacts.is_up_to_date(run_dir, stamp)):
+        return None
+    summary = json.loads(summary_path.read_text())
+    if stored_run(cfg, run, stamp) is None:  # finished before it could be stored
+        store_run(cfg, run_dir, run, stamp, summary["wall_time_s"], backfilled=True)
+    print(f"[{run_name(run)}] complete and up to date; skipped (--force to rerun)")
+    return summary
+
+
+def run_models(cfg, case, method, k):
+    """The frozen models the run acts with, its weight rule (the evaluation episodes run the same rule, frozen:
+    weights.frozen), and the oracle weights behind the w_oracle_agreement diagnostic where it has them."""
+    models, domain = load_method(cfg, case, method), domains.get(cfg.domain)
+    if METHODS[method].learner == "skill":
         models["rule"] = weight_rule(cfg, case, method, len(models["priors"]), models.get("discriminator"),
-                                             seed=artifacts.derive_seed(cfg.seed, k, "weight_net"))
+                                     seed=artifacts.derive_seed(cfg.seed, k, "weight_net"))
     if oracle_diagnostic(domain, method):  # G7's diagnostic only (None if the case has no oracle weights)
         missing = [str(p) for p in diagnostic_inputs(cfg, case, method) if not Path(p).exists()]
         if missing:
             print(f"[{case}/{method}/seed{k}] w_oracle_agreement is logged as missing: its oracle table "
                   f"{', '.join(missing)} is absent (made by 03b_check_gates.py, make gates); the run acts the same")
         models["oracle_diagnostic"] = None if missing else domain.oracle_weights(cfg, case)
-    if summary_path.exists():  # forced, or made with other settings, models or code (or a file of it is corrupt):
-        # start afresh, only now that every input has loaded (summary first, so no stale target)
-        summary_path.unlink()
-        artifacts.remove_checked(ckpt_path)
-    artifacts.save_config(cfg, run_dir)
-    agent, fields = make_agent(cfg, method, models)
-    if METHODS[method].weights in weights.CRITIC_RULES:  # the rule reads the agent's critic
-        models["rule"].attach(agent.critic, lambda obs: prior_stats(models, obs)[0])
-    buffer = sac.ReplayBuffer(r.buffer_size, fields)
-    env = domain.make_env(case, cfg.env)
-    prior_shapes = list(cfg.cases[case])
+    return models
+
+
+def clear_finished(run_dir):
+    """A finished run that is retrained starts afresh: its summary first, so make never sees a stale target."""
+    if (run_dir / "summary.json").exists():
+        (run_dir / "summary.json").unlink()
+        artifacts.remove_checked(run_dir / "checkpoint.pt")
+
+
+def resume(ckpt_path, stamp, agent, buffer, rule, name):
+    """The run's state at its last checkpoint (an incomplete run, killed or stopped, continues where it left off),
+    or a fresh state: without a checkpoint, with a corrupt one, or with one of other settings."""
     state = {"episode": 0, "env_steps": 0, "updates": 0, "progress": [], "evals": [], "wall_time": 0.0}
-    if ckpt_path.exists():  # an incomplete run (killed or stopped) continues where it left off
-        try:
-            ckpt = artifacts.load_torch_checked(ckpt_path)
-        except artifacts.CorruptArtifact as e:  # never resume from a bad file: the run starts from scratch
-            print(f"warning: [{case}/{method}/seed{k}] {e}; starting afresh from episode 0", flush=True)
-        else:
-            if ckpt["fingerprint"] == stamp:
-                state = load_checkpoint(ckpt, agent, buffer, models.get("rule"))
-                print(f"[{case}/{method}/seed{k}] resuming from checkpoint at episode {state['episode']}")
-            else:  # a checkpoint of other parameters cannot continue this run
-                print(f"[{case}/{method}/seed{k}] checkpoint.pt was made with other settings; starting afresh")
+    if not ckpt_path.exists():
+        return state
+    try:
+        ckpt = artifacts.load_torch_checked(ckpt_path)
+    except artifacts.CorruptArtifact as e:  # never resume from a bad file: the run starts from scratch
+        print(f"warning: [{name}] {e}; starting afresh from episode 0", flush=True)
+        return state
+    if ckpt["fingerprint"] != stamp:  # a checkpoint of other parameters cannot continue this run
+        print(f"[{name}] checkpoint.pt was made with other settings; starting afresh")
+        return state
+    state = load_checkpoint(ckpt, agent, buffer, rule)
+    print(f"[{name}] resuming from checkpoint at episode {state['episode']}")
+    return state
 
+
+def update_schedule(cfg, method, agent, buffer, models, state):
+    """(the current episode's update logs, on_step): after each stored transition, once warm-up is over, the
+    learner's updates (learners/sac.py: the SAC update in plain view) and, for ASPiRe, its weight module's step."""
+    r, learner, rule = cfg.rl, METHODS[method].learner, models.get("rule")
     updates_per = r.skill_updates_per_step if learner == "skill" else r.flat_updates_per_step
-    episode_logs = []  # what the learner's updates return during the current episode (0-d tensors)
-    fresh_rule = models["rule"] if METHODS[method].weights in weights.FRESH_RULES else None
-    rule_learns = hasattr(models.get("rule"), "learn")  # ASPiRe's weight module: a step after each SAC update
+    fresh_rule = rule if METHODS[method].weights in weights.FRESH_RULES else None
+    rule_learns, episode_logs = hasattr(rule, "learn"), []  # ASPiRe's weight module learns after each update
 
-    def on_step(n):  # after each stored transition: updates once warm-up is over
+    def on_step(n):
         if state["episode"] >= r.warmup_episodes:
             with torch.enable_grad():  # the episode itself runs under no_grad
                 for _ in range(updates_per * n):
                     batch = replay_batch(buffer, r.batch_size, fresh_rule)
                     logs = agent.update(batch)
                     if rule_learns:  # its loss and lambda_t, logged beside the learner's
-                        logs = {**logs, "weight_loss": models["rule"].learn(batch),
-                                "weight_lambda": torch.tensor(models["rule"].penalty_scale())}
+                        logs = {**logs, "weight_loss": rule.learn(batch),
+                                "weight_lambda": torch.tensor(rule.penalty_scale())}
                     episode_logs.append(logs)
             state["updates"] += updates_per * n
+    return episode_logs, on_step
 
-    # -- the training loop: one episode at a time, checkpoints at episode boundaries --
-    t0, steps0 = time.perf_counter() - state["wall_time"], state["env_steps"]
-    t_start = time.perf_counter()
-    bar = tqdm(total=r.episodes, initial=state["episode"], desc=f"{case}/{method}/seed{k}", unit="ep",
-               dynamic_ncols=True, file=sys.stdout)
+
+def progress_row(cfg, run, env, agent, ep, state, episode_logs, rule_learns):
+    """progress.csv's row of one training episode: its outcome, the weights' mean over its skills, alpha, the KL
+    and the episode means of the updates' logs."""
+    (case, method, _), learner = run, METHODS[run[1]].learner
+    row = {"episode": state["episode"], "env_steps": state["env_steps"], "return": ep["return"],
+           "success": int(ep["success"]), **{key: ep[key] for key in env.EPISODE_INFO}}
+    for i, task in enumerate(cfg.cases[case]):  # mean weight of each prior task over the episode's skills
+        row[f"w_{task}"] = float(ep["w"][i]) if METHODS[method].priors == "per_task" else math.nan
+    if hasattr(domains.get(cfg.domain), "oracle_weights"):  # G7: the weights' mass on the oracle's prior
+        row["w_oracle_agreement"] = ep.get("w_oracle_agreement", math.nan)
+    row["alpha"], row["kl"] = float(agent.log_alpha.detach().exp()), ep["kl"]
+    if METHODS[method].start == "weighted_prior":  # how far pi has moved from its start, pi*
+        row["kl_weighted_prior"] = ep["kl_weighted_prior"]
+    for key in LEARNER_LOGS[learner] + (RULE_LOGS if rule_learns else ()):
+        row[key] = float(torch.stack([u[key] for u in episode_logs]).mean()) if episode_logs else math.nan
+    return row
+
+
+def train_episode(cfg, run, e, env, agent, buffer, models, on_step):
+    """Training episode e: its start depends on (seed, episode) only; flat SAC acts at random during warm-up."""
+    r, (_, method, k) = cfg.rl, run
+    reset_seed = artifacts.derive_seed(cfg.seed, k, e)
+    if METHODS[method].learner == "skill":
+        return skill_episode(env, agent, models, reset_seed, buffer, on_step=on_step,
+                             time_limit_done=r.skill_time_limit_done)
+    return flat_episode(env, agent, reset_seed, buffer, on_step=on_step,
+                        random_actions=(method == "sac" and e < r.warmup_episodes))
+
+
+def train_episodes(cfg, run, env, learner, state, where, stop_after):
+    """The training loop, one episode at a time from state["episode"]: its progress row, the evaluation and the
+    checkpoint at their periods (checkpoints at episode boundaries only). False if stopped after stop_after."""
+    (agent, buffer, models), (stamp, run_dir, t0), r = learner, where, cfg.rl
+    episode_logs, on_step = update_schedule(cfg, run[1], agent, buffer, models, state)
+    steps0, t_start = state["env_steps"], time.perf_counter()
+    bar = tqdm(total=r.episodes, initial=state["episode"], desc=run_name(run), unit="ep", dynamic_ncols=True,
+               file=sys.stdout)
     while state["episode"] < r.episodes:
-        e = state["episode"]
-        reset_seed = artifacts.derive_seed(cfg.seed, k, e)  # each episode's start depends on (seed, episode) only
         episode_logs.clear()
-        if learner == "skill":
-            ep = skill_episode(env, agent, models, reset_seed, buffer, on_step=on_step,
-                               time_limit_done=r.skill_time_limit_done)
-        else:
-            ep = flat_episode(env, agent, reset_seed, buffer, on_step=on_step,
-                              random_actions=(method == "sac" and e < r.warmup_episodes))
+        ep = train_episode(cfg, run, state["episode"], env, agent, buffer, models, on_step)
         state["env_steps"] += ep["steps"]
-        row = {"episode": e, "env_steps": state["env_steps"], "return": ep["return"], "success": int(ep["success"]),
-               **{key: ep[key] for key in env.EPISODE_INFO}}
-        for i, s in enumerate(prior_shapes):  # mean weight of each prior shape over the episode's skills
-            row[f"w_{s}"] = float(ep["w"][i]) if METHODS[method].priors == "per_task" else math.nan
-        if hasattr(domain, "oracle_weights"):  # G7: the weights' mass on the oracle's prior (NaN but per-task)
-            row["w_oracle_agreement"] = ep.get("w_oracle_agreement", math.nan)
-        row["alpha"], row["kl"] = float(agent.log_alpha.detach().exp()), ep["kl"]
-        if METHODS[method].start == "weighted_prior":  # how far pi has moved from its start, pi*
-            row["kl_weighted_prior"] = ep["kl_weighted_prior"]
-        for key in LEARNER_LOGS[learner] + (RULE_LOGS if rule_learns else ()):  # episode means of the updates' logs
-            row[key] = float(torch.stack([u[key] for u in episode_logs]).mean()) if episode_logs else math.nan
-        state["progress"].append(row)
-        state["episode"] = e + 1
-
+        state["progress"].append(progress_row(cfg, run, env, agent, ep, state, episode_logs,
+                                              hasattr(models.get("rule"), "learn")))
+        state["episode"] += 1
         if state["episode"] % r.eval_period == 0 or state["episode"] == r.episodes:
-            sr, ret = evaluate(cfg, env, agent, method, models)
-            state["evals"].append({"episode": e, "env_steps": state["env_steps"], "eval_success_rate": sr,
-                                   "eval_return": ret})
+            sr, ret = evaluate(cfg, env, agent, run[1], models)
+            state["evals"].append({"episode": state["episode"] - 1, "env_steps": state["env_steps"],
+                                   "eval_success_rate": sr, "eval_return": ret})
         if state["episode"] % r.checkpoint_period == 0 or state["episode"] == r.episodes:
             state["wall_time"] = time.perf_counter() - t0
-            save_checkpoint(ckpt_path, agent, buffer, models.get("rule"), state, stamp)
+            save_checkpoint(run_dir / "checkpoint.pt", agent, buffer, models.get("rule"), state, stamp)
             write_tables(run_dir, state["progress"], state["evals"])
-        recent_success = np.mean([p["success"] for p in state["progress"][-20:]])
         steps_per_s = (state["env_steps"] - steps0) / max(time.perf_counter() - t_start, 1e-9)
         bar.update(1)
-        bar.set_postfix(success=f"{recent_success:.2f}", steps_s=f"{steps_per_s:.0f}")
-        if stop_after is not None and state["episode"] >= stop_after and state["episode"] < r.episodes:
+        bar.set_postfix(success=f"{np.mean([p['success'] for p in state['progress'][-20:]]):.2f}",
+                        steps_s=f"{steps_per_s:.0f}")
+        if stop_after is not None and stop_after <= state["episode"] < r.episodes:
             bar.close()
-            env.close()
-            print(f"[{case}/{method}/seed{k}] stopped after {state['episode']} episodes (--stop-after-episodes)")
-            return None
+            print(f"[{run_name(run)}] stopped after {state['episode']} episodes (--stop-after-episodes)")
+            return False
     bar.close()
-    env.close()
-
-    # -- summary, written last (the Makefile's target for the run); then the copy in the run store --
-    summary = artifacts.finish_run(run_dir, stamp, (case, method, k), pd.DataFrame(state["progress"]),
-                                   state["evals"], time.perf_counter() - t0, updates=state["updates"])
-    store_run(cfg, run_dir, (case, method, k), stamp, summary["wall_time_s"])
-    return summary
+    return True
 
 
 # ---- the run store (mprrl/infra/run_store.py): finished runs' tables and provenance, committed with the results ----
