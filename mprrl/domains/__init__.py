@@ -1,8 +1,9 @@
 """The domains: families of tasks that share states and actions and differ in dynamics.
 
-A domain is a package mprrl/domains/<name>/ with a section `<name>:` in params.yaml. The stages ask it for
-what they need (`get(cfg.domain)`) and know nothing else of it; adding a domain means adding its
-package and its section, not editing stages 02-04. Its module domain.py provides:
+A domain is a package with a schema.py, a domain.py and a section `<name>:` in params.yaml. The registry finds
+it in mprrl/domains/, or in a folder named by $MPRRL_DOMAIN_PATH (tests/domains/template: a domain with the
+required hooks only). The stages ask it for what they need (`get(cfg.domain)`) and know nothing else of it:
+adding a domain means adding its package and its section, no edit elsewhere. Its module domain.py provides:
   TASKS or tasks(cfg)   the task names (cases pick a target and its priors among them)
   OBS_DIM, ACT_DIM      observation and action sizes (OBS_DIM: the default profile's, if settings change it)
   obs_scale(env_cfg)    fixed scales the networks divide observations by (O(1) inputs); its length is the
@@ -43,35 +44,53 @@ read whole: the maze's env.layouts) and TASKS or tasks(cfg); it imports nothing 
 any stage runs.
 """
 import importlib.util
+import os
 import pkgutil
+import sys
 from pathlib import Path
+
+SEARCH_PATH = "MPRRL_DOMAIN_PATH"  # folders of further domain packages (os.pathsep between them), beside this one
+
+
+def _packages_in(folder):
+    """{name: importable package} of the subpackages of `folder` that have a schema.py and a domain.py."""
+    folder = Path(folder)
+    return {info.name: info.name for info in pkgutil.iter_modules([str(folder)])
+            if info.ispkg and (folder / info.name / "schema.py").is_file()
+            and (folder / info.name / "domain.py").is_file()}
 
 
 def _found():
-    """The subpackages of this folder that have a schema.py and a domain.py, by name."""
-    here = Path(__file__).parent
-    return tuple(sorted(info.name for info in pkgutil.iter_modules([str(here)])
-                        if info.ispkg and (here / info.name / "schema.py").is_file()
-                        and (here / info.name / "domain.py").is_file()))
+    """{domain name: its package}: this folder's, then those of the folders in $MPRRL_DOMAIN_PATH."""
+    found = {name: f"{__name__}.{name}" for name in _packages_in(Path(__file__).parent)}
+    for folder in filter(None, os.environ.get(SEARCH_PATH, "").split(os.pathsep)):
+        for name, package in _packages_in(folder).items():
+            if name in found:
+                raise ImportError(f"{SEARCH_PATH}: domain {name!r} in {folder} is already {found[name]}")
+            found[name] = package
+        if folder not in sys.path:
+            sys.path.append(folder)
+    return found
 
 
-DOMAINS = _found()
+_PACKAGES = _found()
+DOMAINS = tuple(sorted(_PACKAGES))
 
 
 def get(name):
     """The domain's interface, mprrl/domains/<name>/domain.py (imports its simulator)."""
-    return importlib.import_module(f"{__name__}.{name}.domain")
+    return importlib.import_module(f"{_PACKAGES[name]}.domain")
 
 
 def figures(name):
     """The domain's figures module (mprrl/domains/<name>/figures.py: report code), or None if it has none."""
-    if importlib.util.find_spec(f"{__name__}.{name}.figures") is None:
+    if importlib.util.find_spec(f"{_PACKAGES[name]}.figures") is None:
         return None
-    return importlib.import_module(f"{__name__}.{name}.figures")
+    return importlib.import_module(f"{_PACKAGES[name]}.figures")
 
 
 def _schema_module(name):
-    return importlib.import_module(f"{__name__}.{name}.schema")
+    return importlib.import_module(f"{_PACKAGES[name]}.schema")
 
 
 def schema(name):
