@@ -23,6 +23,8 @@ Writes into results_dir:
   <case>_curves.png       eval success, training success, training return; every method, mean +- std, its
                           last eval success in the legend; a zoomed panel when most methods stay near 0
   eval_curves.csv, curves.csv  the plotted numbers
+  summary_intervals.png   per case, every row's final-success IQM [95% CI] by family, and P(improvement) of the
+                          rows beyond the paper against spirl and mprrl_adaptive (mprrl/report/summary.py)
   results.csv / .md       per case and method: eval success at the end and eval AUC (mean +- std, IQM
                           [95% CI]), eval episodes to plots.success_threshold; training success and
                           episodes beside them
@@ -59,6 +61,7 @@ from mprrl.report.curves import evaluation_curves, plot_curves, training_curves
 from mprrl.report.evidence import discriminator_on_target, kept_rows, prior_rollouts, table_per_case
 from mprrl.report.markdown import provenance_rows, results_markdown
 from mprrl.report.runs import PEER, load_runs
+from mprrl.report.summary import plot_summary
 from mprrl.report.tables import diagnostics_table, improvement_table, results_table
 from mprrl.report.videos import rollout_video
 
@@ -96,13 +99,15 @@ def write_curves(cfg, runs, results_dir):
 
 
 def write_tables(cfg, domain, runs, curves, results_dir):
-    """results.csv, improvement.csv, diagnostics.csv, prior_rollouts.csv, discriminator_on_target.csv and
-    config.yaml; returns the tables by name (the per-case evidence ones as {case: rows})."""
+    """results.csv, improvement.csv, diagnostics.csv, the summary figure drawn from the first two,
+    prior_rollouts.csv, discriminator_on_target.csv and config.yaml; returns the tables by name (the per-case
+    evidence ones as {case: rows})."""
     results = results_table(cfg, runs, curves)
     tables = {"results": results, "improvement": improvement_table(cfg, runs, results),
               "diagnostics": diagnostics_table(cfg, runs)}
     for name, table in tables.items():
         artifacts.save_csv(results_dir / f"{name}.csv", table)
+    plot_summary(cfg, results, tables["improvement"], results_dir / "summary_intervals.png")
     tables["priors"] = table_per_case(cfg, lambda case: prior_rollouts(cfg, domain, case),
                                       results_dir / "prior_rollouts.csv", "prior rollouts on {case}")
     tables["target_d"] = table_per_case(cfg, lambda case: discriminator_on_target(cfg, domain, case),

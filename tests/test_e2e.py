@@ -44,6 +44,7 @@ def test_family_card_has_every_target_and_source(smoke_results):
 
 def test_figures_are_pngs(smoke_results):
     cfg = config.load("smoke")
+    assert (smoke_results / "summary_intervals.png").read_bytes()[:8] == PNG_MAGIC
     for case in cfg.cases:
         for name in (f"{case}_curves.png", f"waypoints_{case}.png"):
             path = smoke_results / name
