@@ -38,6 +38,9 @@ from tqdm import tqdm
 from mprrl import domains
 from mprrl.infra import artifacts
 
+MADE_FROM = ("env", "demos")  # the settings a task's demos depend on, kept in config.yaml
+
+
 def parse_args(argv=None):
     parser = config.make_parser(__doc__)
     parser.add_argument("--force", action="store_true", help="recollect tasks that are already complete")
@@ -164,7 +167,7 @@ def main(cfg, args):
     torch.set_num_threads(cfg.torch_threads)
     artifacts.seed_everything(cfg.seed)
     out = artifacts.stage_dir(cfg, "demos")
-    artifacts.save_config(cfg, out)
+    artifacts.save_config(cfg, out, sections=MADE_FROM)
     settings, stamp = demos_fingerprint(cfg, domain)
 
     # collect, task by task: the expert's demos, then the shared probe's episodes

@@ -45,6 +45,7 @@ from mprrl.learners.demo_data import (action_windows, demo_path, load_demos, spl
                                 window_ids, window_states)
 
 MADE_BY = "02_train_vae_priors.py (make skills)"
+MADE_FROM = ("skills", "env", "cases", "card_cases")  # the settings a model depends on, in its config.yaml
 TENSORS = ("obs", "actions", "states", "t_obs", "t_act")  # what a task's windows and transitions hold
 
 
@@ -380,7 +381,7 @@ def train_model(cfg, domain, name, tasks, model_dir, stamp):
     save_loss_figure(name, {**curves, **bc_curves}, bc is not None, model_dir / "losses.png")
     artifacts.save_csv(model_dir / "metrics.csv", pd.DataFrame(rows), checked=True)
     artifacts.save_csv(model_dir / "fit_windows.csv", fit, checked=True)
-    artifacts.save_config(cfg, model_dir, announce=False)
+    artifacts.save_config(cfg, model_dir, announce=False, sections=MADE_FROM)
     artifacts.mark_complete(model_dir, stamp)  # last: marks the model complete
 
 
@@ -432,7 +433,7 @@ def main(cfg, args):
         for task in models[name]:
             artifacts.require(demo_path(cfg, task), "01_collect_demos.py (make demos)")
     out_dir = artifacts.stage_dir(cfg, "skills")
-    artifacts.save_config(cfg, out_dir)
+    artifacts.save_config(cfg, out_dir, sections=MADE_FROM)
     for name in selected:
         model_dir, stamp = artifacts.stage_dir(cfg, "skills", name), fingerprint(cfg, domain, name, models[name])
         if not args.force and artifacts.is_up_to_date(model_dir, stamp):

@@ -48,6 +48,9 @@ from mprrl.learners.demo_data import demo_path, episode_rows, load_demos, split_
 MADE_BY = "03_train_discriminator.py (make discriminator)"
 
 
+MADE_FROM = ("discriminator", "skills", "cases")  # the settings a discriminator depends on
+
+
 def parse_args(argv=None):
     parser = config.make_parser(__doc__)
     parser.add_argument("--case", default="all", help="train only this case's discriminator, or 'all'")
@@ -215,7 +218,7 @@ def train_model(cfg, domain, name, case, prefix, case_dir, stamp):
     artifacts.save_csv(case_dir / "confusion.csv", confusion_df.reset_index(), checked=True)
     save_confusion_figure(name, tasks, confusion, curve, held_curve, case_dir / "confusion.png")
     artifacts.save_csv(case_dir / "metrics.csv", pd.DataFrame(rows), checked=True)
-    artifacts.save_config(cfg, case_dir, announce=False)
+    artifacts.save_config(cfg, case_dir, announce=False, sections=MADE_FROM)
     artifacts.mark_complete(case_dir, stamp)  # last: marks the case complete
 
 
@@ -250,7 +253,7 @@ def main(cfg, args):
         for task in cfg.cases[case]:
             artifacts.require(demo_path(cfg, prefix + task), "01_collect_demos.py (make demos)")
     out_dir = artifacts.stage_dir(cfg, "discriminator")
-    artifacts.save_config(cfg, out_dir)
+    artifacts.save_config(cfg, out_dir, sections=MADE_FROM)
     for name in selected:
         case, prefix = models[name]
         case_dir = artifacts.stage_dir(cfg, "discriminator", name)

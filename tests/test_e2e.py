@@ -53,10 +53,16 @@ def test_figures_are_pngs(smoke_results):
 
 
 def test_every_stage_saved_its_config(smoke_chain, smoke_results):
-    for folder in ["demos", "skills", "discriminator"]:
-        saved = (smoke_chain.dir / folder / "config.yaml").read_text()
-        assert "profile: smoke" in saved
-    assert "profile: smoke" in (smoke_results / "config.yaml").read_text()
+    """Beside a model, only the settings that made it (a change to rl.methods leaves the models' configs, and so
+    the input store, as they are); beside the results, all of it."""
+    import yaml
+    made_from = {"demos": {"env", "demos"}, "skills": {"skills", "env", "cases", "card_cases"},
+                 "discriminator": {"discriminator", "skills", "cases"}}
+    for folder, sections in made_from.items():
+        for path in [smoke_chain.dir / folder / "config.yaml", *(smoke_chain.dir / folder).glob("*/config.yaml")]:
+            saved = yaml.safe_load(path.read_text())
+            assert saved["profile"] == "smoke" and set(saved) == {"profile", "domain", "seed", *sections}, path
+    assert "rl" in yaml.safe_load((smoke_results / "config.yaml").read_text())
 
 
 def test_discriminator_on_target_demos(smoke_results):

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mprrl.infra import numerics
-from mprrl.infra.config import dump
+from mprrl.infra.config import Config, dump
 
 # Which stage makes which artifact folder (for the "missing input" message).
 MADE_BY = {
@@ -247,10 +247,15 @@ def save_figure(path, fig, dpi=120):
     return write_bytes(path, buf.getvalue())
 
 
-def save_config(cfg, folder, announce=True):
-    """Write the resolved config beside a stage's artifacts as config.yaml; `announce`: print the one line
-    that names it (a stage's copies beside each of its models stay silent; `-v` prints the config itself)."""
-    path = write_text(Path(folder) / "config.yaml", dump(cfg))
+ALWAYS_SAVED = ("profile", "domain", "seed")  # what every saved config names, whatever else it keeps
+
+
+def save_config(cfg, folder, announce=True, sections=None):
+    """Write the resolved config beside a stage's artifacts as config.yaml: all of it, or only ALWAYS_SAVED and
+    `sections` (the settings that made a model, so a later change elsewhere in params.yaml leaves it as it is).
+    `announce`: print the one line that names it (the copies beside each model stay silent)."""
+    kept = cfg if sections is None else Config({k: v for k, v in cfg.items() if k in (*ALWAYS_SAVED, *sections)})
+    path = write_text(Path(folder) / "config.yaml", dump(kept))
     if announce:
         print(f"config: {path}", flush=True)
     return path
