@@ -39,7 +39,7 @@ import torch
 from tqdm import tqdm
 
 from mprrl import domains
-from mprrl.infra import artifacts
+from mprrl.infra import artifacts, layout
 from mprrl.learners import demo_data, nets, rollout, skill_fit
 from mprrl.learners.demo_data import (action_windows, demo_path, load_demos, split_episodes, transitions,
                                 window_ids, window_states)
@@ -366,7 +366,7 @@ def train_model(cfg, domain, name, tasks, model_dir, stamp):
     bc, u_held, bc_curves = None, None, {}
     if name in cfg.cases:  # the BC policy of bc_sac: the grid's cases only
         bc, u_held = train_bc(sk, obs_scale, name, pooled_train, pooled_held, rng, bc_curves)
-        artifacts.save_torch(model_dir / "bc_policy.pt", {"actor": nets.packed(bc)})
+        artifacts.save_torch(model_dir / layout.BC_POLICY, {"actor": nets.packed(bc)})
     restarts, chosen, restart_table = train_restarts(cfg, domain, name, tasks, train, held, (vae, priors, curves))
     if restart_table is not None:
         artifacts.save_csv(model_dir / "restarts.csv", restart_table, checked=True)
@@ -375,7 +375,7 @@ def train_model(cfg, domain, name, tasks, model_dir, stamp):
             stale.unlink(missing_ok=True)
     vae, priors, curves = restarts[chosen]
     encode_windows(vae, tasks, train, held)  # the kept VAE's encodings, for the metrics below
-    artifacts.save_torch(model_dir / "skill_model.pt", nets.skill_model_blob(vae, priors, tasks))
+    artifacts.save_torch(model_dir / layout.SKILL_MODEL, nets.skill_model_blob(vae, priors, tasks))
 
     rows, fit = model_metrics(cfg, domain, name, tasks, (vae, priors), train, held, bc, u_held)
     save_loss_figure(name, {**curves, **bc_curves}, bc is not None, model_dir / "losses.png")

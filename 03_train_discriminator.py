@@ -41,7 +41,7 @@ import torch.nn.functional as F
 from tqdm import tqdm
 
 from mprrl import domains
-from mprrl.infra import artifacts
+from mprrl.infra import artifacts, layout
 from mprrl.learners import demo_data, nets
 from mprrl.learners.demo_data import demo_path, episode_rows, load_demos, split_episodes
 
@@ -208,7 +208,7 @@ def train_model(cfg, domain, name, case, prefix, case_dir, stamp):
     print(f"[{name}] discriminator over {', '.join(tasks)} from {source} episodes; seed {seed}")
     train, held, held_chunks = load_transitions(cfg, tasks, prefix)
     disc, curve, held_curve = train_discriminator(cfg, domain, name, train, held, rng)
-    artifacts.save_torch(case_dir / "discriminator.pt", {"discriminator": nets.packed(disc),
+    artifacts.save_torch(case_dir / layout.DISCRIMINATOR, {"discriminator": nets.packed(disc),
                                                          "prior_shapes": tasks})
     rows, confusion = evaluate(cfg, domain, name, case, tasks, disc, held, held_chunks)
     rows += [dict(model=name, case=case, metric=metric, data="all", value=float(value)) for metric, value in

@@ -47,7 +47,7 @@ import pandas as pd
 import torch
 
 from mprrl import domains
-from mprrl.infra import artifacts
+from mprrl.infra import artifacts, layout
 from mprrl.learners import nets, rollout
 
 COLUMNS = ["gate", "case", "source", "task", "value", "threshold", "holds"]
@@ -62,7 +62,7 @@ def card_targets(cfg):
 def skill_models(cfg, target):
     """The target's case model (its prior tasks' priors, pooled) and its oracle (its own prior)."""
     skills = Path(cfg.artifacts_dir) / "skills"
-    return [skills / target / "skill_model.pt", skills / f"oracle_{target}" / "skill_model.pt"]
+    return [skills / target / layout.SKILL_MODEL, skills / f"oracle_{target}" / layout.SKILL_MODEL]
 
 
 def inputs(cfg):

@@ -72,7 +72,7 @@ import torch
 from tqdm import tqdm
 
 from mprrl import domains
-from mprrl.infra import artifacts, run_store
+from mprrl.infra import artifacts, layout, run_store
 from mprrl.learners import fastmlp, nets, sac, weights
 
 METHODS = METHODS
@@ -195,16 +195,16 @@ def load_method(cfg, case, method):
     if method == "sac":
         return {}
     if method == "bc_sac":
-        actor = nets.load_bc_policy(artifacts.require(skills / case / "bc_policy.pt"))
+        actor = nets.load_bc_policy(artifacts.require(skills / case / layout.BC_POLICY))
         if actor.hidden != list(cfg.rl.actor_hidden):
             artifacts.fail(f"the BC policy has hidden sizes {actor.hidden} but rl.actor_hidden is "
                            f"{cfg.rl.actor_hidden}; they must match (skills.bc_hidden = rl.actor_hidden)")
         return {"bc_actor": actor}
     if spec.priors == "oracle":  # the target shape's own skill model: the only method that sees its demos
-        model = nets.load_skill_model(artifacts.require(skills / f"oracle_{case}" / "skill_model.pt"))
+        model = nets.load_skill_model(artifacts.require(skills / f"oracle_{case}" / layout.SKILL_MODEL))
         return {"vae": model["vae"], "priors": [model["priors"][case]], "init_prior": model["priors"][case],
                 "horizon": model["horizon"], "latent_dim": model["latent_dim"]}
-    model = nets.load_skill_model(artifacts.require(skills / case / "skill_model.pt"))
+    model = nets.load_skill_model(artifacts.require(skills / case / layout.SKILL_MODEL))
     if list(model["prior_shapes"]) != list(cfg.cases[case]):
         artifacts.fail(f"skills/{case}/skill_model.pt has prior shapes {model['prior_shapes']}, params.yaml "
                        f"cases.{case} = {cfg.cases[case]}: rerun stage 02")
@@ -215,7 +215,7 @@ def load_method(cfg, case, method):
         return out
     out["priors"] = [model["priors"][s] for s in cfg.cases[case]]
     if spec.discriminator:
-        path = artifacts.discriminator_path(cfg, case, spec.discriminator)
+        path = layout.discriminator_path(cfg, case, spec.discriminator)
         disc, disc_shapes = nets.load_discriminator(artifacts.require(path))
         if list(disc_shapes) != list(cfg.cases[case]):
             artifacts.fail(f"{path} has prior shapes {disc_shapes}, params.yaml cases.{case} = "
@@ -407,7 +407,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
     """One run: skipped where it is complete (in artifacts_dir or in the run store with today's fingerprint), else
     trained from its checkpoint or from scratch. Its summary.json is written last, then its copy in the run store.
     Returns the summary, or None if it stopped early (stop_after episodes)."""
-    run, run_dir = (case, method, k), Path(cfg.artifacts_dir) / "rl" / case / method / f"seed{k}"
+    run, run_dir = (case, method, k), layout.run_dir(cfg, case, method, k)
     stamp = run_fingerprint(cfg, case, method, k)  # checks its inputs' digests: a corrupt one stops the stage here
     if not force and (summary := finished_run(cfg, run, stamp, run_dir)) is not None:
         return summary
@@ -420,7 +420,7 @@ def train_run(cfg, case, method, k, force=False, stop_after=None):
         models["rule"].attach(agent.critic, lambda obs: prior_stats(models, obs)[0])
     buffer = sac.ReplayBuffer(cfg.rl.buffer_size, fields)
     env = domains.get(cfg.domain).make_env(case, cfg.env)
-    state = resume(run_dir / "checkpoint.pt", stamp, agent, buffer, models.get("rule"), run_name(run))
+    state = resume(run_dir / layout.CHECKPOINT, stamp, agent, buffer, models.get("rule"), run_name(run))
     t0 = time.perf_counter() - state["wall_time"]
     finished = train_episodes(cfg, run, env, (agent, buffer, models), state, (stamp, run_dir, t0), stop_after)
     env.close()
@@ -467,7 +467,7 @@ def clear_finished(run_dir):
     """A finished run that is retrained starts afresh: its summary first, so make never sees a stale target."""
     if (run_dir / "summary.json").exists():
         (run_dir / "summary.json").unlink()
-        artifacts.remove_checked(run_dir / "checkpoint.pt")
+        artifacts.remove_checked(run_dir / layout.CHECKPOINT)
 
 
 def resume(ckpt_path, stamp, agent, buffer, rule, name):
@@ -561,7 +561,7 @@ def train_episodes(cfg, run, env, learner, state, where, stop_after):
                                    "eval_success_rate": sr, "eval_return": ret})
         if state["episode"] % r.checkpoint_period == 0 or state["episode"] == r.episodes:
             state["wall_time"] = time.perf_counter() - t0
-            save_checkpoint(run_dir / "checkpoint.pt", agent, buffer, models.get("rule"), state, stamp)
+            save_checkpoint(run_dir / layout.CHECKPOINT, agent, buffer, models.get("rule"), state, stamp)
             write_tables(run_dir, state["progress"], state["evals"])
         steps_per_s = (state["env_steps"] - steps0) / max(time.perf_counter() - t_start, 1e-9)
         bar.update(1)
@@ -608,7 +608,7 @@ def from_store(cfg, run, stamp, run_dir):
         return None
     data = run_store.read_files(*found)
     (run_dir / "summary.json").unlink(missing_ok=True)
-    artifacts.remove_checked(run_dir / "checkpoint.pt")
+    artifacts.remove_checked(run_dir / layout.CHECKPOINT)
     run_store.restore(data, run_dir, stamp)
     print(f"[{run_name(run)}] in the run store with today's fingerprint ({found[0]}); its tables "
           f"copied to {run_dir}, skipped (--force to rerun)")
@@ -617,7 +617,7 @@ def from_store(cfg, run, stamp, run_dir):
 
 def is_done(cfg, case, method, k):
     """train_run would skip the run: complete in artifacts_dir or in the run store with today's fingerprint."""
-    stamp, run_dir = run_fingerprint(cfg, case, method, k), Path(cfg.artifacts_dir) / "rl" / case / method / f"seed{k}"
+    stamp, run_dir = run_fingerprint(cfg, case, method, k), layout.run_dir(cfg, case, method, k)
     return ((run_dir / "summary.json").exists() and artifacts.is_up_to_date(run_dir, stamp)) or \
         stored_run(cfg, (case, method, k), stamp) is not None
 

@@ -56,7 +56,7 @@ import pandas as pd
 import torch
 
 from mprrl import config, domains
-from mprrl.infra import artifacts
+from mprrl.infra import artifacts, layout
 from mprrl.report.curves import evaluation_curves, plot_curves, training_curves
 from mprrl.report.evidence import discriminator_on_target, kept_rows, prior_rollouts, table_per_case
 from mprrl.report.markdown import provenance_rows, results_markdown
@@ -73,7 +73,7 @@ def main():
     curves = write_curves(cfg, runs, results_dir)
     tables = write_tables(cfg, domain, runs, curves, results_dir)
     tables["provenance"] = provenance_rows(runs)
-    tables["no_checkpoint"] = sum(not (r.dir / "checkpoint.pt").exists() for (_, m), rs in runs.items() if m != PEER
+    tables["no_checkpoint"] = sum(not (r.dir / layout.CHECKPOINT).exists() for (_, m), rs in runs.items() if m != PEER
                                   for r in rs)
     videos_drawn = write_videos(cfg, domain, runs, results_dir)
     figures = domains.figures(cfg.domain)  # the domain's own figures and tables, where it has them

@@ -23,6 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from mprrl import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
+from mprrl.infra import layout
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pybullet as p  # noqa: E402
@@ -44,7 +45,7 @@ def model_of(cfg, shape, folder=None):
     cases = config.model_cases(cfg)
     if folder is None:
         folder = f"oracle_{shape}" if shape in cases else next(c for c, ps in cases.items() if shape in ps)
-    return folder, nets.load_skill_model(artifacts.require(skills / folder / "skill_model.pt"))
+    return folder, nets.load_skill_model(artifacts.require(skills / folder / layout.SKILL_MODEL))
 
 
 def snapshot(env):

@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 
 from mprrl import domains
+from mprrl.infra import layout
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,7 +132,7 @@ def rule_inputs(cfg, case, method):
     privileged oracle rule (e.g. the peg's yaw table, stage 03b's)."""
     from mprrl.infra import artifacts
     spec, domain = METHODS[method], domains.get(cfg.domain)
-    disc = [artifacts.discriminator_path(cfg, case, spec.discriminator)] if spec.discriminator else []
+    disc = [layout.discriminator_path(cfg, case, spec.discriminator)] if spec.discriminator else []
     reads_oracle = spec.weights == "oracle" and hasattr(domain, "oracle_inputs")
     return disc + (domain.oracle_inputs(cfg, case) if reads_oracle else [])
 
@@ -140,10 +141,10 @@ def method_inputs(cfg, case, method):
     """The artifact files a method needs to act and learn: a run without one of them does not start."""
     spec, skills = METHODS[method], Path(cfg.artifacts_dir) / "skills"
     if spec.learner == "flat":
-        return [skills / case / "bc_policy.pt"] if method == "bc_sac" else []
+        return [skills / case / layout.BC_POLICY] if method == "bc_sac" else []
     if spec.priors == "oracle":
-        return [skills / f"oracle_{case}" / "skill_model.pt"]
-    return [skills / case / "skill_model.pt"] + rule_inputs(cfg, case, method)
+        return [skills / f"oracle_{case}" / layout.SKILL_MODEL]
+    return [skills / case / layout.SKILL_MODEL] + rule_inputs(cfg, case, method)
 
 
 def diagnostic_inputs(cfg, case, method):
@@ -158,7 +159,7 @@ def diagnostic_inputs(cfg, case, method):
 def skill_model_path(cfg, case, method):
     """The skill model whose decoder a skill-space method acts through (as stage 04's method_inputs)."""
     folder = f"oracle_{case}" if METHODS[method].priors == "oracle" else case
-    return Path(cfg.artifacts_dir) / "skills" / folder / "skill_model.pt"
+    return layout.skills_dir(cfg, folder) / layout.SKILL_MODEL
 
 
 # ---- the weight rule a method acts with ----
@@ -187,7 +188,7 @@ def method_rule(cfg, case, method):
     spec = METHODS[method]
     tasks, disc = list(cfg.cases[case]), None
     if spec.discriminator:
-        disc, _ = nets.load_discriminator(artifacts.require(artifacts.discriminator_path(cfg, case,
+        disc, _ = nets.load_discriminator(artifacts.require(layout.discriminator_path(cfg, case,
                                                                                       spec.discriminator)))
     return tasks, weight_rule(cfg, case, method, len(tasks), disc)
 

@@ -46,12 +46,6 @@ class CorruptArtifact(Exception):
     pass
 
 
-def discriminator_path(cfg, case, kind):
-    """A case's discriminator (stage 03): the demo-trained one (kind "demos") or the dynamics one ("dynamics")."""
-    return Path(cfg.artifacts_dir) / "discriminator" / (case if kind == "demos" else f"{case}_dynamics") / \
-        "discriminator.pt"
-
-
 def stage_dir(cfg, *parts):
     """artifacts_dir/<parts...>, created if needed."""
     path = Path(cfg.artifacts_dir).joinpath(*parts)

@@ -23,7 +23,7 @@ import platform
 import subprocess
 from pathlib import Path
 
-from mprrl.infra import artifacts, config, numerics
+from mprrl.infra import artifacts, config, layout, numerics
 
 FILES = ("progress.csv", "eval.csv", "summary.json")  # what every stored run holds besides provenance.json
 POLICY = "policy.pt"  # acting_state of the run's checkpoint.pt, where it had one when stored
@@ -132,7 +132,7 @@ def store_run(cfg, src_dir, run, fingerprint, settings_fingerprint, inputs, wall
     backfilled: the run finished before it was stored, so commit, CPU and date are those at storing. Returns the
     stored run's folder."""
     data = {name: (Path(src_dir) / name).read_bytes() for name in FILES}  # every input read before any write
-    policy = policy_bytes(Path(src_dir) / "checkpoint.pt")
+    policy = policy_bytes(Path(src_dir) / layout.CHECKPOINT)
     if policy is not None:
         data[POLICY] = policy
     dest = run_dir(cfg, *run)

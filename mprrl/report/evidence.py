@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from mprrl.infra import artifacts
+from mprrl.infra import artifacts, layout
 from mprrl.learners import demo_data, nets, rollout
 
 
@@ -51,7 +51,7 @@ def prior_rollouts(cfg, domain, case):
     """Each prior task's prior, the pooled prior and the target's own (oracle) prior rolled out on the
     target: rows (prior, episodes, success_rate, mean_return), or what is missing."""
     skills = Path(cfg.artifacts_dir) / "skills"
-    paths = {"case": skills / case / "skill_model.pt", "oracle": skills / f"oracle_{case}" / "skill_model.pt"}
+    paths = {"case": skills / case / layout.SKILL_MODEL, "oracle": skills / f"oracle_{case}" / layout.SKILL_MODEL}
     for path in paths.values():
         if not path.exists():
             return f"no {path} (made by {artifacts.MADE_BY['skills']})"
@@ -76,7 +76,7 @@ def discriminator_on_target(cfg, domain, case):
     argmax_<prior>)}, or a string saying what is missing. Only reads the target's demos to evaluate D."""
     out = {}
     for kind, folder in (("demos", case), ("dynamics", f"{case}_dynamics")):
-        disc_path = Path(cfg.artifacts_dir) / "discriminator" / folder / "discriminator.pt"
+        disc_path = Path(cfg.artifacts_dir) / "discriminator" / folder / layout.DISCRIMINATOR
         demo_path = demo_data.demo_path(cfg, case)
         for path, stage in ((disc_path, "discriminator"), (demo_path, "demos")):
             if not path.exists():

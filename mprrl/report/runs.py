@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import pandas as pd
 
-from mprrl.infra import artifacts, run_store
+from mprrl.infra import artifacts, layout, run_store
 from mprrl.learners import rollout
 
 
@@ -27,8 +27,8 @@ class Run(NamedTuple):
     def acting_checkpoint(self):
         """What rebuilds the run's actor: its checkpoint.pt where artifacts_dir holds it, else the run store's
         policy.pt (mprrl/infra/run_store.py: the policy and the rule's state, in the checkpoint's layout), else None."""
-        if (self.dir / "checkpoint.pt").exists():
-            return rollout.load_checkpoint(self.dir / "checkpoint.pt")
+        if (self.dir / layout.CHECKPOINT).exists():
+            return rollout.load_checkpoint(self.dir / layout.CHECKPOINT)
         return None if self.provenance is None else run_store.load_policy(self.store_dir, self.provenance)
 
 
@@ -48,8 +48,8 @@ def load_runs(cfg):
                 if isinstance(run, str):
                     warnings.append(f"{case}/{method}/seed{seed}: {run}")
                     continue
-                if (run.dir / "checkpoint.pt").exists():  # read later (videos, domain figures)
-                    rollout.load_checkpoint(run.dir / "checkpoint.pt", verify_only=True)
+                if (run.dir / layout.CHECKPOINT).exists():  # read later (videos, domain figures)
+                    rollout.load_checkpoint(run.dir / layout.CHECKPOINT, verify_only=True)
                 runs[case, method].append(run)
     if not any(runs.values()):
         artifacts.fail(f"no complete RL run under {rl_dir} nor in the run store {run_store.root(cfg)} (no "

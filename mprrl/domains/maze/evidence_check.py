@@ -28,7 +28,7 @@ import torch
 from mprrl.domains.maze import domain as maze
 from mprrl.domains.maze.env import MazeEnv
 from mprrl.domains.maze.expert import cell_of
-from mprrl.infra import artifacts
+from mprrl.infra import artifacts, layout
 from mprrl import config
 from mprrl.learners import nets, rollout, weights
 
@@ -82,12 +82,12 @@ def first_visit(llr, differ, cells):
 def run_rows(cfg, case, method, run_dir):
     """Rows (source, target, column, states, agreement) of one run."""
     priors = list(cfg.cases[case])
-    vae = nets.load_skill_model(artifacts.require(Path(cfg.artifacts_dir) / "skills" / case / "skill_model.pt"))["vae"]
-    disc, shapes = nets.load_discriminator(artifacts.require(artifacts.discriminator_path(cfg, case, "dynamics")))
+    vae = nets.load_skill_model(artifacts.require(layout.skills_dir(cfg, case) / layout.SKILL_MODEL))["vae"]
+    disc, shapes = nets.load_discriminator(artifacts.require(layout.discriminator_path(cfg, case, "dynamics")))
     assert shapes == priors, (shapes, priors)
     oracle = maze.oracle_weights(cfg, case)
     env = MazeEnv(case, cfg.env)
-    episodes = regenerate(env, vae, rollout.load_checkpoint(run_dir / "checkpoint.pt")["buffer"]["data"])
+    episodes = regenerate(env, vae, rollout.load_checkpoint(run_dir / layout.CHECKPOINT)["buffer"]["data"])
     env.close()
     floor, found = cfg.rl.evidence_llr_floor, []
     for obs, act, next_obs in episodes:

@@ -31,7 +31,7 @@ from mprrl import domains
 from mprrl import methods
 from mprrl.domains.maze import domain as maze, expert as ex, layouts
 from mprrl.domains.maze.env import SUCCESS_RADIUS, MazeEnv
-from mprrl.infra import artifacts
+from mprrl.infra import artifacts, layout
 from mprrl.methods import METHODS
 from mprrl.learners import nets, rollout, weights
 from mprrl.report.runs import best_seed
@@ -153,7 +153,7 @@ def case_sources(cfg, case, env):
     west, east, column = switch
     sources.insert(0, (f"scripted switch {west} | col {column} | {east}", dict(color="black", linewidth=2.0),
                        lambda seed: expert_actor(ex.switched_expert(env, west, east, column, cfg.demos), seed)))
-    path = Path(cfg.artifacts_dir) / "skills" / case / "skill_model.pt"
+    path = layout.skills_dir(cfg, case) / layout.SKILL_MODEL
     if not path.exists():
         warn_skipped(f"family.png's learned region switch ({case})",
                      f"no skill model {path} (made by {artifacts.MADE_BY['skills']})")
@@ -201,7 +201,7 @@ def results(cfg, runs, results_dir):
 def method_actor(cfg, case, method, run, skill_models):
     """The deterministic policy of a run (stage 04's evaluation policy), rebuilt from its checkpoint.pt; or a
     string naming the missing file. skill_models caches the skill models by path (several methods share one)."""
-    checkpoint = run.dir / "checkpoint.pt"
+    checkpoint = run.dir / layout.CHECKPOINT
     if not checkpoint.exists():
         return f"no {checkpoint} (made by {artifacts.MADE_BY['rl']})"
     skill_model = None
@@ -312,7 +312,7 @@ def weighted_trajectory(cfg, case, runs, reset_seed):
     run = best_seed(runs.get((case, WEIGHTS_METHOD), []))
     if run is None:
         return f"no complete, evaluated {WEIGHTS_METHOD} run of {case}"
-    disc_path = artifacts.discriminator_path(cfg, case, METHODS[WEIGHTS_METHOD].discriminator)
+    disc_path = layout.discriminator_path(cfg, case, METHODS[WEIGHTS_METHOD].discriminator)
     if not disc_path.exists():
         return f"no discriminator {disc_path} (made by {artifacts.MADE_BY['discriminator']})"
     act = method_actor(cfg, case, WEIGHTS_METHOD, run, {})

@@ -34,7 +34,7 @@ import torch
 from mprrl import domains
 from mprrl.domains.maze import domain as maze
 from mprrl.domains.maze.expert import cell_of
-from mprrl.infra import artifacts
+from mprrl.infra import artifacts, layout
 from mprrl import config
 from mprrl.methods import METHODS
 from mprrl.learners import nets, rollout, sac, weights
@@ -81,7 +81,7 @@ def evaluate(cfg, case, method, checkpoint, skill_model, env):
 
 
 def run_health(cfg, case, method, run_dir, skill_model):
-    checkpoint = rollout.load_checkpoint(run_dir / "checkpoint.pt")
+    checkpoint = rollout.load_checkpoint(run_dir / layout.CHECKPOINT)
     oracle = maze.oracle_weights(cfg, case)
     env = Tracked(domains.get("maze").make_env(case, cfg.env))
     success, starts, ends, first = evaluate(cfg, case, method, checkpoint, skill_model, env)

@@ -27,7 +27,7 @@ import torch
 from mprrl.domains.peg import oracle, shapes as shapes_lib
 from mprrl.methods import METHODS
 from mprrl.domains.peg.env import TIP_OFFSET, YAW_OFFSET, PegInHoleEnv
-from mprrl.infra import artifacts
+from mprrl.infra import artifacts, layout
 from mprrl import config
 from mprrl.learners import nets, rollout, sac
 
@@ -52,8 +52,8 @@ def results(cfg, runs, results_dir):
 # ----------------------------------------------------------------------------------------------
 def checkpoints(runs, case, method):
     """checkpoint.pt paths of the complete runs of a method of a case that have one, in seed order."""
-    return [r.dir / "checkpoint.pt" for r in sorted(runs.get((case, method), []), key=lambda r: r.seed)
-            if (r.dir / "checkpoint.pt").exists()]
+    return [r.dir / layout.CHECKPOINT for r in sorted(runs.get((case, method), []), key=lambda r: r.seed)
+            if (r.dir / layout.CHECKPOINT).exists()]
 
 
 def first_policy_state(runs, case, method):
@@ -84,7 +84,7 @@ def waypoint_figures(cfg, runs, results_dir):
     """waypoints_<case>.png for every case with a skill model, waypoints.csv; returns the drawn cases."""
     rows, drawn = [], []
     for case in cfg.cases:
-        skill_path = Path(cfg.artifacts_dir) / "skills" / case / "skill_model.pt"
+        skill_path = layout.skills_dir(cfg, case) / layout.SKILL_MODEL
         if not skill_path.exists():
             warn_skipped(f"waypoints_{case}.png",
                          f"no skill model {skill_path} (made by {artifacts.MADE_BY['skills']})")

@@ -32,7 +32,7 @@ import torch
 from mprrl import domains
 from mprrl.domains.peg import figures, oracle
 from mprrl.domains.peg.env import YAW_OFFSET
-from mprrl.infra import artifacts
+from mprrl.infra import artifacts, layout
 from mprrl import config
 from mprrl.methods import METHODS, method_rule
 from mprrl.learners import nets, rollout, weights
@@ -40,8 +40,8 @@ from mprrl.learners import nets, rollout, weights
 def case_rows(cfg, case, reset_seeds):
     """The table's rows of one case: per source (its priors and the target's own) and yaw bin, episodes, success."""
     skills = Path(cfg.artifacts_dir) / "skills"
-    case_model = nets.load_skill_model(artifacts.require(skills / case / "skill_model.pt"))
-    own = nets.load_skill_model(artifacts.require(skills / f"oracle_{case}" / "skill_model.pt"))
+    case_model = nets.load_skill_model(artifacts.require(skills / case / layout.SKILL_MODEL))
+    own = nets.load_skill_model(artifacts.require(skills / f"oracle_{case}" / layout.SKILL_MODEL))
     actors = {task: rollout.prior_actor(case_model, task) for task in cfg.cases[case]}
     actors["own"] = rollout.prior_actor(own, case)
     env = domains.get("peg").make_env(case, cfg.env)
@@ -61,7 +61,7 @@ def trained_rule(cfg, case, method, checkpoint):
 
 def run_weight_rows(cfg, case, method, run_dir, best):
     """Rows of one run: per raw-yaw bin its replay states' mean weights and their agreement with the bin's best."""
-    checkpoint = rollout.load_checkpoint(run_dir / "checkpoint.pt")
+    checkpoint = rollout.load_checkpoint(run_dir / layout.CHECKPOINT)
     obs, w, _, _ = rollout.replay_weights(checkpoint, trained_rule(cfg, case, method, checkpoint))
     yaw, w, priors = np.degrees(obs[:, YAW_OFFSET].numpy()), np.asarray(w), list(cfg.cases[case])
     rows = []
@@ -114,7 +114,7 @@ def measured_runs(cfg, case, best):
         method = run_dir.parent.name
         if METHODS[method].priors != "per_task" or not (run_dir / "summary.json").exists():
             continue
-        if (run_dir / "checkpoint.pt").exists():
+        if (run_dir / layout.CHECKPOINT).exists():
             found += run_weight_rows(cfg, case, method, run_dir, best)
         else:
             print(f"WARNING: {run_dir} skipped: no checkpoint.pt (its replay buffer)", file=sys.stderr)
