@@ -1,22 +1,22 @@
 """Stage 02: skill models (SPiRL skill VAE + skill priors), oracle skill models and BC policies.
 
-For every case (target shape -> prior shapes, `cases` and the family card's `card_cases` in params.yaml):
-  1. a skill VAE q(z | a_t..a_t+H-1), p(a_t..a_t+H-1 | z) on the prior shapes' demos only,
-  2. one skill prior p_i(z | s_t) per prior shape, on that shape's demos, and a pooled prior on all
+For every case (target task -> prior tasks, `cases` and the family card's `card_cases` in params.yaml):
+  1. a skill VAE q(z | a_t..a_t+H-1), p(a_t..a_t+H-1 | z) on the prior tasks' demos only,
+  2. one skill prior p_i(z | s_t) per prior task, on that task's demos, and a pooled prior on all
      of them (for `spirl`), all fitted to the frozen VAE's q(z | a) (detached),
-  3. a behaviour-cloning policy (flat 8-d actions, tanh Gaussian) on the pooled prior demos (bc_sac).
-For every target shape, the oracle skill model: a VAE and one prior on that shape's own demos
-(spirl_oracle). Nothing of a case but its oracle reads the target shape's demos.
+  3. a behaviour-cloning policy (the env's flat actions, tanh Gaussian) on the pooled prior demos (bc_sac).
+For every target task, the oracle skill model: a VAE and one prior on that task's own demos
+(spirl_oracle). Nothing of a case but its oracle reads the target task's demos.
 
-Demos are split into train / held-out by episode (per shape, the same split as stage 03). Metrics
+Demos are split into train / held-out by episode (per task, the same split as stage 03). Metrics
 on held-out episodes: reconstruction MSE against the mean-action-sequence baseline, KL, and the
-prior NLL matrix (prior of shape i on held-out windows of shape j). The priors' fit (mprrl/learners/skill_fit.py)
+prior NLL matrix (prior of task i on held-out windows of task j). The priors' fit (mprrl/learners/skill_fit.py)
 on their training and held-out windows alike: fit_nll_<split>, the NLL of the posterior mean skill, and for
 each of the domain's optional FIT_CHANNELS {name: action index} fit_<c>_agree_<split>, the share of windows
 whose channel summed over the H actions decoded from the prior's mean has the sign of the demo's (windows
 with |demo sum| > skills.fit_min_channel_sum, counted in fit_<c>_windows_<split>), replay_<c>_agree_<split>
 the same decoded from the posterior mean. Outputs in artifacts_dir/skills/:
-  <case>/skill_model.pt, <case>/bc_policy.pt, oracle_<shape>/skill_model.pt,
+  <case>/skill_model.pt, <case>/bc_policy.pt, oracle_<task>/skill_model.pt,
   <model>/losses.png, <model>/metrics.csv, <model>/fit_windows.csv (the fit of every window, with its
   episode and step), and metrics.csv (all models, written last). Each .pt and each model's csv has its digest
   <file>.sha256 beside it: a model whose files do not match is not up to date, and is retrained.

@@ -1,16 +1,16 @@
-"""Stage 03: the task discriminator D(s_t, a_t, s_t+1) -> logits over a case's prior shapes.
+"""Stage 03: the task discriminator D(s_t, a_t, s_t+1) -> logits over a case's prior tasks.
 
-For every case, a classifier over its m prior shapes, trained by cross-entropy on their demo
+For every case, a classifier over its m prior tasks, trained by cross-entropy on their demo
 transitions (never the target's; class-balanced batches), split into train / held-out by episode
-(per shape, the same split as stage 02). During RL, `learners.weights` turns its output into the task
+(per task, the same split as stage 02). During RL, `learners.weights` turns its output into the task
 weights of MPR-RL (adaptive = softmax, hardmax = one-hot of the argmax, uniform = 1/m).
 
-Two discriminators per case, each over the same prior shapes:
-  <case>           trained on the experts' demos (the paper's); the experts act differently per shape
+Two discriminators per case, each over the same prior tasks:
+  <case>           trained on the experts' demos (the paper's); the experts act differently per task
                    (the circle's never turns), so it can read behaviour as well as dynamics;
-  <case>_dynamics  trained on the shared probe policy's episodes (stage 01's probe_<shape>.npz: one
-                   policy, the same reset seeds in every shape's env), so its transitions differ only
-                   through the contact dynamics (SPEC section 9).
+  <case>_dynamics  trained on the shared probe policy's episodes (stage 01's probe_<task>.npz: one
+                   policy, the same reset seeds in every task's env), so its transitions differ only
+                   through the contact dynamics (docs/method.md, "Choices the paper leaves open").
 The tasks differ only in part of the state space (peg: in contact; maze: where s' differs between them),
 so the held-out accuracy is reported overall, per class, on the two sides of the domain's split
 (domain.split: peg in contact or in free space; maze s' differs or alike), and per skill (the argmax of the

@@ -1,8 +1,8 @@
-"""Stage 04: RL on each case's target shape with every method (MPR-RL and its baselines).
+"""Stage 04: RL on each case's target task with every method (MPR-RL and its baselines).
 
-For each case (target shape, with its three prior shapes), method and seed. The methods are listed,
+For each case (target task, with its three prior tasks), method and seed. The methods are listed,
 with what each one is, in mprrl/infra/config.py METHODS:
-  mprrl_*         skill-space SAC regularised towards each prior shape's skill prior with task
+  mprrl_*         skill-space SAC regularised towards each prior task's skill prior with task
                   weights (adaptive softmax / hard-max one-hot of a discriminator, or uniform 1/m),
                   by the paper's weighted KL or (_pp) the KL to the weighted product prior; the
                   discriminator is the demo-trained one or (_dyn) the dynamics one; beyond the paper,
@@ -14,8 +14,8 @@ with what each one is, in mprrl/infra/config.py METHODS:
   aspire          the peer ASPiRe's adaptive weight module (a net w(s) trained on the critic's value of the composite
                   prior, a step after every SAC update) inside the mprrl learner
   spirl           skill-space SAC, one prior: the case's pooled prior (m = 1)
-  spirl_oracle    skill-space SAC with the target shape's own skill model and prior (m = 1)
-  sac             flat SAC on the 8-d action from scratch (target entropy -8)
+  spirl_oracle    skill-space SAC with the target task's own skill model and prior (m = 1)
+  sac             flat SAC on the env's action from scratch (target entropy rl.target_entropy, -8: the peg's -|A|)
   bc_sac          flat SAC whose actor starts from the case's BC policy
   *_wps           (beyond the paper) an mprrl or aspire row whose pi(z|s) starts at the weighted prior: the w-weighted
                   product pi* of the priors at s plus a residual MLP that starts at zero (nets.WeightedPriorPolicy),
@@ -84,7 +84,7 @@ RULE_LOGS = ("weight_loss", "weight_lambda")  # a weight rule that learns by the
 
 # ---- command line ----
 parser = config.make_parser(__doc__)
-parser.add_argument("--case", default="all", help="target shape of the case to run (a key of `cases`), or all")
+parser.add_argument("--case", default="all", help="target task of the case to run (a key of `cases`), or all")
 parser.add_argument("--method", default="all", help=f"one of {', '.join(RL_METHODS)}, or all (rl.methods)")
 parser.add_argument("--seed", default="all", help="seed index k (0..rl.seeds-1), or all")
 parser.add_argument("--list-runs", action="store_true", help="print the selected runs as case/method/seedK and exit")
@@ -139,7 +139,7 @@ def config_error(message):
     sys.exit(2)
 
 
-# ---- what each method loads (and only that: SPEC section 1's data-use table) ----
+# ---- what each method loads (and only that: docs/method.md, "The data-use rule") ----
 def run_settings(cfg, case, method, k):
     """What a run's numbers depend on besides its input models: (settings, code files).
 
@@ -200,13 +200,13 @@ def load_method(cfg, case, method):
             artifacts.fail(f"the BC policy has hidden sizes {actor.hidden} but rl.actor_hidden is "
                            f"{cfg.rl.actor_hidden}; they must match (skills.bc_hidden = rl.actor_hidden)")
         return {"bc_actor": actor}
-    if spec.priors == "oracle":  # the target shape's own skill model: the only method that sees its demos
+    if spec.priors == "oracle":  # the target task's own skill model: the only method that sees its demos
         model = nets.load_skill_model(artifacts.require(skills / f"oracle_{case}" / layout.SKILL_MODEL))
         return {"vae": model["vae"], "priors": [model["priors"][case]], "init_prior": model["priors"][case],
                 "horizon": model["horizon"], "latent_dim": model["latent_dim"]}
     model = nets.load_skill_model(artifacts.require(skills / case / layout.SKILL_MODEL))
     if list(model["prior_shapes"]) != list(cfg.cases[case]):
-        artifacts.fail(f"skills/{case}/skill_model.pt has prior shapes {model['prior_shapes']}, params.yaml "
+        artifacts.fail(f"skills/{case}/skill_model.pt has prior tasks {model['prior_shapes']}, params.yaml "
                        f"cases.{case} = {cfg.cases[case]}: rerun stage 02")
     out = {"vae": model["vae"], "init_prior": model["priors"]["pooled"],
            "horizon": model["horizon"], "latent_dim": model["latent_dim"]}
@@ -218,7 +218,7 @@ def load_method(cfg, case, method):
         path = layout.discriminator_path(cfg, case, spec.discriminator)
         disc, disc_shapes = nets.load_discriminator(artifacts.require(path))
         if list(disc_shapes) != list(cfg.cases[case]):
-            artifacts.fail(f"{path} has prior shapes {disc_shapes}, params.yaml cases.{case} = "
+            artifacts.fail(f"{path} has prior tasks {disc_shapes}, params.yaml cases.{case} = "
                            f"{cfg.cases[case]}: rerun stage 03")
         out["discriminator"] = disc
     return out
@@ -334,7 +334,7 @@ def skill_episode(env, agent, models, reset_seed, buffer=None, deterministic=Fal
 
 @torch.no_grad()
 def flat_episode(env, agent, reset_seed, buffer=None, deterministic=False, random_actions=False, on_step=None):
-    """One episode of the flat 8-d policy (uniformly random actions during sac's warm-up)."""
+    """One episode of the flat policy (uniformly random actions during sac's warm-up)."""
     obs, info = env.reset(seed=reset_seed)
     ep_return, ep_steps, done = 0.0, 0, False
     while not done:

@@ -167,7 +167,7 @@ def print_table(best, title):
             print(f"{shape:>9} | {b:6.1f} {w:9.1f} | {w / b:5.2f} | {w - b:8.1f} {ctrl:5.1f} {w - b - ctrl:5.1f}")
     contact = [w / b for (_, name), ((b, w), _) in best.items() if name != "free"]
     over = [w - b for (b, w), _ in best.values()]
-    print(f"\nin contact: ratio {min(contact):.2f}-{max(contact):.2f} (SPEC section 8 aims at <= 1.3); "
+    print(f"\nin contact: ratio {min(contact):.2f}-{max(contact):.2f} (the peg's design aims at <= 1.3); "
           f"overhead {min(over):.1f}-{max(over):.1f} us per physics step")
 
 

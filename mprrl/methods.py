@@ -77,27 +77,27 @@ METHODS = {
                                     what="dynamics discriminator and product prior together"),
     "mprrl_bayes_w": _skill("per_task", "bayes", discriminator="dynamics",
                             what="beyond the paper: weighted KL, a Bayes filter over the dynamics discriminator's "
-                                 "evidence, carried across the episode's skills (SPEC 12)"),
+                                 "evidence, carried across the episode's skills"),
     "mprrl_oracle_w": _skill("per_task", "oracle",
                              what="privileged diagnostic beyond the paper: weighted KL, the domain's oracle weights "
                                   "(maze: G4's room rule; peg: the best prior per raw-yaw bin), pooled start as the other "
                                   "mprrl rows"),
     "mprrl_evidence_w": _skill("per_task", "evidence", discriminator="dynamics",
                                what="beyond the paper: weighted KL, w(s) = softmax g(s), a net regressing the dynamics "
-                                    "discriminator's discounted evidence-to-go along the agent's own episodes (SPEC 12)"),
+                                    "discriminator's discounted evidence-to-go along the agent's own episodes"),
     "mprrl_learned_w": _skill("per_task", "learned", discriminator="dynamics",
                               what="beyond the paper: weighted KL, w(s) = softmax g(s) fitted to softmax of the dynamics "
-                                   "discriminator's evidence over the next transitions (SPEC 12's local reference)"),
+                                   "discriminator's evidence over the next transitions (the local reference)"),
     "mprrl_critic_w": _skill("per_task", "critic",
                              what="beyond the paper: weighted KL, w(s) = softmax over priors of the critic's value of "
-                                  "each prior's mean skill at s (in the spirit of CUP; SPEC 12)"),
+                                  "each prior's mean skill at s (in the spirit of CUP)"),
     "aspire": _skill("per_task", "aspire",
                      what="peer (ASPiRe, Xu et al. 2022): weighted KL (its raw_kl form), w(s) its adaptive weight "
                           "module, trained on the critic's value of the composite prior; the kit's learner around it"),
-    "spirl": _skill("pooled", what="SPiRL: one prior on the pooled prior-shape demos"),
-    "spirl_oracle": _skill("oracle", what="SPiRL with the target shape's own skill model and prior"),
+    "spirl": _skill("pooled", what="SPiRL: one prior on the pooled prior-task demos"),
+    "spirl_oracle": _skill("oracle", what="SPiRL with the target task's own skill model and prior"),
     "sac": _flat("flat SAC from scratch (published settings)"),
-    "bc_sac": _flat("flat SAC whose actor starts from BC on the pooled prior-shape demos"),
+    "bc_sac": _flat("flat SAC whose actor starts from BC on the pooled prior-task demos"),
 }
 # The weighted-prior start (beyond the paper): a _wps row is its base row with start="weighted_prior".
 METHODS["mprrl_uniform_wps"] = _wps("mprrl_uniform")

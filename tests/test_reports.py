@@ -49,3 +49,22 @@ def test_the_maze_reports_gates_table_is_gates_csv():
         exact = float(re.search(r"exact (\d\.\d+)", demos.source).group(1))
         assert numbers(rows["demos D where s' differs, up to mazes alike (exact); elsewhere"][i]) == \
             [round(demos.value, 2), exact, round(alike(case), 2)]
+
+
+def test_every_gate_code_the_code_and_the_docs_name_is_defined_once():
+    """A gate code (G1-G9, P2) named in mprrl/, a stage, params.yaml or docs/method.md is a key of
+    mprrl/gates.py's GATES, and docs/method.md's table lists every one of them."""
+    from mprrl.gates import GATES
+    texts = [p.read_text() for p in [*(ROOT / "mprrl").rglob("*.py"), *ROOT.glob("0*.py"), ROOT / "params.yaml"]]
+    named = {code for text in texts for code in re.findall(r"\b(G[1-9]|P2)\b", text)}
+    assert named <= set(GATES), sorted(named - set(GATES))
+    method = (ROOT / "docs/method.md").read_text()
+    assert all(re.search(rf"^\| {code}\b", method, re.M) or f"the peg's {code}" in method for code in GATES)
+
+
+def test_no_code_cites_a_file_outside_the_repository():
+    """The design choices the code follows are in docs/method.md and the reports, not in a SPEC the checkout lacks."""
+    sources = [*(ROOT / "mprrl").rglob("*.py"), *ROOT.glob("0*.py"), *(ROOT / "bench").glob("*.py")]
+    citing = [f"{p.relative_to(ROOT)}:{i}" for p in sources for i, line in enumerate(p.read_text().splitlines(), 1)
+              if re.search(r"\bSPEC\b", line)]
+    assert not citing, citing

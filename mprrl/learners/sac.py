@@ -2,7 +2,7 @@
 
 Two learners share everything but their regulariser:
 - skill-space SAC (MPR-RL, SPiRL): pi(z|s) a diagonal Gaussian (`nets.GaussianMLP`), regularised by a
-  divergence D(s) to m skill priors, alpha tuned towards a target divergence delta (SPEC sections 6, 9):
+  divergence D(s) to m skill priors, alpha tuned towards a target divergence delta (docs/method.md, "Alpha, its target and its bound"):
     weighted_kl    D(s) = sum_i w_i KL(pi(.|s) || p_i(.|s))          (the paper: Gamma = -D)
     product_prior  D(s) = KL(pi(.|s) || pi*(.|s)), pi* prop. to prod_i p_i^{w_i}
   Both have the same gradient in pi: sum_i w_i KL(pi || p_i) = KL(pi || pi*) + c(s), c >= 0 does not
@@ -368,7 +368,7 @@ class SkillSAC:
 
 
 class FlatSAC:
-    """Standard SAC on the 8-d action with automatic entropy tuning (target entropy -|A|)."""
+    """Standard SAC on the env's action with automatic entropy tuning (target entropy -|A|)."""
 
     def __init__(self, actor, obs_dim, act_dim, critic_hidden, in_scale, gamma, tau, critic_lr, actor_lr,
                  alpha_lr, init_alpha, target_entropy):

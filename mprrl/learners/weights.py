@@ -1,4 +1,4 @@
-"""Task weights w_i over the m prior tasks (SPEC sections 5 and 12); every rule's weights sum to 1.
+"""Task weights w_i over the m prior tasks (docs/method.md, "The task weights"); every rule's weights sum to 1.
 
 A weight rule is set at an episode's start and updated after each skill:
   rule.reset(obs) -> w                        the weights of the episode's first skill
@@ -13,7 +13,7 @@ Averaging (rather than using only the very last transition) smooths one-step noi
 the hole in any of its steps still counts: in free space D is near uniform, so contact steps decide the argmax.
 At an episode's start there is no transition yet and the weights are uniform.
 
-Beyond the paper (SPEC section 12):
+Beyond the paper (docs/method.md, "The weight rules"):
   bayes   a filter over D's evidence, carried across the episode's skills: per transition
           L <- decay * L + log((1 - floor) * softmax D + floor / m) + log m, w = softmax(L); L = 0 at the start.
           The floor bounds what one transition can say (a confident wrong D costs at most log(m / floor)), the
@@ -30,7 +30,7 @@ no single step dominates a sum over many. The targets:
   evidence  evidence-to-go E_t = sum_{k >= t} discount^(k - t) LLR_k, cut at the episode's end (E <- LLR + discount E(s')
             as Monte-Carlo targets); g regresses E (MSE) and w = softmax g: which prior the evidence AHEAD of s favours
   learned   the local evidence L_t = sum of LLR_k over the next `window` transitions (k = t .. t + window - 1); g by
-            soft-label cross-entropy towards softmax L_t (SPEC 12's measured reference)
+            soft-label cross-entropy towards softmax L_t (the measured reference of docs/method.md)
 Monte-Carlo rather than TD: the targets are fixed numbers of stored data, so g chases no target of its own (no
 bootstrap, no target net) and one regression learns it; the price is waiting for an episode's end, at most T steps.
 Weights that read the agent's critic Q (CRITIC_RULES; stage 04 attaches the critic once the agent exists):

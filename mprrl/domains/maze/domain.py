@@ -1,5 +1,5 @@
 """The maze domain: a point mass in Gymnasium-Robotics' PointMaze, four mazes that differ in which gates
-of two wall columns are open (SPEC section 10): the positive control of the kit.
+of two wall columns are open (docs/method.md, "The family and the cases"): the positive control of the kit.
 
 What the stages ask of a domain (mprrl/domains/__init__.py lists it). The layouts and BFS live in layouts.py,
 the env in env.py, the scripted expert, the probe and the experts' compositions in expert.py, the
@@ -77,7 +77,7 @@ def dynamics_classes(cfg, priors, obs, act, next_obs):
 def split(cfg, priors, obs, act, next_obs):
     """Transitions whose s' differs between the prior mazes (PointMaze replayed from s with a in each: the
     ball meets a gate open in some and shut in others), and the rest: only the former can tell them apart.
-    Within one cell of a differing gate (SPEC) most transitions are free motion, alike in every maze."""
+    Within one cell of a differing gate most transitions are free motion, alike in every maze."""
     classes = dynamics_classes(cfg, priors, obs, act, next_obs)
     return (classes != classes[:, :1]).any(1), ("differ", "alike")
 
@@ -113,9 +113,9 @@ def oracle_weights(cfg, case):
 
 def weight_features(x):
     """The features of the scaled observation x = obs / obs_scale [..., 4] that the learned state weights read
-    (mprrl_evidence_w, mprrl_learned_w): the ball's position (x, y) only, as SPEC 12's prototypes. Which prior leads
+    (mprrl_evidence_w, mprrl_learned_w): the ball's position (x, y) only, as the first prototypes of these rules had. Which prior leads
     on is a question of where the ball is; its velocity would let w(s) learn the local signature of the gate just
-    passed (which made the local-evidence rule pick A at T's (2, 5), SPEC 12) instead of a map of the rooms."""
+    passed (which made the local-evidence rule pick A at T's (2, 5)) instead of a map of the rooms."""
     return x[..., :2]
 
 
@@ -123,7 +123,7 @@ def weight_features(x):
 def gates(cfg, case, skill_model, reset_seeds):
     """G4, the region switch of the learned priors: the west prior's mean skill in the left room and the east
     prior's from the switch column on, on the target (>= gates.switch_min); and the scripted experts' checks
-    of SPEC section 10 (each prior maze's expert, their uniform average and their switch, on the target)."""
+    of the family (each prior maze's expert, their uniform average and their switch, on the target)."""
     switch = region_switch(cfg.env, case, cfg.cases[case])
     if switch is None:
         return [dict(gate="region switch", case=case, source="no prior matches a wall column", task=case,

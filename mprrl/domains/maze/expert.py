@@ -1,14 +1,14 @@
-"""The maze family's scripted expert and the shared probe policy (SPEC section 10).
+"""The maze family's scripted expert and the shared probe policy (docs/method.md, "The family and the cases").
 
 Expert: BFS over ONE maze's grid (the maze it is the expert of, which need not be the maze it runs
 in) gives the next cell towards the goal from the ball's cell; a PD law on position drives the ball
 to that cell's centre (to the goal's centre in the goal cell): a = kp * (target - xy) - kd * v, plus
 Gaussian noise of std demos.action_noise, clipped to [-1, 1]. The noiseless action is a function of
 the observation alone (and the grid it knows), so the priors can learn it from (state, action) pairs.
-Run in another maze it pushes into the walls its own maze lacks and stalls there: the SPEC's check
+Run in another maze it pushes into the walls its own maze lacks and stalls there: the family's check
 that no single prior solves the target.
 
-Composed experts (the SPEC's checks, for the gate table): `switched_policy` uses one grid's policy
+Composed experts (the family's checks, for the gate table): `switched_policy` uses one grid's policy
 west of a column and another's from it on (the region switch), `average_policy` the uniform mean
 of several. `MazeExpert(env, demos_cfg, policy=...)` adds the noise to any of them.
 

@@ -10,7 +10,7 @@ Observation (19,) float32:  q (7, rad), qdot (7, rad/s), peg-tip position minus 
     averaged over the control step); with env.observe_setpoint (23,): then the controller's
     setpoint minus the tip (3, m; yaw 1, rad), the equilibrium the robot's own actions have integrated,
     which the robot knows and the field expert acts on (default false: measured no better for P2).
-Hole estimate (information parity, SPEC section 9): at reset the robot's estimate of the rim centre
+Hole estimate (information parity, docs/method.md): at reset the robot's estimate of the rim centre
     is drawn as the true one plus an error uniform in a disc of radius hole_estimate_error (xy only:
     the height and the yaw are exact). Whatever acts or learns sees the hole only through it;
     info["true_offset"] (tip minus the true rim centre) is for analysis only.
