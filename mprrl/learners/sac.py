@@ -288,7 +288,7 @@ class SkillSAC:
         self.log_alpha = torch.tensor(math.log(init_alpha), requires_grad=True)
         self.optimizer = make_optimizer(self.critic, policy, self.log_alpha, critic_lr, actor_lr, alpha_lr)
         self.gamma, self.tau, self.target_divergence = gamma, tau, target_divergence
-        # Safeguard (v1): SPiRL's auto-alpha has no bound, so alpha grows without limit when the policy
+        # SPiRL's auto-alpha has no bound, so alpha grows without limit when the policy
         # class cannot reach delta (e.g. below the floor c of the weighted KL). inf: no bound.
         self.log_max_alpha = math.log(max_alpha)
 

@@ -21,8 +21,8 @@ STYLE = {
     "sac": dict(color="#555555", linestyle=":", marker="x"),
     "bc_sac": dict(color="#8c564b", linestyle=":", marker="P"),
     "sb3_sac": dict(color="#aa4499", linestyle=":", marker="*"),
-    # v4's rows beyond the paper: a hue and marker per weight rule; the weighted-prior start (`_wps`) dark, solid,
-    # the pooled start light, long-dashed (v4's first figures gave the oracle weights the adaptive row's blue)
+    # the rows beyond the paper: a hue and marker per weight rule; the weighted-prior start (`_wps`) dark, solid,
+    # the pooled start light, long-dashed; no rule shares a paper row's colour
     "mprrl_oracle_w": dict(color="#fb9a99", linestyle=(0, (5, 2)), marker="*"),
     "mprrl_oracle_w_wps": dict(color="#e31a1c", linestyle="-", marker="*"),
     "mprrl_evidence_w": dict(color="#cab2d6", linestyle=(0, (5, 2)), marker="h"),

@@ -1,4 +1,4 @@
-"""Which evidence would give the right weights where the route starts (issue 28, development: an offline check).
+"""Which evidence would give the right weights where the route starts (a development tool: an offline check).
 
   python -m mprrl.domains.maze.evidence_check artifacts_dir=DIR [--out FILE.csv]
 

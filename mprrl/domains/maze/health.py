@@ -1,4 +1,4 @@
-"""Learner health and weight accuracy of finished maze runs (issue 28: development runs, not a grid).
+"""Learner health and weight accuracy of finished maze runs (a development tool for runs, not a grid).
 
   python -m mprrl.domains.maze.health artifacts_dir=DIR [--methods M ...] [--out FILE.csv]
 

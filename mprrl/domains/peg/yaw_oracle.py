@@ -1,4 +1,4 @@
-"""Which single prior transfers at which initial yaw: the measurement behind a privileged peg oracle (issue 28).
+"""Which single prior transfers at which initial yaw: the measurement behind a privileged peg oracle.
 
   python -m mprrl.domains.peg.yaw_oracle artifacts_dir=DIR --episodes N --out FOLDER
 
