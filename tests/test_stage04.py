@@ -468,3 +468,20 @@ def test_the_maze_rows_gain_the_oracle_agreement_column_and_keep_every_other_byt
     assert digest((run / "eval.csv").read_text()) == MAZE_DIGESTS[method]["eval.csv"]
     agreement = pd.read_csv(run / "progress.csv")["w_oracle_agreement"]
     assert agreement.between(0, 1).all() and (agreement == 1.0).all() == (method == "mprrl_oracle_w_wps")
+
+
+def test_a_missing_diagnostic_input_is_logged_as_missing_and_the_run_acts_the_same(method_runs, smoke_chain,
+                                                                                   tmp_path):
+    """Without stage 03b's yaw table, which feeds only w_oracle_agreement, a per-task method still runs: it says
+    so, logs the diagnostic as missing (NaN) and its every other number equals the run with the table."""
+    method = "mprrl_adaptive"
+    art = isolated_artifacts(smoke_chain.upto(3.5), tmp_path, [f for f in ALLOWED[method] if f != YAW_TABLE])
+    proc = stage04(art, "--case", CASE, "--method", method, "--seed", "0")
+    assert "w_oracle_agreement is logged as missing" in proc.stdout, proc.stdout[-2000:]
+    without, with_table = (pd.read_csv(d / "progress.csv") for d in (art / "rl" / CASE / method / "seed0",
+                                                                     method_runs[method]))
+    assert without["w_oracle_agreement"].isna().all() and with_table["w_oracle_agreement"].notna().any()
+    pd.testing.assert_frame_equal(without.drop(columns="w_oracle_agreement"),
+                                  with_table.drop(columns="w_oracle_agreement"))
+    assert (art / "rl" / CASE / method / "seed0" / "eval.csv").read_bytes() == \
+        (method_runs[method] / "eval.csv").read_bytes()
