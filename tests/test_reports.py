@@ -3,6 +3,7 @@ report was not updated fails here, not a reader."""
 import re
 
 import pandas as pd
+import pytest
 
 from conftest import ROOT
 
@@ -68,3 +69,26 @@ def test_no_code_cites_a_file_outside_the_repository():
     citing = [f"{p.relative_to(ROOT)}:{i}" for p in sources for i, line in enumerate(p.read_text().splitlines(), 1)
               if re.search(r"\bSPEC\b", line)]
     assert not citing, citing
+
+
+def headline_table(domain):
+    """The v4 headline table a domain's report opens with: each row's final success IQM [95% CI] per case, from
+    results/<domain>/results.csv, in the grid's order."""
+    table = pd.read_csv(ROOT / "results" / domain / "results.csv")
+    cases = list(dict.fromkeys(table.case))
+    lines = ["| method | " + " | ".join(f"{c}: final success IQM [95% CI]" for c in cases) + " |",
+             "|---|" + "---|" * len(cases)]
+    for method in dict.fromkeys(table.method):
+        cells = []
+        for case in cases:
+            r = table[(table.case == case) & (table.method == method)].iloc[0]
+            cells.append(f"{r.eval_success_iqm:.2f} [{r.eval_success_iqm_lo:.2f}, {r.eval_success_iqm_hi:.2f}]")
+        lines.append(f"| `{method}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("domain", ["peg", "maze"])
+def test_each_report_opens_with_its_headline_table(domain):
+    """results/<domain>/README.md shows results.csv's headline table before its contents list."""
+    text = (ROOT / "results" / domain / "README.md").read_text()
+    assert headline_table(domain) in text.split("Contents")[0]
