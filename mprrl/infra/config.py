@@ -3,12 +3,8 @@
 This module knows no key of its own: the kit's keys, its methods and its domains come in as a Schema
 (mprrl/config.py builds the kit's), so infra names no domain and no method.
 
-Resolution order (later wins):
-  1. the top level of params.yaml (the default profile),
-  2. `profiles.<name>` of params.yaml, merged key by key (`--profile smoke`),
-  3. dotted overrides from the command line: `demos.per_task=5 seed=7 artifacts_dir=/tmp/a`.
-An artifacts_dir set later than results_dir takes the results with it (<artifacts_dir>/results), so a scratch
-run never writes into the committed results/.
+Later wins: params.yaml's top level, its domain's section, the profile's, the command line's dotted overrides
+(mprrl/config.py says it with examples). An artifacts_dir set later than results_dir takes the results with it.
 
 Every key must be declared in the schema with its type and range; an unknown key, a wrong type or an
 out-of-range value raises ConfigError naming the key, and so does the schema's check across keys. Stage scripts
