@@ -38,10 +38,10 @@ import pandas as pd
 import torch
 from tqdm import tqdm
 
-from mprrl import domains
+from mprrl import domains, loading
 from mprrl.infra import artifacts, layout
 from mprrl.learners import demo_data, nets, rollout, skill_fit
-from mprrl.learners.demo_data import (action_windows, demo_path, load_demos, split_episodes, transitions,
+from mprrl.learners.demo_data import (action_windows, demo_path, split_episodes, transitions,
                                 window_ids, window_states)
 
 MADE_BY = "02_train_vae_priors.py (make skills)"
@@ -105,8 +105,11 @@ def load_windows(cfg, tasks):
     ids (episode, step) of each window), split by episode as stage 03 splits them."""
     sk, all_tasks, train, held = cfg.skills, domains.tasks(cfg), {}, {}
     for task in tasks:
-        demo = load_demos(cfg, task)
-        train_eps, held_eps = split_episodes(demo, sk.held_out_fraction, cfg.seed, task, all_tasks)
+        demo = loading.demos(cfg, task)
+        try:
+            train_eps, held_eps = split_episodes(demo, sk.held_out_fraction, cfg.seed, task, all_tasks)
+        except ValueError as e:  # too few demos to hold one out
+            artifacts.fail(str(e))
         for part, eps in ((train, train_eps), (held, held_eps)):
             obs, acts = action_windows(demo, eps, sk.horizon)
             t_obs, t_act, _ = transitions(demo, eps)

@@ -40,10 +40,10 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from mprrl import domains
+from mprrl import domains, loading
 from mprrl.infra import artifacts, layout
 from mprrl.learners import demo_data, nets
-from mprrl.learners.demo_data import demo_path, episode_rows, load_demos, split_episodes
+from mprrl.learners.demo_data import demo_path, episode_rows, split_episodes
 
 MADE_BY = "03_train_discriminator.py (make discriminator)"
 
@@ -79,8 +79,11 @@ def load_transitions(cfg, tasks, prefix):
     dc, horizon, all_tasks = cfg.discriminator, cfg.skills.horizon, domains.tasks(cfg)
     train, held, held_chunks = [], [], []
     for task in tasks:
-        demo = load_demos(cfg, prefix + task)
-        train_eps, held_eps = split_episodes(demo, dc.held_out_fraction, cfg.seed, task, all_tasks)
+        demo = loading.demos(cfg, prefix + task)
+        try:
+            train_eps, held_eps = split_episodes(demo, dc.held_out_fraction, cfg.seed, task, all_tasks)
+        except ValueError as e:  # too few demos to hold one out
+            artifacts.fail(str(e))
         for part, eps in ((train, train_eps), (held, held_eps)):
             rows = np.concatenate([episode_rows(demo, e) for e in eps])
             part.append(tuple(torch.as_tensor(demo[k][rows]) for k in ("obs", "actions", "next_obs")))

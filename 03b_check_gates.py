@@ -46,9 +46,9 @@ import matplotlib.pyplot as plt
 import pandas as pd
 import torch
 
-from mprrl import domains
+from mprrl import domains, loading
 from mprrl.infra import artifacts, layout
-from mprrl.learners import nets, rollout
+from mprrl.learners import rollout
 
 COLUMNS = ["gate", "case", "source", "task", "value", "threshold", "holds"]
 
@@ -120,7 +120,7 @@ def family_card(cfg, domain, seeds):
     prior (from the target's case model) and the target's own prior (its oracle) alone on the target."""
     rows = []
     for target, prior_tasks in card_targets(cfg).items():
-        case_model, oracle = (nets.load_skill_model(path) for path in skill_models(cfg, target))
+        case_model, oracle = (loading.skill_model(path) for path in skill_models(cfg, target))
         actors = {task: rollout.prior_actor(case_model, task) for task in prior_tasks}
         actors["pooled"] = rollout.prior_actor(case_model, "pooled")
         actors["product"] = rollout.product_actor(case_model, prior_tasks)
@@ -238,7 +238,7 @@ def main():
     card = family_card(cfg, domain, seeds)
     rows = []
     for case in cfg.cases:
-        models = {"case": nets.load_skill_model(skill_models(cfg, case)[0])}
+        models = {"case": loading.skill_model(skill_models(cfg, case)[0])}
         rows += expert_gates(cfg, case) + prior_gates(cfg, case, domain, models, seeds, card)
         rows += discriminator_gates(cfg, case, domain)
         if hasattr(domain, "gates"):

@@ -71,7 +71,7 @@ import pandas as pd
 import torch
 from tqdm import tqdm
 
-from mprrl import domains
+from mprrl import domains, loading
 from mprrl.infra import artifacts, layout, run_store
 from mprrl.learners import fastmlp, nets, sac, weights
 
@@ -195,16 +195,16 @@ def load_method(cfg, case, method):
     if method == "sac":
         return {}
     if method == "bc_sac":
-        actor = nets.load_bc_policy(artifacts.require(skills / case / layout.BC_POLICY))
+        actor = loading.bc_policy(artifacts.require(skills / case / layout.BC_POLICY))
         if actor.hidden != list(cfg.rl.actor_hidden):
             artifacts.fail(f"the BC policy has hidden sizes {actor.hidden} but rl.actor_hidden is "
                            f"{cfg.rl.actor_hidden}; they must match (skills.bc_hidden = rl.actor_hidden)")
         return {"bc_actor": actor}
     if spec.priors == "oracle":  # the target task's own skill model: the only method that sees its demos
-        model = nets.load_skill_model(artifacts.require(skills / f"oracle_{case}" / layout.SKILL_MODEL))
+        model = loading.skill_model(artifacts.require(skills / f"oracle_{case}" / layout.SKILL_MODEL))
         return {"vae": model["vae"], "priors": [model["priors"][case]], "init_prior": model["priors"][case],
                 "horizon": model["horizon"], "latent_dim": model["latent_dim"]}
-    model = nets.load_skill_model(artifacts.require(skills / case / layout.SKILL_MODEL))
+    model = loading.skill_model(artifacts.require(skills / case / layout.SKILL_MODEL))
     if list(model["prior_shapes"]) != list(cfg.cases[case]):
         artifacts.fail(f"skills/{case}/skill_model.pt has prior tasks {model['prior_shapes']}, params.yaml "
                        f"cases.{case} = {cfg.cases[case]}: rerun stage 02")
@@ -216,7 +216,7 @@ def load_method(cfg, case, method):
     out["priors"] = [model["priors"][s] for s in cfg.cases[case]]
     if spec.discriminator:
         path = layout.discriminator_path(cfg, case, spec.discriminator)
-        disc, disc_shapes = nets.load_discriminator(artifacts.require(path))
+        disc, disc_shapes = loading.discriminator(artifacts.require(path))
         if list(disc_shapes) != list(cfg.cases[case]):
             artifacts.fail(f"{path} has prior tasks {disc_shapes}, params.yaml cases.{case} = "
                            f"{cfg.cases[case]}: rerun stage 03")

@@ -15,6 +15,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mprrl import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import loading
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
@@ -22,7 +23,7 @@ from mprrl import domains  # noqa: E402
 from mprrl import config  # noqa: E402
 from mprrl.infra import artifacts  # noqa: E402
 from mprrl.learners import nets, rollout  # noqa: E402
-from mprrl.learners.demo_data import action_windows, load_demos, split_episodes, window_states  # noqa: E402
+from mprrl.learners.demo_data import action_windows, split_episodes, window_states  # noqa: E402
 from prior_fit_rollouts import expert_window, model_of  # noqa: E402
 
 
@@ -73,7 +74,7 @@ def main():
     vae, prior = model["vae"], model["priors"][shape]
     for p in prior.parameters():
         p.requires_grad_(True)
-    demo = load_demos(cfg, shape)
+    demo = loading.demos(cfg, shape)
     train_eps, _ = split_episodes(demo, sk.held_out_fraction, cfg.seed, shape, domain.TASKS)
     obs, acts = action_windows(demo, train_eps, sk.horizon)
     obs, acts = torch.as_tensor(obs), torch.as_tensor(acts)

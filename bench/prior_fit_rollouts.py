@@ -23,6 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from mprrl import infra  # noqa: F401, E402  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import loading
 from mprrl.infra import layout
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
@@ -33,7 +34,7 @@ from mprrl import domains  # noqa: E402
 from mprrl.domains.peg.expert import field_mode, nearest_symmetric_yaw  # noqa: E402
 from mprrl import config  # noqa: E402
 from mprrl.infra import artifacts  # noqa: E402
-from mprrl.learners import nets, rollout  # noqa: E402
+from mprrl.learners import rollout  # noqa: E402
 
 POLICIES = ("expert", "replay", "mean", "sample")
 
@@ -45,7 +46,7 @@ def model_of(cfg, shape, folder=None):
     cases = config.model_cases(cfg)
     if folder is None:
         folder = f"oracle_{shape}" if shape in cases else next(c for c, ps in cases.items() if shape in ps)
-    return folder, nets.load_skill_model(artifacts.require(skills / folder / layout.SKILL_MODEL))
+    return folder, loading.skill_model(artifacts.require(skills / folder / layout.SKILL_MODEL))
 
 
 def snapshot(env):

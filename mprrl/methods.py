@@ -130,7 +130,6 @@ def oracle_diagnostic(domain, method):
 def rule_inputs(cfg, case, method):
     """The files a method's weight rule reads to act: its discriminator, and the domain's oracle tables for the
     privileged oracle rule (e.g. the peg's yaw table, stage 03b's)."""
-    from mprrl.infra import artifacts
     spec, domain = METHODS[method], domains.get(cfg.domain)
     disc = [layout.discriminator_path(cfg, case, spec.discriminator)] if spec.discriminator else []
     reads_oracle = spec.weights == "oracle" and hasattr(domain, "oracle_inputs")
@@ -183,12 +182,12 @@ def weight_rule(cfg, case, method, m, discriminator=None, seed=0):
 def method_rule(cfg, case, method):
     """(the case's prior tasks, weight rule) of a skill-space method, its discriminator loaded when it has one: the
     rule a run's checkpoint restores (rollout.restore_rule) for stage 05 and the development tools."""
+    from mprrl import loading  # torch: only where a rule is built
     from mprrl.infra import artifacts
-    from mprrl.learners import nets
     spec = METHODS[method]
     tasks, disc = list(cfg.cases[case]), None
     if spec.discriminator:
-        disc, _ = nets.load_discriminator(artifacts.require(layout.discriminator_path(cfg, case,
+        disc, _ = loading.discriminator(artifacts.require(layout.discriminator_path(cfg, case,
                                                                                       spec.discriminator)))
     return tasks, weight_rule(cfg, case, method, len(tasks), disc)
 

@@ -21,7 +21,7 @@ def layer_of(module):
     if len(parts) == 1:
         return "infra"  # the package's face: it pins the numerics only
     top = parts[1]
-    if top in ("methods", "config", "gates"):
+    if top in ("methods", "config", "gates", "loading"):
         return "methods"
     if top == "domains" and len(parts) >= 4 and parts[3] in DOMAIN_REPORT:
         return "report"
@@ -120,4 +120,4 @@ def test_the_layer_table_names_every_package():
     packages = {p.name for p in (ROOT / "mprrl").iterdir() if (p / "__init__.py").is_file()}
     modules = {p.stem for p in (ROOT / "mprrl").glob("*.py") if p.stem != "__init__"}
     assert {layer_of(f"mprrl.{name}") for name in packages | modules} <= set(LAYERS)
-    assert packages <= set(LAYERS) and modules <= {"methods", "config", "gates"}
+    assert packages <= set(LAYERS) and modules <= {"methods", "config", "gates", "loading"}

@@ -6,6 +6,7 @@ import torch
 from torch.distributions import Independent, Normal, TanhTransform, TransformedDistribution, kl_divergence
 
 from mprrl.learners import nets
+from mprrl import loading
 from mprrl.infra.artifacts import save_torch
 
 
@@ -117,7 +118,7 @@ def test_loaders_round_trip(tmp_path):
     save_torch(tmp_path / "discriminator.pt", {"discriminator": nets.packed(disc), "prior_shapes": ["a", "b", "c"]})
 
     obs, z, act = torch.randn(4, 19), torch.randn(4, 10), torch.rand(4, 10, 8) * 2 - 1
-    model = nets.load_skill_model(tmp_path / "skill_model.pt")
+    model = loading.skill_model(tmp_path / "skill_model.pt")
     assert set(model) == {"vae", "priors", "prior_shapes", "horizon", "latent_dim"}
     assert model["prior_shapes"] == ["circle"] and model["horizon"] == 10 and model["latent_dim"] == 10
     assert set(model["priors"]) == {"circle", "pooled"}
@@ -128,12 +129,12 @@ def test_loaders_round_trip(tmp_path):
     assert not any(p.requires_grad for p in model["vae"].parameters())
     assert not model["priors"]["circle"].training
 
-    bc = nets.load_bc_policy(tmp_path / "bc_policy.pt")
+    bc = loading.bc_policy(tmp_path / "bc_policy.pt")
     assert isinstance(bc, nets.SquashedGaussianActor) and bc.hidden == [64, 64]
     torch.testing.assert_close(bc.act(obs), actor.act(obs))
     assert all(p.requires_grad for p in bc.parameters())  # bc_sac fine-tunes it
 
-    loaded, shapes = nets.load_discriminator(tmp_path / "discriminator.pt")
+    loaded, shapes = loading.discriminator(tmp_path / "discriminator.pt")
     assert shapes == ["a", "b", "c"] and loaded.num_tasks == 3
     nobs = obs + 0.01
     torch.testing.assert_close(loaded(obs, act[:, 0], nobs), disc(obs, act[:, 0], nobs))
@@ -141,9 +142,9 @@ def test_loaders_round_trip(tmp_path):
 
 def test_loader_names_the_stage_when_file_missing(tmp_path):
     with pytest.raises(SystemExit, match="02_train_vae_priors.py"):
-        nets.load_skill_model(tmp_path / "nope" / "skill_model.pt")
+        loading.skill_model(tmp_path / "nope" / "skill_model.pt")
     with pytest.raises(SystemExit, match="03_train_discriminator.py"):
-        nets.load_discriminator(tmp_path / "nope" / "discriminator.pt")
+        loading.discriminator(tmp_path / "nope" / "discriminator.pt")
 
 
 def test_prior_log_std_floor_is_kept_and_survives_saving():
@@ -202,7 +203,7 @@ def test_closed_loop_vae_loss_and_round_trip(tmp_path):
     z = mean + log_std.exp() * torch.randn_like(mean)
     torch.testing.assert_close(rec, torch.nn.functional.mse_loss(vae.decode(z, states), actions))
     save_torch(tmp_path / "skill_model.pt", nets.skill_model_blob(vae, {"a": nets.GaussianMLP(5, 2, [8])}, ["a"]))
-    loaded = nets.load_skill_model(tmp_path / "skill_model.pt")["vae"]
+    loaded = loading.skill_model(tmp_path / "skill_model.pt")["vae"]
     assert loaded.closed_loop and loaded.obs_dim == 5
     torch.testing.assert_close(loaded.obs_scale, vae.obs_scale)
     torch.testing.assert_close(loaded.decode(z, states), vae.decode(z, states))

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from mprrl import domains
+from mprrl import loading
 from mprrl.infra import artifacts
 from mprrl import config
 from mprrl.learners import nets, skill_fit
@@ -39,7 +40,7 @@ def copy_demos(src, dst):
 
 def test_artifacts_load_with_the_shared_loaders(smoke):
     for case, prior_shapes in CFG.cases.items():
-        model = nets.load_skill_model(smoke / "skills" / case / "skill_model.pt")
+        model = loading.skill_model(smoke / "skills" / case / "skill_model.pt")
         assert model["prior_shapes"] == prior_shapes
         assert set(model["priors"]) == set(prior_shapes) | {"pooled"}
         assert model["horizon"] == CFG.skills.horizon and model["latent_dim"] == CFG.skills.latent_dim
@@ -51,13 +52,13 @@ def test_artifacts_load_with_the_shared_loaders(smoke):
         actions = model["vae"].decode(mean, states)
         assert actions.shape == (5, CFG.skills.horizon, 8) and actions.abs().max() <= 1
 
-        bc = nets.load_bc_policy(smoke / "skills" / case / "bc_policy.pt")
+        bc = loading.bc_policy(smoke / "skills" / case / "bc_policy.pt")
         assert bc.hidden == CFG.skills.bc_hidden and bc.act(obs).shape == (5, 8)
 
-        oracle = nets.load_skill_model(smoke / "skills" / f"oracle_{case}" / "skill_model.pt")
+        oracle = loading.skill_model(smoke / "skills" / f"oracle_{case}" / "skill_model.pt")
         assert oracle["prior_shapes"] == [case] and set(oracle["priors"]) == {case}
 
-        disc, shapes = nets.load_discriminator(smoke / "discriminator" / case / "discriminator.pt")
+        disc, shapes = loading.discriminator(smoke / "discriminator" / case / "discriminator.pt")
         assert shapes == prior_shapes
     for target in CFG.card_cases:  # a card-only target has no RL grid, so no bc_sac to start
         assert (smoke / "skills" / target / "skill_model.pt").exists()

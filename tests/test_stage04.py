@@ -16,6 +16,7 @@ import pytest
 import torch
 
 from mprrl import domains
+from mprrl import loading
 from mprrl import methods as registry
 from mprrl.infra import artifacts
 from mprrl.tools import cluster
@@ -175,8 +176,8 @@ def test_stage05s_actor_of_the_weighted_prior_start_is_stage04s_evaluation(metho
     evaluation seed has the return stage 04's last evaluation logged (smoke: one episode)."""
     run = method_runs[method]
     cfg = config.load("smoke", [f"artifacts_dir={run.parents[3]}"])
-    skill_model = nets.load_skill_model(run.parents[3] / SKILLS)
-    act = rollout.deterministic_actor(rollout.load_checkpoint(run / "checkpoint.pt"), registry.METHODS[method], skill_model,
+    skill_model = loading.skill_model(run.parents[3] / SKILLS)
+    act = rollout.deterministic_actor(loading.checkpoint(run / "checkpoint.pt"), registry.METHODS[method], skill_model,
                                       registry.weighted_prior_rule(cfg, CASE, method))
     env = domains.get(cfg.domain).make_env(CASE, cfg.env)
     ep = rollout.episode(env, act, artifacts.eval_reset_seeds(cfg.seed, 1)[0])

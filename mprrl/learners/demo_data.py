@@ -5,19 +5,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mprrl.infra.artifacts import fail, load_npz
-
-MADE_BY = "01_collect_demos.py (make demos)"
-
 
 def demo_path(cfg, name):
     """A task's demos (name = the task) or its probe episodes (name = probe_<task>)."""
     return Path(cfg.artifacts_dir) / "demos" / f"{name}.npz"
-
-
-def load_demos(cfg, name):
-    """The demo arrays of one task (exits naming the file and stage 01 if it is missing)."""
-    return load_npz(demo_path(cfg, name), MADE_BY)
 
 
 def split_episodes(demo, held_out_fraction, seed, task, tasks):
@@ -28,7 +19,8 @@ def split_episodes(demo, held_out_fraction, seed, task, tasks):
     """
     episodes = np.arange(len(demo["lengths"]))
     if len(episodes) < 2:
-        fail(f"{task}: {len(episodes)} demo episode(s); need at least 2 to hold one out (demos.per_task)")
+        raise ValueError(f"{task}: {len(episodes)} demo episode(s); need at least 2 to hold one out "
+                         "(demos.per_task)")
     n_held = min(max(1, round(held_out_fraction * len(episodes))), len(episodes) - 1)
     perm = np.random.default_rng([seed, list(tasks).index(task)]).permutation(episodes)
     return np.sort(perm[n_held:]), np.sort(perm[:n_held])

@@ -9,7 +9,6 @@ import math
 import torch
 import torch.nn as nn
 
-from mprrl.infra.artifacts import load_torch
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 LOG_2PI = math.log(2 * math.pi)
@@ -293,22 +292,20 @@ def skill_model_blob(vae, priors, prior_shapes):
             "prior_shapes": list(prior_shapes), "horizon": vae.horizon, "latent_dim": vae.latent_dim}
 
 
-def load_skill_model(path):
-    """skill_model.pt -> dict(vae=SkillVAE, priors={name: GaussianMLP}, prior_shapes, horizon,
-    latent_dim). For a case, priors has each prior shape and "pooled"; for an oracle, its shape.
+def skill_model_from(blob):
+    """skill_model.pt's contents -> dict(vae=SkillVAE, priors={name: GaussianMLP}, prior_shapes, horizon,
+    latent_dim). For a case, priors has each prior task and "pooled"; for an oracle, its task.
     Networks are frozen (eval mode, requires_grad False)."""
-    blob = load_torch(path, "02_train_vae_priors.py (make skills)")
     return dict(vae=frozen(unpacked(SkillVAE, blob["vae"])),
                 priors={name: frozen(unpacked(GaussianMLP, b)) for name, b in blob["priors"].items()},
                 prior_shapes=list(blob["prior_shapes"]), horizon=blob["horizon"], latent_dim=blob["latent_dim"])
 
 
-def load_bc_policy(path):
-    """bc_policy.pt -> SquashedGaussianActor (trainable, train mode: bc_sac fine-tunes it)."""
-    return unpacked(SquashedGaussianActor, load_torch(path, "02_train_vae_priors.py (make skills)")["actor"])
+def bc_policy_from(blob):
+    """bc_policy.pt's contents -> SquashedGaussianActor (trainable, train mode: bc_sac fine-tunes it)."""
+    return unpacked(SquashedGaussianActor, blob["actor"])
 
 
-def load_discriminator(path):
-    """discriminator.pt -> (Discriminator (frozen), prior_shapes): logits column i is prior_shapes[i]."""
-    blob = load_torch(path, "03_train_discriminator.py (make discriminator)")
+def discriminator_from(blob):
+    """discriminator.pt's contents -> (Discriminator (frozen), prior_shapes): logits column i is prior_shapes[i]."""
     return frozen(unpacked(Discriminator, blob["discriminator"])), list(blob["prior_shapes"])

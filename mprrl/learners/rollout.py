@@ -11,27 +11,11 @@ tracks the weights as stage 04 does (domains.weighted_prior_rule: the method's w
 An actor is act(obs, k) -> the action at step k of the current decision (k = 0 chooses), with
 act.horizon its decision length: H for skill-space actors, 1 for flat ones.
 """
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from mprrl.infra import artifacts
 from mprrl.learners import nets, sac, weights
-
-
-def load_checkpoint(path, verify_only=False):
-    """A complete stage-04 run's checkpoint.pt, its digest checked (stage 04's layout: ckpt["agent"] holds
-    the learner's state_dicts, ckpt["buffer"]["data"] the replay fields); a bad file stops the stage."""
-    try:
-        if verify_only:
-            artifacts.checked_bytes(path)
-            return None
-        return artifacts.load_torch_checked(path)
-    except artifacts.CorruptArtifact as e:
-        case, method, seed = Path(path).parts[-4:-1]  # artifacts_dir/rl/<case>/<method>/seed<k>/checkpoint.pt
-        artifacts.fail(f"{e}; rerun that run: 04_train_mprrl.py --case {case} --method {method} "
-                       f"--seed {seed.removeprefix('seed')} --force")
 
 
 def policy_from_state(state, flat):
@@ -117,7 +101,7 @@ def deterministic_actor(checkpoint, spec, skill_model=None, weights_at=None):
 
     checkpoint: a stage-04 checkpoint.pt as loaded (ckpt["agent"]["policy"] is the policy's state_dict
     for both kinds); spec: the run's method (its learner and start: methods.Method); skill_model:
-    nets.load_skill_model's dict, for skill-space methods; weights_at: (prior tasks, rule) of
+    loading.skill_model's dict, for skill-space methods; weights_at: (prior tasks, rule) of
     methods.weighted_prior_rule, for the weighted-prior start."""
     flat = spec.learner == "flat"
     if spec.start == "weighted_prior":

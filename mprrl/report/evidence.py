@@ -1,5 +1,6 @@
 """The evidence tables: each prior alone on the target, and the discriminators on the target's demos."""
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import loading
 import sys
 from pathlib import Path
 
@@ -55,7 +56,7 @@ def prior_rollouts(cfg, domain, case):
     for path in paths.values():
         if not path.exists():
             return f"no {path} (made by {artifacts.MADE_BY['skills']})"
-    models = {k: nets.load_skill_model(p) for k, p in paths.items()}
+    models = {k: loading.skill_model(p) for k, p in paths.items()}
     sources = [(name, models["case"]) for name in [*cfg.cases[case], "pooled"]] + [(case, models["oracle"])]
     env, rows = domain.make_env(case, cfg.env), []
     seeds = artifacts.eval_reset_seeds(cfg.seed, cfg.plots.prior_rollout_episodes)  # the eval seeds and more
@@ -81,12 +82,12 @@ def discriminator_on_target(cfg, domain, case):
         for path, stage in ((disc_path, "discriminator"), (demo_path, "demos")):
             if not path.exists():
                 return f"no {path} (made by {artifacts.MADE_BY[stage]})"
-        out[kind] = discriminator_rows(cfg, domain, case, *nets.load_discriminator(disc_path))
+        out[kind] = discriminator_rows(cfg, domain, case, *loading.discriminator(disc_path))
     return out
 
 
 def discriminator_rows(cfg, domain, case, disc, priors):
-    demo = demo_data.load_demos(cfg, case)
+    demo = loading.demos(cfg, case)
     obs, act, nobs = (torch.as_tensor(demo[k], dtype=torch.float32) for k in ("obs", "actions", "next_obs"))
     with torch.no_grad():
         probs = torch.softmax(disc(obs, act, nobs), dim=-1).numpy()

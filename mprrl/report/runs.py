@@ -1,6 +1,7 @@
 """Reading stage 04's runs: from the run store where a run is stored, else from artifacts_dir; the peer's runs;
 the best seed of a method."""
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import loading
 import sys
 from pathlib import Path
 from typing import NamedTuple
@@ -28,7 +29,7 @@ class Run(NamedTuple):
         """What rebuilds the run's actor: its checkpoint.pt where artifacts_dir holds it, else the run store's
         policy.pt (mprrl/infra/run_store.py: the policy and the rule's state, in the checkpoint's layout), else None."""
         if (self.dir / layout.CHECKPOINT).exists():
-            return rollout.load_checkpoint(self.dir / layout.CHECKPOINT)
+            return loading.checkpoint(self.dir / layout.CHECKPOINT)
         return None if self.provenance is None else run_store.load_policy(self.store_dir, self.provenance)
 
 
@@ -49,7 +50,7 @@ def load_runs(cfg):
                     warnings.append(f"{case}/{method}/seed{seed}: {run}")
                     continue
                 if (run.dir / layout.CHECKPOINT).exists():  # read later (videos, domain figures)
-                    rollout.load_checkpoint(run.dir / layout.CHECKPOINT, verify_only=True)
+                    loading.checkpoint(run.dir / layout.CHECKPOINT, verify_only=True)
                 runs[case, method].append(run)
     if not any(runs.values()):
         artifacts.fail(f"no complete RL run under {rl_dir} nor in the run store {run_store.root(cfg)} (no "

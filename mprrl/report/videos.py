@@ -1,6 +1,7 @@
 """The rollout videos: one panel per method, its best seed's deterministic policy on the first evaluation
 episode's initial state."""
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import loading
 import io
 import sys
 
@@ -79,7 +80,7 @@ def rollout_video(cfg, domain, case, runs, results_dir, rows):
                 print(f"WARNING: rollout of {case}/{method} skipped: no {path}", file=sys.stderr)
                 continue
             if path not in skill_models:
-                skill_models[path] = nets.load_skill_model(path)
+                skill_models[path] = loading.skill_model(path)
             skill_model = skill_models[path]
         frames, row = rollout_panel(cfg, env, case, method, run, checkpoint, skill_model)
         panels.append(frames)

@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import loading
 import numpy as np
 import pandas as pd
 import torch
@@ -30,7 +31,7 @@ from mprrl.domains.maze.env import MazeEnv
 from mprrl.domains.maze.expert import cell_of
 from mprrl.infra import artifacts, layout
 from mprrl import config
-from mprrl.learners import nets, rollout, weights
+from mprrl.learners import weights
 
 VISIT_STEPS = 20  # first_visit: how long after its first transition a visit to a differing place lasts (two skills)
 METHODS = ("mprrl_evidence_w", "mprrl_evidence_w_wps")
@@ -82,12 +83,12 @@ def first_visit(llr, differ, cells):
 def run_rows(cfg, case, method, run_dir):
     """Rows (source, target, column, states, agreement) of one run."""
     priors = list(cfg.cases[case])
-    vae = nets.load_skill_model(artifacts.require(layout.skills_dir(cfg, case) / layout.SKILL_MODEL))["vae"]
-    disc, shapes = nets.load_discriminator(artifacts.require(layout.discriminator_path(cfg, case, "dynamics")))
+    vae = loading.skill_model(artifacts.require(layout.skills_dir(cfg, case) / layout.SKILL_MODEL))["vae"]
+    disc, shapes = loading.discriminator(artifacts.require(layout.discriminator_path(cfg, case, "dynamics")))
     assert shapes == priors, (shapes, priors)
     oracle = maze.oracle_weights(cfg, case)
     env = MazeEnv(case, cfg.env)
-    episodes = regenerate(env, vae, rollout.load_checkpoint(run_dir / layout.CHECKPOINT)["buffer"]["data"])
+    episodes = regenerate(env, vae, loading.checkpoint(run_dir / layout.CHECKPOINT)["buffer"]["data"])
     env.close()
     floor, found = cfg.rl.evidence_llr_floor, []
     for obs, act, next_obs in episodes:

@@ -27,13 +27,13 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Circle, Patch, Rectangle
 
-from mprrl import domains
+from mprrl import loading
 from mprrl import methods
 from mprrl.domains.maze import domain as maze, expert as ex, layouts
 from mprrl.domains.maze.env import SUCCESS_RADIUS, MazeEnv
 from mprrl.infra import artifacts, layout
 from mprrl.methods import METHODS
-from mprrl.learners import nets, rollout, weights
+from mprrl.learners import rollout, weights
 from mprrl.report.runs import best_seed
 
 FAMILY_EPISODES = 3            # episodes per source in family.png: the first fixed evaluation reset seeds
@@ -158,7 +158,7 @@ def case_sources(cfg, case, env):
         warn_skipped(f"family.png's learned region switch ({case})",
                      f"no skill model {path} (made by {artifacts.MADE_BY['skills']})")
         return sources
-    model = nets.load_skill_model(path)
+    model = loading.skill_model(path)
     choose = lambda obs: west if env.cell_of(obs[:2])[1] < column else east  # as domain.gates (G4)
     sources.append((f"learned priors {west} | col {column} | {east}",
                     dict(color="#3182bd", linestyle="--", linewidth=1.8),
@@ -210,9 +210,9 @@ def method_actor(cfg, case, method, run, skill_models):
         if not path.exists():
             return f"no skill model {path} (made by {artifacts.MADE_BY['skills']})"
         if path not in skill_models:
-            skill_models[path] = nets.load_skill_model(path)
+            skill_models[path] = loading.skill_model(path)
         skill_model = skill_models[path]
-    return rollout.deterministic_actor(rollout.load_checkpoint(checkpoint), methods.METHODS[method], skill_model,
+    return rollout.deterministic_actor(loading.checkpoint(checkpoint), methods.METHODS[method], skill_model,
                                        methods.weighted_prior_rule(cfg, case, method))
 
 
@@ -318,7 +318,7 @@ def weighted_trajectory(cfg, case, runs, reset_seed):
     act = method_actor(cfg, case, WEIGHTS_METHOD, run, {})
     if isinstance(act, str):
         return act
-    discriminator, shapes = nets.load_discriminator(disc_path)
+    discriminator, shapes = loading.discriminator(disc_path)
     if list(shapes) != list(cfg.cases[case]):
         return f"{disc_path} has priors {shapes}, cases.{case} = {list(cfg.cases[case])}: rerun stage 03"
     env = MazeEnv(case, cfg.env)

@@ -26,6 +26,7 @@ from collections import Counter
 from pathlib import Path
 
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import loading
 from mprrl import methods
 import numpy as np
 import pandas as pd
@@ -37,7 +38,7 @@ from mprrl.domains.maze.expert import cell_of
 from mprrl.infra import artifacts, layout
 from mprrl import config
 from mprrl.methods import METHODS
-from mprrl.learners import nets, rollout, sac, weights
+from mprrl.learners import rollout, sac, weights
 
 MAP_POINTS = 4  # weight_map: points per cell side
 
@@ -81,7 +82,7 @@ def evaluate(cfg, case, method, checkpoint, skill_model, env):
 
 
 def run_health(cfg, case, method, run_dir, skill_model):
-    checkpoint = rollout.load_checkpoint(run_dir / layout.CHECKPOINT)
+    checkpoint = loading.checkpoint(run_dir / layout.CHECKPOINT)
     oracle = maze.oracle_weights(cfg, case)
     env = Tracked(domains.get("maze").make_env(case, cfg.env))
     success, starts, ends, first = evaluate(cfg, case, method, checkpoint, skill_model, env)
@@ -197,7 +198,7 @@ def main():
         if not (run_dir / "summary.json").exists() or maze.oracle_weights(cfg, case) is None:
             continue
         path = methods.skill_model_path(cfg, case, method)
-        skill_models.setdefault(path, nets.load_skill_model(artifacts.require(path)))
+        skill_models.setdefault(path, loading.skill_model(artifacts.require(path)))
         rule, first, row = run_health(cfg, case, method, run_dir, skill_models[path])
         rows.append(row)
         if row["seed"] == 0:

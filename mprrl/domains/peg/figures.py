@@ -25,6 +25,7 @@ import pandas as pd
 import torch
 
 from mprrl.domains.peg import oracle, shapes as shapes_lib
+from mprrl import loading
 from mprrl.methods import METHODS
 from mprrl.domains.peg.env import TIP_OFFSET, YAW_OFFSET, PegInHoleEnv
 from mprrl.infra import artifacts, layout
@@ -89,7 +90,7 @@ def waypoint_figures(cfg, runs, results_dir):
             warn_skipped(f"waypoints_{case}.png",
                          f"no skill model {skill_path} (made by {artifacts.MADE_BY['skills']})")
             continue
-        rows += waypoint_figure(cfg, case, nets.load_skill_model(skill_path), runs, results_dir)
+        rows += waypoint_figure(cfg, case, loading.skill_model(skill_path), runs, results_dir)
         drawn.append(case)
     if rows:
         artifacts.save_csv(results_dir / "waypoints.csv", pd.DataFrame(rows))
@@ -260,7 +261,7 @@ def weights_by_misalignment(cfg, case, paths):
     uniform is the first of its episode (no transition seen yet) and is left out. Returns rows
     (misalignment bin, n, seeds, mean w per prior)."""
     priors = list(cfg.cases[case])
-    replays = [rollout.load_checkpoint(path)["buffer"]["data"] for path in paths]
+    replays = [loading.checkpoint(path)["buffer"]["data"] for path in paths]
     obs = np.concatenate([r["obs"].numpy() for r in replays])
     w = np.concatenate([r["w"].numpy() for r in replays])
     symmetry = 2 * np.pi / shapes_lib.sides(case, cfg.env.circle_sides)

@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 from mprrl import infra  # noqa: F401  (first: pins the CPU numerics before numpy and torch load)
+from mprrl import loading
 import numpy as np
 import pandas as pd
 import torch
@@ -40,8 +41,8 @@ from mprrl.learners import nets, rollout, weights
 def case_rows(cfg, case, reset_seeds):
     """The table's rows of one case: per source (its priors and the target's own) and yaw bin, episodes, success."""
     skills = Path(cfg.artifacts_dir) / "skills"
-    case_model = nets.load_skill_model(artifacts.require(skills / case / layout.SKILL_MODEL))
-    own = nets.load_skill_model(artifacts.require(skills / f"oracle_{case}" / layout.SKILL_MODEL))
+    case_model = loading.skill_model(artifacts.require(skills / case / layout.SKILL_MODEL))
+    own = loading.skill_model(artifacts.require(skills / f"oracle_{case}" / layout.SKILL_MODEL))
     actors = {task: rollout.prior_actor(case_model, task) for task in cfg.cases[case]}
     actors["own"] = rollout.prior_actor(own, case)
     env = domains.get("peg").make_env(case, cfg.env)
@@ -61,7 +62,7 @@ def trained_rule(cfg, case, method, checkpoint):
 
 def run_weight_rows(cfg, case, method, run_dir, best):
     """Rows of one run: per raw-yaw bin its replay states' mean weights and their agreement with the bin's best."""
-    checkpoint = rollout.load_checkpoint(run_dir / layout.CHECKPOINT)
+    checkpoint = loading.checkpoint(run_dir / layout.CHECKPOINT)
     obs, w, _, _ = rollout.replay_weights(checkpoint, trained_rule(cfg, case, method, checkpoint))
     yaw, w, priors = np.degrees(obs[:, YAW_OFFSET].numpy()), np.asarray(w), list(cfg.cases[case])
     rows = []
