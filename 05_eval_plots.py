@@ -38,7 +38,7 @@ Writes into results_dir:
                           the first evaluation episode's initial state, every plots.video_every-th step;
                           rollouts.csv holds each episode's seed, steps, return, success, env.EPISODE_INFO
   config.yaml             the resolved config
-  and the domain's own (domains.get(cfg.domain).results; peg, mprrl/domains/peg/figures.py: waypoints_<case>.png
+  and the domain's own, where its figures.py has `results` (peg, mprrl/domains/peg/figures.py: waypoints_<case>.png
   and waypoints.csv, the 10-waypoint figure; weights_by_misalignment.csv).
 The peer curve: when bench/peer_sb3.py's runs exist (artifacts_dir/peer/<case>/sb3_sac/seed<k>/, made
 by `make peer`), SB3's SAC is drawn and tabled as method `sb3_sac` beside the kit's `sac`.
