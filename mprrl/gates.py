@@ -9,6 +9,7 @@ GATES = {
           "(gates.non_target_max, gates.non_target_max_ratio)",
     "G4": "the maze's priors composed by position (the region switch) solve the target (gates.switch_min)",
     "G5": "the dynamics discriminator is right where the prior tasks' dynamics differ (gates.discriminator_min)",
-    "G6": "the learner with privileged (oracle) weights and the weighted-prior start transfers (final success >= 0.7)",
+    "G6": "the learner with privileged (oracle) weights and the weighted-prior start transfers "
+          "(final success >= 0.7)",
     "G7": "a weight rule's weights on the agent's own states agree with the oracle's (gates.weight_agreement_min)",
 }

@@ -113,8 +113,7 @@ def oracle_weights(cfg, case):
 
 def weight_features(x):
     """The features of the scaled observation x = obs / obs_scale [..., 4] that the learned state weights read
-    (mprrl_evidence_w, mprrl_learned_w): the ball's position (x, y) only, as the first prototypes of these rules had. Which prior leads
-    on is a question of where the ball is; its velocity would let w(s) learn the local signature of the gate just
+    (mprrl_evidence_w, mprrl_learned_w): the ball's position (x, y) only. Which prior leads on is a question of where the ball is; its velocity would let w(s) learn the local signature of the gate just
     passed (which made the local-evidence rule pick A at T's (2, 5)) instead of a map of the rooms."""
     return x[..., :2]
 

@@ -1,4 +1,4 @@
-"""MazeEnv: one maze of the family (docs/method.md, "The family and the cases") on Gymnasium-Robotics' PointMaze (MuJoCo, CPU).
+"""MazeEnv: one maze of the family (docs/method.md) on Gymnasium-Robotics' PointMaze (MuJoCo, CPU).
 
 PointMaze builds the MuJoCo model from our `maze_map` (1-m cells, PointMaze's maze_size_scaling = 1;
 cell (row, col) has its centre at x = col + 0.5 - cols / 2, y = rows / 2 - row - 0.5) and its ball
@@ -57,7 +57,7 @@ def as_cfg(cfg):
 
 
 def obs_scale(env_cfg):
-    """Fixed O(1) scales of the observation: half the maze's size for x, y (docs/method.md, "The family and the cases") and
+    """Fixed O(1) scales of the observation: half the maze's size for x, y and
     env.velocity_scale (the expert's measured velocity std) for vx, vy."""
     rows, cols = env_cfg.grid_shape
     v = env_cfg.velocity_scale

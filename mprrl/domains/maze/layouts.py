@@ -1,4 +1,4 @@
-"""The maze family's grids (docs/method.md, "The family and the cases"): built from data, validated, and searched by BFS.
+"""The maze family's grids (docs/method.md): built from data, validated, and searched by BFS.
 
 A grid is a list of rows (top to bottom) of 0 (free) / 1 (wall), PointMaze's `maze_map` format.
 The family's geometry comes from params.yaml's `env` section as data, never from constants here:
