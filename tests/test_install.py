@@ -74,3 +74,27 @@ def test_maze_ids_take_env_keywords_validated_as_params_yaml():
         gym.make("mprrl/PointMazeT-v0", goal_cel=[1, 9])
     with pytest.raises(ValueError, match="goal cell .* is a wall cell"):
         gym.make("mprrl/PointMazeT-v0", goal_cell=[3, 4])
+
+
+GYM_IDIOM = r"""
+import sys
+import gymnasium as gym
+import mprrl
+gym.register_envs(mprrl)  # the gymnasium 1.x idiom: importing the package registered the ids
+assert not {"pybullet", "mujoco", "torch"} & set(sys.modules), "import mprrl loaded a simulator or torch"
+maze = gym.make("mprrl/PointMazeT-v0")
+maze.reset(seed=0)
+peg = gym.make("mprrl/PegInHoleSquare-v0", scaled_obs=True)
+peg.reset(seed=0)
+print("ok", maze.spec.max_episode_steps, peg.spec.max_episode_steps)
+"""
+
+
+def test_import_mprrl_registers_the_ids_lazily_from_anywhere(tmp_path):
+    """`import mprrl; gym.register_envs(mprrl); gym.make(...)` as with ale_py and gymnasium_robotics: the ids are
+    registered at import with lazy entry points, so no simulator loads until an id is made."""
+    require_installed_kit()
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    proc = subprocess.run([sys.executable, "-c", GYM_IDIOM], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0 and proc.stdout.startswith("ok"), proc.stderr[-2000:]

@@ -19,7 +19,7 @@ def layer_of(module):
     if parts[0] != "mprrl":
         return "tools"
     if len(parts) == 1:
-        return "infra"  # the package's face: it pins the numerics only
+        return "methods"  # the package's face: it pins the numerics and registers the domains' gymnasium ids
     top = parts[1]
     if top in ("methods", "config", "gates", "loading"):
         return "methods"

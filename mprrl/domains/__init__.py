@@ -120,3 +120,13 @@ def has_oracle_weights(name):
     """The domain defines oracle_weights (its schema says so, ORACLE_WEIGHTS = True: the config reads it without
     importing the simulator; a test checks the two agree)."""
     return getattr(_schema_module(name), "ORACLE_WEIGHTS", False)
+
+
+def register_envs():
+    """Register the gymnasium ids of every domain that has an ids.py (its register_envs or register_from_params):
+    lazy entry points, so nothing heavy is imported until an id is made."""
+    for name in DOMAINS:
+        if importlib.util.find_spec(f"{_PACKAGES[name]}.ids") is None:
+            continue
+        ids = importlib.import_module(f"{_PACKAGES[name]}.ids")
+        (getattr(ids, "register_from_params", None) or ids.register_envs)()

@@ -36,7 +36,9 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mprrl.domains.maze import layouts, schema
+from mprrl.domains.maze import layouts
+from mprrl.domains.maze.ids import (ENV_ID, env_config, maze_ids, register_envs,  # noqa: F401 (the ids)
+                                     register_from_params)
 from mprrl.infra import config
 from mprrl.infra.quiet import import_quietly
 
@@ -48,7 +50,6 @@ SUCCESS_RADIUS = 0.45        # m, PointMaze's hard-coded success distance (maze_
 VELOCITY_CLIP = 5.0          # m/s, PointMaze's PointEnv._clip_velocity
 STARTS = ("task", "demos", "probe")
 OBS_DIM, ACT_DIM = 4, 2
-ENV_ID = "mprrl/PointMaze-v0"
 
 
 def as_cfg(cfg):
@@ -210,17 +211,6 @@ def paint_disc(img, centre, radius, colour):
 
 
 # ---- gymnasium registration ----
-ENV_KEYS = {key.removeprefix("env."): check for key, check in schema.SCHEMA.items() if key.startswith("env.")}
-
-
-def env_config(overrides):
-    """params.yaml's env section (default profile) with `overrides` applied, validated as a stage's config is:
-    each key, then the family's geometry across them."""
-    env_cfg = config.section_defaults("maze", "env", ENV_KEYS, overrides)
-    schema.check({"env": env_cfg})
-    return env_cfg
-
-
 def make_env(task, env_cfg, starts="task", render_mode=None, **overrides):
     """The registered ids' entry point. Other keywords override keys of the env section, validated as
     params.yaml's are: gymnasium.make("mprrl/PointMazeT-v0", goal_cell=[1, 9]) (with episode_steps, pass
@@ -230,32 +220,4 @@ def make_env(task, env_cfg, starts="task", render_mode=None, **overrides):
     return MazeEnv(task, env_cfg, starts=starts, render_mode=render_mode)
 
 
-def maze_ids(env_cfg):
-    """{maze name: its gymnasium id}, e.g. "T" -> "mprrl/PointMazeT-v0"."""
-    return {name: f"mprrl/PointMaze{name}-v0" for name in as_cfg(env_cfg).layouts}
-
-
-def register_envs(env_cfg):
-    """Register ENV_ID (task as keyword) and one id per maze, TimeLimit at env_cfg.episode_steps.
-
-    The config is stored in the ids' kwargs (gymnasium.make deep-copies it); calling again replaces
-    the ids, so a later call with params.yaml's env section wins.
-    """
-    env_cfg = as_cfg(env_cfg)
-    entries = [(ENV_ID, {}), *((i, {"task": name}) for name, i in maze_ids(env_cfg).items())]
-    for env_id, kwargs in entries:
-        gym.registry.pop(env_id, None)
-        gym.register(env_id, entry_point=make_env, max_episode_steps=env_cfg.episode_steps,
-                     kwargs={"env_cfg": env_cfg, **kwargs})
-
-
-def register_from_params():
-    """Importing this module registers the ids with params.yaml's maze env section, as the peg's do."""
-    try:
-        env_cfg = env_config({})
-    except config.ConfigError:  # a broken params.yaml: the stage reports it (exit 2), not this import
-        return
-    register_envs(env_cfg)
-
-
-register_from_params()
+register_from_params()  # importing the env module registers its ids, as `import mprrl` does

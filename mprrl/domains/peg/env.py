@@ -36,7 +36,8 @@ import gymnasium as gym
 import numpy as np
 
 from mprrl.infra import config
-from mprrl.domains.peg import schema, shapes
+from mprrl.domains.peg import shapes
+from mprrl.domains.peg.ids import ENV_ID, SHAPE_IDS, env_config, register_envs  # noqa: F401 (the ids)
 from mprrl.domains.peg.sim import PandaSim, p, quat_yaw  # p: pybullet, imported quietly
 
 # Fixed physical scales of the observation (networks divide by these to see O(1) inputs):
@@ -54,14 +55,6 @@ ACT_DIM = 8
 def observation_scale(observe_setpoint):
     """The observation's fixed scales under env.observe_setpoint (its length is the observation's size)."""
     return np.concatenate([BASE_OBS_SCALE, SETPOINT_OBS_SCALE]) if observe_setpoint else BASE_OBS_SCALE
-
-
-ENV_KEYS = {key.removeprefix("env."): check for key, check in schema.SCHEMA.items() if key.startswith("env.")}
-
-
-def env_config(overrides):
-    """params.yaml's env section (default profile) with `overrides` applied and validated."""
-    return config.section_defaults("peg", "env", ENV_KEYS, overrides)
 
 
 def default_observe_setpoint():
@@ -197,19 +190,4 @@ def make_env(shape, render_mode=None, scaled_obs=False, **overrides):
     return ScaledObservation(env) if scaled_obs else env
 
 
-ENV_ID = "mprrl/PegInHole-v0"
-SHAPE_IDS = {s: f"mprrl/PegInHole{s.capitalize()}-v0" for s in shapes.SHAPES}
-
-
-def register_envs():
-    """Register ENV_ID and SHAPE_IDS with gymnasium (once), TimeLimit at params.yaml's episode_steps."""
-    try:
-        steps = env_config({}).episode_steps
-    except config.ConfigError:  # a broken params.yaml: the stage reports it (exit 2), not this import
-        steps = None
-    for env_id, kwargs in [(ENV_ID, {}), *((i, {"shape": s}) for s, i in SHAPE_IDS.items())]:
-        if env_id not in gym.registry:
-            gym.register(env_id, entry_point=make_env, max_episode_steps=steps, kwargs=kwargs)
-
-
-register_envs()
+register_envs()  # importing the env module registers its ids, as `import mprrl` does
