@@ -1,7 +1,7 @@
 """Stage 04: RL on each case's target task with every method (MPR-RL and its baselines).
 
 For each case (target task, with its three prior tasks), method and seed. The methods are listed,
-with what each one is, in mprrl/infra/config.py METHODS:
+with what each one is, in mprrl/methods.py METHODS:
   mprrl_*         skill-space SAC regularised towards each prior task's skill prior with task
                   weights (adaptive softmax / hard-max one-hot of a discriminator, or uniform 1/m),
                   by the paper's weighted KL or (_pp) the KL to the weighted product prior; the

@@ -6,7 +6,7 @@ pi(z|s) every H actions and run skill z through the case's skill decoder (nets.s
 or closed loop at each step's observation; a skill ends early if the episode does). The task weights do
 not change the mean z of a policy that starts as a prior's copy, so no discriminator is needed for those; a
 policy with the weighted-prior start (the _wps methods) reads the weights and the priors at s, so its actor
-tracks the weights as stage 04 does (domains.weighted_prior_rule: the method's weight rule, with the state its checkpoint holds).
+tracks the weights as stage 04 does (methods.weighted_prior_rule: the method's weight rule, with the state its checkpoint holds).
 
 An actor is act(obs, k) -> the action at step k of the current decision (k = 0 chooses), with
 act.horizon its decision length: H for skill-space actors, 1 for flat ones.
