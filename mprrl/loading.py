@@ -5,29 +5,24 @@ from pathlib import Path
 from mprrl.infra import artifacts
 from mprrl.learners import demo_data, nets
 
-SKILLS = "02_train_vae_priors.py (make skills)"
-DISCRIMINATOR = "03_train_discriminator.py (make discriminator)"
-DEMOS = "01_collect_demos.py (make demos)"
-
-
 def skill_model(path):
     """skill_model.pt as nets.skill_model_from makes it: dict(vae, priors, prior_shapes, horizon, latent_dim)."""
-    return nets.skill_model_from(artifacts.load_torch(path, SKILLS))
+    return nets.skill_model_from(artifacts.load_torch(path, artifacts.MADE_BY["skills"]))
 
 
 def bc_policy(path):
     """bc_policy.pt -> SquashedGaussianActor (trainable, train mode: bc_sac fine-tunes it)."""
-    return nets.bc_policy_from(artifacts.load_torch(path, SKILLS))
+    return nets.bc_policy_from(artifacts.load_torch(path, artifacts.MADE_BY["skills"]))
 
 
 def discriminator(path):
     """discriminator.pt -> (Discriminator (frozen), prior_shapes): logits column i is prior_shapes[i]."""
-    return nets.discriminator_from(artifacts.load_torch(path, DISCRIMINATOR))
+    return nets.discriminator_from(artifacts.load_torch(path, artifacts.MADE_BY["discriminator"]))
 
 
 def demos(cfg, name):
     """The demo arrays of one task, or its probe episodes (name = probe_<task>)."""
-    return artifacts.load_npz(demo_data.demo_path(cfg, name), DEMOS)
+    return artifacts.load_npz(demo_data.demo_path(cfg, name), artifacts.MADE_BY["demos"])
 
 
 def checkpoint(path, verify_only=False):

@@ -287,10 +287,12 @@ def profile_domains(domains, profile="default", params_path=PARAMS_PATH):
     return [named] if named else [key for key in raw if key in domains]
 
 
-def section_defaults(domain, section, keys, overrides=(), params_path=PARAMS_PATH):
+def section_defaults(domain, section, schema, overrides=(), params_path=PARAMS_PATH):
     """params.yaml's default `<section>` of `domain` (the top level's keys, then the domain's), with `overrides`
-    ({key: value}) over it, each validated by `keys` ({key within the section: validator}): what a registered
-    gymnasium id reads without a stage's config."""
+    ({key: value}) over it, each validated by its `<section>.<key>` validator of `schema` (dotted keys, a domain's
+    SCHEMA): what a registered gymnasium id reads without a stage's config."""
+    prefix = f"{section}."
+    keys = {key.removeprefix(prefix): check for key, check in schema.items() if key.startswith(prefix)}
     raw = yaml.safe_load(Path(params_path).read_text()) or {}
     found = {**(raw.get(section) or {}), **((raw.get(domain) or {}).get(section) or {}), **dict(overrides)}
     unknown, missing = sorted(set(found) - set(keys)), sorted(set(keys) - set(found))

@@ -7,13 +7,12 @@ from mprrl.domains.maze import schema
 from mprrl.infra import config
 
 ENV_ID = "mprrl/PointMaze-v0"
-ENV_KEYS = {key.removeprefix("env."): check for key, check in schema.SCHEMA.items() if key.startswith("env.")}
 
 
 def env_config(overrides):
     """params.yaml's env section (default profile) with `overrides` applied, validated as a stage's config is:
     each key, then the family's geometry across them."""
-    env_cfg = config.section_defaults("maze", "env", ENV_KEYS, overrides)
+    env_cfg = config.section_defaults("maze", "env", schema.SCHEMA, overrides)
     schema.check({"env": env_cfg})
     return env_cfg
 

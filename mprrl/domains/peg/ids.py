@@ -8,12 +8,11 @@ from mprrl.infra import config
 
 ENV_ID = "mprrl/PegInHole-v0"
 SHAPE_IDS = {s: f"mprrl/PegInHole{s.capitalize()}-v0" for s in SHAPES}
-ENV_KEYS = {key.removeprefix("env."): check for key, check in schema.SCHEMA.items() if key.startswith("env.")}
 
 
 def env_config(overrides):
     """params.yaml's env section (default profile) with `overrides` applied and validated."""
-    return config.section_defaults("peg", "env", ENV_KEYS, overrides)
+    return config.section_defaults("peg", "env", schema.SCHEMA, overrides)
 
 
 def register_envs():
